@@ -1,0 +1,258 @@
+//! Joining a mesh and opening its services — the one place where each service's
+//! QoS is decided, so every process asks for exactly the same settings.
+
+use core::fmt::Debug;
+use std::path::PathBuf;
+
+use iceoryx2::prelude::*;
+use iceoryx2::service::port_factory::{event, publish_subscribe};
+
+use crate::names::{iceoryx2_prefix, service_name, valid_mesh_name, ServiceId};
+use crate::payloads::*;
+
+/// The iceoryx2 service flavour of the mesh: inter-process, shared memory.
+pub type Ipc = ipc::Service;
+/// An opened publish/subscribe service of the mesh.
+pub type PubSub<T> = publish_subscribe::PortFactory<Ipc, T, ()>;
+/// An opened event service of the mesh.
+pub type Event = event::PortFactory<Ipc>;
+
+/// How many reference windows the generator keeps ahead of the plant.
+pub const REFERENCE_LEAD: u64 = 256;
+/// Subscriber buffer (and history) of a joint's reference service: room for the lead twice.
+pub const REFERENCE_BUFFER: usize = 2 * REFERENCE_LEAD as usize;
+/// Subscriber buffer of `plant/state`: ticks an observer may fall behind before losing any.
+/// Observers check tick continuity and report gaps; nothing is dropped silently.
+pub const PLANT_STATE_BUFFER: usize = 8192;
+/// Nodes allowed per service: the launcher, gateway, reference, up to MAX_JOINTS
+/// controllers (plus a restarted one each), observers.
+const MAX_NODES: usize = 4 * MAX_JOINTS + 8;
+
+/// A service could not be opened, or the mesh could not be joined.
+#[derive(Debug)]
+pub struct MeshError {
+    /// What was being opened: a service name or "node".
+    pub what: String,
+    /// The iceoryx2 error, as text.
+    pub detail: String,
+}
+
+impl core::fmt::Display for MeshError {
+    fn fmt(&self, f: &mut core::fmt::Formatter<'_>) -> core::fmt::Result {
+        write!(f, "iceoryx2: cannot open {}: {}", self.what, self.detail)
+    }
+}
+
+impl std::error::Error for MeshError {}
+
+fn err(what: impl Into<String>, detail: impl Debug) -> MeshError {
+    MeshError { what: what.into(), detail: format!("{detail:?}") }
+}
+
+/// Path of the iceoryx2 configuration file of `mesh` (one per mesh, in the temp dir).
+pub fn config_path(mesh: &str) -> PathBuf {
+    std::env::temp_dir().join(format!("neuromesh-{mesh}.iceoryx2.toml"))
+}
+
+/// Load the mesh's iceoryx2 configuration as the process-global one.
+///
+/// Every process of a mesh calls this first thing, with the mesh name it got on
+/// its command line: the file sets `global.prefix` to [`iceoryx2_prefix`], so
+/// service discovery *and* dead-node cleanup use the mesh's prefix (a prefix set
+/// only on a node's config is not seen by cleanup). The file is written with an
+/// atomic rename, so concurrent writers never expose a partial file.
+pub fn setup_config(mesh: &str) -> Result<&'static Config, MeshError> {
+    if !valid_mesh_name(mesh) {
+        return Err(err("config", format!("invalid mesh name {mesh:?} (1-48 of A-Z a-z 0-9 _ -)")));
+    }
+    let path = config_path(mesh);
+    let body = format!("[global]\nprefix = \"{}\"\n", iceoryx2_prefix(mesh));
+    let tmp = path.with_extension(format!("{}.tmp", std::process::id()));
+    std::fs::write(&tmp, body)
+        .and_then(|_| std::fs::rename(&tmp, &path))
+        .map_err(|e| err(path.display().to_string(), e))?;
+    let file = FilePath::new(path.to_string_lossy().as_bytes())
+        .map_err(|e| err(path.display().to_string(), e))?;
+    let cfg = Config::setup_global_config_from_file(&file)
+        .map_err(|e| err(path.display().to_string(), e))?;
+    let want = iceoryx2_prefix(mesh);
+    if cfg.global.prefix.to_string() != want {
+        return Err(err("config", format!("global config already set with prefix {}", cfg.global.prefix)));
+    }
+    Ok(cfg)
+}
+
+/// One process's membership in a mesh: its iceoryx2 node and the mesh name.
+pub struct Mesh {
+    node: Node<Ipc>,
+    name: String,
+}
+
+impl Mesh {
+    /// Join mesh `mesh` as node `node_name` (e.g. "joint-1"). Sets up the mesh's
+    /// global config ([`setup_config`]); iceoryx2's own signal handling is off —
+    /// each process handles SIGINT/SIGTERM itself.
+    pub fn join(mesh: &str, node_name: &str) -> Result<Self, MeshError> {
+        let cfg = setup_config(mesh)?;
+        let name = NodeName::new(node_name).map_err(|e| err("node", e))?;
+        let node = NodeBuilder::new()
+            .name(&name)
+            .config(cfg)
+            .signal_handling_mode(SignalHandlingMode::Disabled)
+            .create::<Ipc>()
+            .map_err(|e| err("node", e))?;
+        Ok(Self { node, name: mesh.to_string() })
+    }
+
+    /// The mesh name.
+    pub fn name(&self) -> &str {
+        &self.name
+    }
+
+    /// The iceoryx2 node.
+    pub fn node(&self) -> &Node<Ipc> {
+        &self.node
+    }
+
+    /// Remove what dead nodes of this mesh left behind (cheap; call now and then).
+    pub fn cleanup_dead_nodes(&self) {
+        let _ = self.node.try_cleanup_dead_nodes();
+    }
+
+    fn name_of(&self, id: ServiceId) -> Result<(String, ServiceName), MeshError> {
+        let text = service_name(&self.name, id);
+        let name = ServiceName::new(&text).map_err(|e| err(text.clone(), e))?;
+        Ok((text, name))
+    }
+
+    /// A "latest value" pub/sub service: a subscriber sees the newest sample only,
+    /// and a (re)started subscriber gets it at once.
+    fn latest<T: Debug + ZeroCopySend + 'static>(&self, id: ServiceId) -> Result<PubSub<T>, MeshError> {
+        self.pubsub::<T>(id, 1, 1)
+    }
+
+    fn pubsub<T: Debug + ZeroCopySend + 'static>(
+        &self,
+        id: ServiceId,
+        buffer: usize,
+        history: usize,
+    ) -> Result<PubSub<T>, MeshError> {
+        let (text, name) = self.name_of(id)?;
+        self.node
+            .service_builder(&name)
+            .publish_subscribe::<T>()
+            .max_publishers(MAX_JOINTS + 4)
+            .max_subscribers(8)
+            .max_nodes(MAX_NODES)
+            .subscriber_max_buffer_size(buffer)
+            .history_size(history)
+            .enable_safe_overflow(true)
+            .open_or_create()
+            .map_err(|e| err(text, e))
+    }
+
+    fn event(&self, id: ServiceId) -> Result<Event, MeshError> {
+        let (text, name) = self.name_of(id)?;
+        self.node
+            .service_builder(&name)
+            .event()
+            .max_notifiers(MAX_JOINTS + 4)
+            .max_listeners(8)
+            .max_nodes(MAX_NODES)
+            .open_or_create()
+            .map_err(|e| err(text, e))
+    }
+
+    /// `joint/<joint>/state` (latest value).
+    pub fn joint_state(&self, joint: u32) -> Result<PubSub<JointState>, MeshError> {
+        self.latest(ServiceId::JointState(joint))
+    }
+
+    /// `joint/<joint>/reference`: a buffer of [`REFERENCE_BUFFER`] windows, with the
+    /// same history so a restarted controller receives the windows ahead at once.
+    pub fn joint_reference(&self, joint: u32) -> Result<PubSub<ReferenceWindow>, MeshError> {
+        self.pubsub(ServiceId::JointReference(joint), REFERENCE_BUFFER, REFERENCE_BUFFER)
+    }
+
+    /// `joint/<joint>/command`: a short buffer, so a late command of tick k-1 does
+    /// not hide the command of tick k.
+    pub fn joint_command(&self, joint: u32) -> Result<PubSub<JointCommand>, MeshError> {
+        self.pubsub(ServiceId::JointCommand(joint), 4, 1)
+    }
+
+    /// `joint/<joint>/wake` event.
+    pub fn joint_wake(&self, joint: u32) -> Result<Event, MeshError> {
+        self.event(ServiceId::JointWake(joint))
+    }
+
+    /// `gateway/wake` event.
+    pub fn gateway_wake(&self) -> Result<Event, MeshError> {
+        self.event(ServiceId::GatewayWake)
+    }
+
+    /// `plant/state`: [`PLANT_STATE_BUFFER`] samples for each observer.
+    pub fn plant_state(&self) -> Result<PubSub<PlantState>, MeshError> {
+        self.pubsub(ServiceId::PlantState, PLANT_STATE_BUFFER, 1)
+    }
+
+    /// `plant/tick` event.
+    pub fn plant_tick(&self) -> Result<Event, MeshError> {
+        self.event(ServiceId::PlantTick)
+    }
+
+    /// `mesh/ready`: announcements, with history so a late subscriber sees them all.
+    pub fn ready(&self) -> Result<PubSub<Ready>, MeshError> {
+        self.pubsub(ServiceId::Ready, 4 * MAX_JOINTS, 4 * MAX_JOINTS)
+    }
+
+    /// `mesh/ready-event` event.
+    pub fn ready_event(&self) -> Result<Event, MeshError> {
+        self.event(ServiceId::ReadyEvent)
+    }
+}
+
+/// Remove every file the mesh left under /dev/shm and /tmp/iceoryx2, and its
+/// config file. For the launcher at the end of a run (and tests), after all the
+/// mesh's processes have exited. Returns how many entries were removed.
+pub fn remove_mesh_files(mesh: &str) -> usize {
+    let prefix = iceoryx2_prefix(mesh);
+    let mut removed = 0;
+    for dir in ["/dev/shm", "/tmp/iceoryx2"] {
+        removed += remove_prefixed(std::path::Path::new(dir), &prefix);
+    }
+    if std::fs::remove_file(config_path(mesh)).is_ok() {
+        removed += 1;
+    }
+    removed
+}
+
+/// Count the files of `mesh` still present under /dev/shm and /tmp/iceoryx2.
+pub fn count_mesh_files(mesh: &str) -> usize {
+    let prefix = iceoryx2_prefix(mesh);
+    ["/dev/shm", "/tmp/iceoryx2"]
+        .iter()
+        .map(|d| walk(std::path::Path::new(d), &prefix, &mut |_| {}))
+        .sum()
+}
+
+fn remove_prefixed(dir: &std::path::Path, prefix: &str) -> usize {
+    walk(dir, prefix, &mut |p| {
+        let _ = if p.is_dir() { std::fs::remove_dir_all(p) } else { std::fs::remove_file(p) };
+    })
+}
+
+/// Visit (recursively) every entry below `dir` whose file name starts with `prefix`.
+fn walk(dir: &std::path::Path, prefix: &str, f: &mut dyn FnMut(&std::path::Path)) -> usize {
+    let Ok(entries) = std::fs::read_dir(dir) else { return 0 };
+    let mut n = 0;
+    for entry in entries.flatten() {
+        let path = entry.path();
+        if entry.file_name().to_string_lossy().starts_with(prefix) {
+            f(&path);
+            n += 1;
+        } else if path.is_dir() {
+            n += walk(&path, prefix, f);
+        }
+    }
+    n
+}

@@ -1,0 +1,275 @@
+//! DNBC — decentralized neural block control of one joint (SPEC §4).
+//!
+//! Series-parallel RHONN identifier, fed by the measured state, with the
+//! a priori structure of a mechanical joint built in (source §2.2: "a block's
+//! state carries over from one sample to the next"):
+//!
+//! ```text
+//! chi1(k+1) = x1(k) + w1' x2(k)        + w1(k)^T z1(x1(k))
+//! chi2(k+1) = x2(k) + w2' u(k)          + w2(k)^T z2(x1(k), x2(k))
+//! ```
+//!
+//! with `w1' = T` (position integrates velocity) and `w2' = T / m` (a rough
+//! inertia m of the joint, the only plant knowledge a joint has). The neural
+//! parts learn what the joint cannot see: gravity, friction and the coupling
+//! with the other joints. Terms (all logistic `S` with slope beta):
+//!
+//! ```text
+//! z1 = [ 1, S(x1), S(x1)^2 ]
+//! z2 = [ 1, S(x1), S(x1)^2, S(x2), S(x1) S(x2) ]
+//! ```
+//!
+//! Both weight vectors are trained by the EKF of SPEC §3 with the errors
+//! `e1 = x1(k) - chi1(k)`, `e2 = x2(k) - chi2(k)`.
+//!
+//! Block control with sliding modes, `|k1| < 1`, `|k2| < 1`:
+//!
+//! ```text
+//! e_z1(k)  = chi1(k) - x1d(k)
+//! x2d(k)   = ( x1d(k+1) + k1 e_z1(k) - [x1 + w1^T z1](k) ) / w1'
+//! e_z2(k)  = chi2(k) - x2d(k)                     (sliding surface S_D)
+//! x2d(k+1) = the same law one step ahead, at x1 = chi1(k+1) with x1d(k+2)
+//! u_eq(k)  = ( x2d(k+1) + k2 e_z2(k) - [x2 + w2^T z2](k) ) / w2'
+//! u(k)     = u_eq            if |u_eq| <= u0,   u0 u_eq / |u_eq| otherwise
+//! ```
+
+use nm_neural::{logistic, EkfConfig, EkfConfigError, EkfTrainer, HighOrderTerms};
+
+use crate::{bound, plausible, JointController, Measurement, Output, Reference, Status};
+
+/// EKF settings of one network: diagonal P(0) and Q (uniform), R, eta.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct EkfSettings {
+    pub p0: f64,
+    pub q: f64,
+    pub r: f64,
+    pub eta: f64,
+}
+
+/// Gains and settings of one DNBC joint controller.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct DnbcConfig {
+    /// Position-block gain, |k1| < 1 (closer to 1 = slower, smoother).
+    pub k1: f64,
+    /// Sliding-surface gain, |k2| < 1 (0 = the dissertation's S_D(k+1) = 0).
+    pub k2: f64,
+    /// Actuator bound u0 (N m or N).
+    pub u0: f64,
+    /// Rough inertia m of the joint (kg m² or kg): w2' = T / m.
+    pub inertia: f64,
+    /// Logistic slope for the position input.
+    pub beta_q: f64,
+    /// Logistic slope for the velocity input.
+    pub beta_dq: f64,
+    /// EKF of the position block.
+    pub ekf1: EkfSettings,
+    /// EKF of the velocity block.
+    pub ekf2: EkfSettings,
+    /// Plausibility box: a measurement with |q| or |dq| above these is rejected.
+    pub max_abs_q: f64,
+    pub max_abs_dq: f64,
+    /// Identifier's initial position estimate chi1(0) (SPEC §6: it may differ from the plant's).
+    pub chi1_0: f64,
+}
+
+/// Why a DNBC configuration is refused.
+#[derive(Debug, Clone, PartialEq)]
+pub enum DnbcConfigError {
+    /// A gain outside (-1, 1); the field name is given.
+    GainOutOfRange(&'static str),
+    /// A value that must be positive and finite is not; the field name is given.
+    NotPositive(&'static str),
+    /// An EKF setting is invalid; the block ("ekf1"/"ekf2") is given.
+    Ekf(&'static str, EkfConfigError),
+}
+
+impl core::fmt::Display for DnbcConfigError {
+    fn fmt(&self, f: &mut core::fmt::Formatter<'_>) -> core::fmt::Result {
+        match self {
+            Self::GainOutOfRange(k) => write!(f, "{k} must satisfy |{k}| < 1"),
+            Self::NotPositive(k) => write!(f, "{k} must be positive and finite"),
+            Self::Ekf(b, e) => write!(f, "{b}: {e}"),
+        }
+    }
+}
+
+impl std::error::Error for DnbcConfigError {}
+
+const Z1_LEN: usize = 3;
+const Z2_LEN: usize = 5;
+
+/// The DNBC controller of one joint.
+pub struct Dnbc {
+    cfg: DnbcConfig,
+    terms1: HighOrderTerms,
+    terms2: HighOrderTerms,
+    ekf1: EkfTrainer,
+    ekf2: EkfTrainer,
+    /// Regressors of the previous step (what chi(k) was predicted from).
+    z1_prev: [f64; Z1_LEN],
+    z2_prev: [f64; Z2_LEN],
+    /// Predictions chi1(k), chi2(k) made at k-1 (None before the first step).
+    chi: Option<(f64, f64)>,
+    u_prev: f64,
+}
+
+fn ekf(len: usize, s: &EkfSettings, name: &'static str) -> Result<EkfTrainer, DnbcConfigError> {
+    let cfg = EkfConfig::uniform(len, s.p0, s.q, s.r, s.eta);
+    EkfTrainer::new(&vec![0.0; len], cfg).map_err(|e| DnbcConfigError::Ekf(name, e))
+}
+
+impl DnbcConfig {
+    /// Check the ranges of SPEC §4: |k1|, |k2| < 1; u0, inertia, slopes, bounds > 0.
+    pub fn validate(&self) -> Result<(), DnbcConfigError> {
+        for (name, k) in [("k1", self.k1), ("k2", self.k2)] {
+            if !(k.abs() < 1.0) {
+                return Err(DnbcConfigError::GainOutOfRange(name));
+            }
+        }
+        let positive = [
+            ("u0", self.u0),
+            ("inertia", self.inertia),
+            ("beta_q", self.beta_q),
+            ("beta_dq", self.beta_dq),
+            ("max_abs_q", self.max_abs_q),
+            ("max_abs_dq", self.max_abs_dq),
+        ];
+        for (name, v) in positive {
+            if !(v > 0.0 && v.is_finite()) {
+                return Err(DnbcConfigError::NotPositive(name));
+            }
+        }
+        if !self.chi1_0.is_finite() {
+            return Err(DnbcConfigError::NotPositive("chi1_0"));
+        }
+        Ok(())
+    }
+}
+
+impl Dnbc {
+    /// A controller with zero neural weights (the structure alone is the initial model).
+    pub fn new(cfg: DnbcConfig) -> Result<Self, DnbcConfigError> {
+        cfg.validate()?;
+        let bias = vec![];
+        let terms1 = HighOrderTerms::new(1, vec![bias.clone(), vec![(0, 1)], vec![(0, 2)]])
+            .expect("static z1 terms are valid");
+        let terms2 = HighOrderTerms::new(
+            2,
+            vec![bias, vec![(0, 1)], vec![(0, 2)], vec![(1, 1)], vec![(0, 1), (1, 1)]],
+        )
+        .expect("static z2 terms are valid");
+        Ok(Self {
+            ekf1: ekf(Z1_LEN, &cfg.ekf1, "ekf1")?,
+            ekf2: ekf(Z2_LEN, &cfg.ekf2, "ekf2")?,
+            terms1,
+            terms2,
+            cfg,
+            z1_prev: [0.0; Z1_LEN],
+            z2_prev: [0.0; Z2_LEN],
+            chi: None,
+            u_prev: 0.0,
+        })
+    }
+
+    /// The configuration in use.
+    pub fn config(&self) -> &DnbcConfig {
+        &self.cfg
+    }
+
+    fn z1(&self, x1: f64) -> [f64; Z1_LEN] {
+        let mut z = [0.0; Z1_LEN];
+        self.terms1.eval(&[logistic(x1, self.cfg.beta_q)], &mut z);
+        z
+    }
+
+    fn z2(&self, x1: f64, x2: f64) -> [f64; Z2_LEN] {
+        let act = [logistic(x1, self.cfg.beta_q), logistic(x2, self.cfg.beta_dq)];
+        let mut z = [0.0; Z2_LEN];
+        self.terms2.eval(&act, &mut z);
+        z
+    }
+
+    /// Pseudo-control x2d at position x1 with errors measured against x1d_now,
+    /// aiming at x1d_next: `( x1d_next + k1 (chi1 - x1d_now) - [x1 + w1^T z1(x1)] ) / T`.
+    fn pseudo_control(&self, x1: f64, chi1: f64, x1d_now: f64, x1d_next: f64, period: f64) -> f64 {
+        let drift = x1 + self.ekf1.predict(&self.z1(x1));
+        (x1d_next + self.cfg.k1 * (chi1 - x1d_now) - drift) / period
+    }
+
+    /// Train both networks on the errors of the predictions made last step.
+    fn learn(&mut self, m: &Measurement) -> (f64, f64, f64, f64) {
+        let (chi1, chi2) = self.chi.unwrap_or((self.cfg.chi1_0, 0.0));
+        let (e1, e2) = (m.q - chi1, m.dq - chi2);
+        if self.chi.is_some() {
+            self.ekf1.update(&self.z1_prev, e1);
+            self.ekf2.update(&self.z2_prev, e2);
+        }
+        (chi1, chi2, e1, e2)
+    }
+
+    fn hold(&self, m: &Measurement, r: &Reference) -> Output {
+        let (chi1, chi2) = self.chi.unwrap_or((f64::NAN, f64::NAN));
+        Output {
+            u: self.u_prev,
+            chi1,
+            chi2,
+            tracking_error: m.q - r.0[0],
+            ident_error: f64::NAN,
+            surface: f64::NAN,
+            status: Status::MeasurementRejected,
+        }
+    }
+}
+
+impl JointController for Dnbc {
+    fn step(&mut self, m: Measurement, r: Reference, period: f64) -> Output {
+        let reference_ok = r.0.iter().all(|v| v.is_finite());
+        if !plausible(&m, self.cfg.max_abs_q, self.cfg.max_abs_dq) || !reference_ok || !(period > 0.0) {
+            return self.hold(&m, &r);
+        }
+        let (chi1, chi2, e1, _e2) = self.learn(&m);
+        let [x1d0, x1d1, x1d2] = r.0;
+        let (x1, x2) = (m.q, m.dq);
+        // Block 1 now, and one step ahead at the identifier's prediction of x1.
+        let x2d = self.pseudo_control(x1, chi1, x1d0, x1d1, period);
+        let z1 = self.z1(x1);
+        let chi1_next = x1 + period * x2 + self.ekf1.predict(&z1);
+        let x2d_next = self.pseudo_control(chi1_next, chi1_next, x1d1, x1d2, period);
+        // Block 2: drive the sliding surface S_D = chi2 - x2d.
+        let surface = chi2 - x2d;
+        let z2 = self.z2(x1, x2);
+        let w2_prime = period / self.cfg.inertia;
+        let drift2 = x2 + self.ekf2.predict(&z2);
+        let u_eq = (x2d_next + self.cfg.k2 * surface - drift2) / w2_prime;
+        let u = bound(u_eq, self.cfg.u0);
+        self.chi = Some((chi1_next, drift2 + w2_prime * u));
+        self.z1_prev = z1;
+        self.z2_prev = z2;
+        self.u_prev = u;
+        Output {
+            u,
+            chi1,
+            chi2,
+            tracking_error: x1 - x1d0,
+            ident_error: e1,
+            surface,
+            status: Status::Ok,
+        }
+    }
+
+    fn u0(&self) -> f64 {
+        self.cfg.u0
+    }
+
+    fn trace_p(&self) -> f64 {
+        self.ekf1.trace_p() + self.ekf2.trace_p()
+    }
+
+    fn weight_norm(&self) -> f64 {
+        self.ekf1.weight_norm().hypot(self.ekf2.weight_norm())
+    }
+
+    fn covariance_resets(&self) -> u64 {
+        self.ekf1.resets() + self.ekf2.resets()
+    }
+}

@@ -1,0 +1,80 @@
+//! Per-joint decentralized neural controllers: pure, no IPC, no clock, no files.
+//!
+//! A controller sees only its own joint: the measured position and velocity,
+//! the reference window and the sample period. Everything else the arm does to
+//! it (coupling, gravity, friction) is learned on-line.
+
+pub mod dnbc;
+pub mod metrics;
+
+pub use dnbc::{Dnbc, DnbcConfig};
+
+/// What a joint's sensors read at tick k.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Measurement {
+    /// x1 = q_i: rad (or m for a prismatic joint).
+    pub q: f64,
+    /// x2 = dq_i: rad/s (or m/s).
+    pub dq: f64,
+}
+
+/// The desired positions x1d(k), x1d(k+1), x1d(k+2).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Reference(pub [f64; 3]);
+
+/// Why a step's output is what it is.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Status {
+    /// Computed from a valid measurement.
+    Ok,
+    /// The measurement was non-finite or implausible: the previous output is held,
+    /// nothing was learned from this sample.
+    MeasurementRejected,
+}
+
+/// One control step's result.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Output {
+    /// Bounded control, |u| <= u0 (N m or N).
+    pub u: f64,
+    /// Identifier estimate chi1(k) (NaN if the scheme has no identifier).
+    pub chi1: f64,
+    /// Identifier estimate chi2(k) (NaN if the scheme has no identifier).
+    pub chi2: f64,
+    /// x1(k) - x1d(k).
+    pub tracking_error: f64,
+    /// x1(k) - chi1(k) (identification error of the first block).
+    pub ident_error: f64,
+    /// Second-block error (sliding surface).
+    pub surface: f64,
+    pub status: Status,
+}
+
+/// The interface every per-joint scheme implements (DNBC, DNBS).
+pub trait JointController {
+    /// One control period: measurement and reference of tick k in, u(k) out.
+    /// `period` is T in seconds. Never panics on any input; never returns |u| > u0.
+    fn step(&mut self, measured: Measurement, reference: Reference, period: f64) -> Output;
+    /// The actuator bound u0.
+    fn u0(&self) -> f64;
+    /// EKF health: sum of trace(P) over the controller's networks.
+    fn trace_p(&self) -> f64;
+    /// EKF health: Euclidean norm of all weights.
+    fn weight_norm(&self) -> f64;
+    /// Times an EKF covariance was reset after divergence.
+    fn covariance_resets(&self) -> u64;
+}
+
+/// u0 * v / |v| when |v| > u0, v otherwise; 0 for NaN (SPEC §4 bounded control).
+pub fn bound(v: f64, u0: f64) -> f64 {
+    if v.is_nan() {
+        0.0
+    } else {
+        v.clamp(-u0, u0)
+    }
+}
+
+/// Whether a measurement is usable: finite and inside the plausibility box.
+pub fn plausible(m: &Measurement, max_abs_q: f64, max_abs_dq: f64) -> bool {
+    m.q.is_finite() && m.dq.is_finite() && m.q.abs() <= max_abs_q && m.dq.abs() <= max_abs_dq
+}

@@ -1,0 +1,280 @@
+//! Behaviour of the EKF trainer: convergence, positive definiteness of P,
+//! the divergence guard, refusal of bad samples and bad configurations.
+
+mod common;
+
+use common::{dot, Rng};
+use nm_neural::{logistic, EkfConfig, EkfConfigError, EkfTrainer, HighOrderTerms, UpdateOutcome};
+
+/// Noisy linear target: the weights converge to the true ones.
+#[test]
+fn noisy_linear_target_converges_to_true_weights() {
+    let w_true = [1.5, -0.7, 0.3, 2.0];
+    let sigma = 0.02;
+    let n = w_true.len();
+    let mut rng = Rng::new(3);
+    let cfg = EkfConfig::uniform(n, 10.0, 0.0, sigma * sigma, 1.0);
+    let mut ekf = EkfTrainer::new(&[0.0; 4], cfg).unwrap();
+    let initial_err = dot(&w_true, &w_true).sqrt();
+    for _ in 0..3000 {
+        let z = rng.vec_range(n, -1.0, 1.0);
+        let y = dot(&w_true, &z) + sigma * rng.gauss();
+        let e = y - ekf.predict(&z);
+        assert_eq!(ekf.update(&z, e), UpdateOutcome::Updated);
+    }
+    // Least-squares standard error per weight: sigma / sqrt(N E[z^2]) =
+    // 0.02 / sqrt(3000 / 3) ~ 6e-4; tolerance 5e-3 (about 8 standard errors).
+    let err = ekf.weights().iter().zip(&w_true).map(|(a, b)| (a - b).abs()).fold(0.0, f64::max);
+    assert!(err < 5e-3, "max weight error {err:e}");
+    assert!(initial_err > 1.0, "the test must start far from the answer");
+    // The posterior variance must have shrunk from P(0) = 10 I to ~sigma^2/(N/3).
+    assert!(ekf.trace_p() < 1e-5 && ekf.trace_p() > 1e-8, "trace(P) = {:e}", ekf.trace_p());
+}
+
+/// Nonlinear target, HighOrderTerms over logistic activations.
+fn target(x1: f64, x2: f64) -> f64 {
+    x1.sin() + 0.3 * x1 * x2
+}
+
+/// All monomials S1^a S2^b with a + b <= 4 (including the bias): 15 terms.
+fn monomials_deg4() -> HighOrderTerms {
+    let mut terms = Vec::new();
+    for a in 0..=4u32 {
+        for b in 0..=(4 - a) {
+            let mut t = Vec::new();
+            if a > 0 {
+                t.push((0, a));
+            }
+            if b > 0 {
+                t.push((1, b));
+            }
+            terms.push(t);
+        }
+    }
+    HighOrderTerms::new(2, terms).unwrap()
+}
+
+#[test]
+fn nonlinear_target_fitted_with_logistic_high_order_terms() {
+    let beta = 1.0;
+    let terms = monomials_deg4();
+    let n = terms.len();
+    let mut ekf = EkfTrainer::new(&vec![0.0; n], EkfConfig::uniform(n, 100.0, 0.0, 1e-2, 1.0)).unwrap();
+    let mut rng = Rng::new(4);
+    let mut z = vec![0.0; n];
+    for _ in 0..20_000 {
+        let (x1, x2) = (rng.range(-2.0, 2.0), rng.range(-2.0, 2.0));
+        terms.eval(&[logistic(x1, beta), logistic(x2, beta)], &mut z);
+        let e = target(x1, x2) + 0.01 * rng.gauss() - ekf.predict(&z);
+        assert_ne!(ekf.update(&z, e), UpdateOutcome::Rejected);
+    }
+    let (mut se, mut sy) = (0.0, 0.0);
+    let m = 2000;
+    for _ in 0..m {
+        let (x1, x2) = (rng.range(-2.0, 2.0), rng.range(-2.0, 2.0));
+        terms.eval(&[logistic(x1, beta), logistic(x2, beta)], &mut z);
+        let y = target(x1, x2);
+        se += (y - ekf.predict(&z)).powi(2);
+        sy += y * y;
+    }
+    let (rms_err, rms_y) = ((se / m as f64).sqrt(), (sy / m as f64).sqrt());
+    // The target's own RMS is ~0.8 (what an untrained net, w = 0, scores);
+    // the fitted net must be below 0.03 absolute and below 5 % of it.
+    assert!(rms_y > 0.5, "target RMS {rms_y}");
+    assert!(rms_err < 0.03, "RMS error {rms_err} (target RMS {rms_y})");
+    assert!(rms_err < 0.05 * rms_y, "RMS error {rms_err} vs target RMS {rms_y}");
+    assert_eq!(ekf.resets(), 0);
+}
+
+/// Ill-conditioned, badly scaled regressors: 6 nearly collinear columns
+/// `z_j = s_j c (1 + 1e-4 u_j)` with scales s_j from 1e-2 to 1e3.
+fn ill_conditioned(rng: &mut Rng, z: &mut [f64]) {
+    let c = rng.range(0.5, 1.5);
+    for (j, zj) in z.iter_mut().enumerate() {
+        let s = 10f64.powi(j as i32 - 2);
+        *zj = s * c * (1.0 + 1e-4 * rng.range(-1.0, 1.0));
+    }
+}
+
+fn max_rel_asymmetry(t: &EkfTrainer) -> f64 {
+    let p = t.covariance();
+    let n = p.nrows();
+    let mut a: f64 = 0.0;
+    for i in 0..n {
+        for j in 0..i {
+            a = a.max((p[(i, j)] - p[(j, i)]).abs());
+        }
+    }
+    a / p.amax()
+}
+
+#[test]
+fn covariance_stays_symmetric_positive_definite_over_100k_updates() {
+    let (n, q, r) = (6, 1e-10, 1e-6);
+    let mut cfg = EkfConfig::uniform(n, 1.0, q, r, 1.0);
+    cfg.p_max = f64::INFINITY; // test the numerics, not the guard
+    let mut ekf = EkfTrainer::new(&vec![0.0; n], cfg).unwrap();
+    let mut rng = Rng::new(5);
+    let w_true = rng.vec_range(n, -1.0, 1.0);
+    let mut z = vec![0.0; n];
+    let mut min_eig = f64::INFINITY;
+    let steps = 100_000;
+    for k in 1..=steps {
+        ill_conditioned(&mut rng, &mut z);
+        let e = dot(&w_true, &z) + 1e-3 * rng.gauss() - ekf.predict(&z);
+        assert_eq!(ekf.update(&z, e), UpdateOutcome::Updated, "step {k}");
+        if k % 100 == 0 {
+            assert!(ekf.covariance().clone().cholesky().is_some(), "P not PD at step {k}");
+            let asym = max_rel_asymmetry(&ekf);
+            assert!(asym < 1e-12, "relative asymmetry {asym:e} at step {k}");
+        }
+        if k % 1000 == 0 {
+            min_eig = min_eig.min(ekf.min_eigenvalue_p());
+        }
+    }
+    // Exact arithmetic: P(k+1) = (PSD posterior) + Q, so lambda_min >= q and
+    // trace(P(k)) <= trace(P(0)) + k trace(Q). Rounding may cost a little of
+    // the lower bound (half of q allowed), none of the upper one (1e-9 rel).
+    assert!(min_eig > 0.5 * q, "min eigenvalue {min_eig:e} (q = {q:e})");
+    let trace_bound = n as f64 * (1.0 + steps as f64 * q);
+    assert!(ekf.trace_p() <= trace_bound * (1.0 + 1e-9), "trace(P) {}", ekf.trace_p());
+    // The data did inform P: it shrank far below P(0) = I.
+    assert!(ekf.trace_p() < 0.5, "trace(P) {}", ekf.trace_p());
+    assert_eq!(ekf.resets(), 0);
+}
+
+#[test]
+fn divergence_guard_resets_covariance_when_trace_exceeds_p_max() {
+    let n = 3;
+    let mut cfg = EkfConfig::uniform(n, 1.0, 1.0, 1.0, 1.0);
+    cfg.p_max = 3.5; // trace(P(0)) = 3; one step adds trace(Q) = 3
+    let mut ekf = EkfTrainer::new(&[0.0; 3], cfg.clone()).unwrap();
+    let z = [0.1, 0.0, 0.0];
+    assert_eq!(ekf.update(&z, 1.0), UpdateOutcome::Reset);
+    assert_eq!(ekf.resets(), 1);
+    let p = ekf.covariance();
+    for i in 0..n {
+        for j in 0..n {
+            assert_eq!(p[(i, j)], if i == j { 1.0 } else { 0.0 });
+        }
+    }
+    // The weight step used the gain of the healthy P(0): K = P H / (R + H^T P H).
+    let k0 = 0.1 / (1.0 + 0.01);
+    assert!((ekf.weights()[0] - k0).abs() < 1e-15);
+    assert_eq!(ekf.update(&z, 1.0), UpdateOutcome::Reset);
+    assert_eq!(ekf.resets(), 2);
+
+    // Same data with the default bound: no reset.
+    cfg.p_max = EkfConfig::uniform(n, 1.0, 1.0, 1.0, 1.0).p_max;
+    let mut ok = EkfTrainer::new(&[0.0; 3], cfg).unwrap();
+    assert_eq!(ok.update(&z, 1.0), UpdateOutcome::Updated);
+    assert_eq!(ok.resets(), 0);
+}
+
+/// Trainer after a few ordinary updates, so w and P are not trivial.
+fn trained(n: usize) -> EkfTrainer {
+    let mut t = EkfTrainer::new(&vec![0.0; n], EkfConfig::uniform(n, 1.0, 1e-4, 0.1, 0.8)).unwrap();
+    let mut rng = Rng::new(6);
+    for _ in 0..20 {
+        let z = rng.vec_range(n, -1.0, 1.0);
+        assert_eq!(t.update(&z, rng.gauss()), UpdateOutcome::Updated);
+    }
+    t
+}
+
+#[test]
+fn non_finite_or_malformed_sample_is_rejected_and_changes_nothing() {
+    let mut t = trained(3);
+    let (w, p) = (t.weights().to_vec(), t.covariance().clone());
+    let bad: [(&[f64], f64); 7] = [
+        (&[1.0, f64::NAN, 0.0], 0.5),
+        (&[1.0, 0.0, f64::INFINITY], 0.5),
+        (&[1.0, 0.0, 0.0], f64::NAN),
+        (&[1.0, 0.0, 0.0], f64::NEG_INFINITY),
+        (&[1.0, 0.0], 0.5),             // wrong length
+        (&[1e200, 1e200, 1.0], 0.5),    // H^T P H overflows
+        (&[1.0, 0.0, 0.0], f64::MAX),   // w + eta K e overflows
+    ];
+    for (z, e) in bad {
+        assert_eq!(t.update(z, e), UpdateOutcome::Rejected, "z = {z:?}, e = {e}");
+        assert_eq!(t.weights(), &w[..]);
+        assert_eq!(t.covariance(), &p);
+    }
+    assert_eq!(t.resets(), 0);
+    assert!(t.predict(&[1.0, 2.0]).is_nan());
+    // Still usable afterwards.
+    assert_eq!(t.update(&[1.0, 0.0, 0.0], 0.1), UpdateOutcome::Updated);
+}
+
+#[test]
+fn config_validation_rejects_each_bad_field() {
+    let good = EkfConfig::uniform(3, 1.0, 1e-4, 0.1, 0.5);
+    assert_eq!(good.validate(), Ok(()));
+    assert_eq!(good.p_max, 3e6);
+    let check = |f: &dyn Fn(&mut EkfConfig), want: EkfConfigError, field: &str| {
+        let mut c = good.clone();
+        f(&mut c);
+        assert_eq!(c.validate(), Err(want.clone()));
+        assert_eq!(EkfTrainer::new(&[0.0; 3], c).err(), Some(want.clone()));
+        assert!(want.to_string().contains(field), "{want} should name {field}");
+    };
+    check(&|c| c.eta = 0.0, EkfConfigError::EtaOutOfRange, "eta");
+    check(&|c| c.eta = -0.1, EkfConfigError::EtaOutOfRange, "eta");
+    check(&|c| c.eta = 1.0 + 1e-12, EkfConfigError::EtaOutOfRange, "eta");
+    check(&|c| c.r = 0.0, EkfConfigError::NonPositiveR, "r");
+    check(&|c| c.r = -1.0, EkfConfigError::NonPositiveR, "r");
+    check(&|c| c.p0[1] = 0.0, EkfConfigError::NonPositiveP0 { index: 1 }, "p0[1]");
+    check(&|c| c.p0[2] = -2.0, EkfConfigError::NonPositiveP0 { index: 2 }, "p0[2]");
+    check(&|c| c.q[0] = -1e-12, EkfConfigError::NegativeQ { index: 0 }, "q[0]");
+    check(&|c| c.q.pop().map(drop).unwrap_or(()), EkfConfigError::LengthMismatch, "q");
+    check(&|c| { c.p0.clear(); c.q.clear() }, EkfConfigError::Empty, "p0");
+    check(&|c| c.r = f64::NAN, EkfConfigError::NonFinite, "r");
+    check(&|c| c.eta = f64::NAN, EkfConfigError::NonFinite, "eta");
+    check(&|c| c.p0[0] = f64::INFINITY, EkfConfigError::NonFinite, "p0");
+    check(&|c| c.q[2] = f64::NAN, EkfConfigError::NonFinite, "q");
+    check(&|c| c.p_max = 3.0, EkfConfigError::PMaxTooSmall, "p_max");
+
+    // Accepted edges: eta = 1, q = 0, p_max = +inf; per-weight diagonals.
+    let mut edge = good.clone();
+    edge.eta = 1.0;
+    edge.q = vec![0.0; 3];
+    edge.p_max = f64::INFINITY;
+    assert_eq!(edge.validate(), Ok(()));
+    let diag = EkfConfig::new(vec![1.0, 2.0, 4.0], vec![0.0, 1e-3, 0.0], 0.1, 1.0);
+    assert_eq!(diag.p_max, 7e6);
+    let t = EkfTrainer::new(&[0.0; 3], diag).unwrap();
+    assert_eq!(t.trace_p(), 7.0);
+    assert_eq!(t.min_eigenvalue_p(), 1.0);
+
+    // Initial weights are checked too.
+    assert_eq!(EkfTrainer::new(&[0.0; 2], good.clone()).err(), Some(EkfConfigError::LengthMismatch));
+    assert_eq!(EkfTrainer::new(&[0.0, f64::NAN, 0.0], good).err(), Some(EkfConfigError::NonFinite));
+}
+
+#[test]
+fn set_weights_and_set_covariance_refuse_bad_input() {
+    let mut t = trained(2);
+    let (w, p) = (t.weights().to_vec(), t.covariance().clone());
+    assert!(!t.set_weights(&[1.0]));
+    assert!(!t.set_weights(&[1.0, f64::NAN]));
+    assert_eq!(t.weights(), &w[..]);
+    assert!(t.set_weights(&[0.25, -4.0]));
+    assert_eq!(t.weights(), &[0.25, -4.0]);
+    assert_eq!(t.weight_norm(), (0.25f64 * 0.25 + 16.0).sqrt());
+
+    for bad in [
+        vec![1.0, 0.0, 0.0],                // wrong length
+        vec![1.0, 0.1, 0.2, 1.0],           // not symmetric
+        vec![1.0, 2.0, 2.0, 1.0],           // symmetric, indefinite (eigenvalues 3, -1)
+        vec![1.0, 0.0, 0.0, 0.0],           // singular
+        vec![1.0, 0.0, 0.0, f64::NAN],      // non-finite
+        vec![2e6, 0.0, 0.0, 2e6],           // trace above p_max = 2e6
+    ] {
+        assert!(!t.set_covariance(&bad), "accepted {bad:?}");
+        assert_eq!(t.covariance(), &p);
+    }
+    assert!(t.set_covariance(&[2.0, 0.5, 0.5, 1.0]));
+    assert_eq!(t.covariance().as_slice(), &[2.0, 0.5, 0.5, 1.0]);
+    // Eigenvalues of [[2, .5], [.5, 1]]: 1.5 -+ sqrt(0.5).
+    assert!((t.min_eigenvalue_p() - (1.5 - 0.5f64.sqrt())).abs() < 1e-14);
+}
