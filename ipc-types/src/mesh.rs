@@ -256,3 +256,23 @@ fn walk(dir: &std::path::Path, prefix: &str, f: &mut dyn FnMut(&std::path::Path)
     }
     n
 }
+
+/// A process's announcement on `mesh/ready`; keep it for the life of the process
+/// (the announcement stays in the service's history while the publisher lives,
+/// so a subscriber that comes later still sees it).
+pub struct Announcement {
+    _publisher: iceoryx2::port::publisher::Publisher<Ipc, Ready, ()>,
+}
+
+impl Mesh {
+    /// Announce this process (`kind` from [`process_kind`], `joint` 1-based or 0).
+    pub fn announce(&self, kind: u32, joint: u32) -> Result<Announcement, MeshError> {
+        let what = service_name(&self.name, ServiceId::Ready);
+        let publisher = self.ready()?.publisher_builder().create().map_err(|e| err(what.clone(), e))?;
+        let ready = Ready { kind, joint, pid: std::process::id(), _reserved: 0 };
+        publisher.send_copy(ready).map_err(|e| err(what.clone(), e))?;
+        let notifier = self.ready_event()?.notifier_builder().create().map_err(|e| err(what.clone(), e))?;
+        notifier.notify().map_err(|e| err(what, e))?;
+        Ok(Announcement { _publisher: publisher })
+    }
+}

@@ -1,1 +1,46 @@
-fn main() {}
+//! `neuromesh`: the launcher (`run`) and, as subcommands, every process of the
+//! mesh it starts (`gateway`, `joint`, `reference`). One binary, so one
+//! `cargo build` gives every process, and a launcher can never start a child
+//! built from another version of the wire types.
+
+mod children;
+mod record;
+mod run;
+
+use clap::{Parser, Subcommand};
+
+#[derive(Parser)]
+#[command(name = "neuromesh", version, about = "Decentralized neural control of robot arms: one process per joint over iceoryx2 shared memory")]
+struct Cli {
+    #[command(subcommand)]
+    command: Command,
+}
+
+#[derive(Subcommand)]
+enum Command {
+    /// Start a mesh from a launch file, watch it, and write the results.
+    Run(run::RunArgs),
+    /// The gateway process: plant and clock (started by `run`).
+    Gateway(nm_gateway::Args),
+    /// One joint's controller process (started by `run`).
+    Joint(nm_joint::Args),
+    /// The reference-generator process (started by `run`).
+    Reference(nm_reference::Args),
+}
+
+fn main() -> std::process::ExitCode {
+    let cli = Cli::parse();
+    let (who, result) = match &cli.command {
+        Command::Run(a) => ("neuromesh", run::run(a)),
+        Command::Gateway(a) => ("gateway", nm_gateway::run(a)),
+        Command::Joint(a) => ("joint", nm_joint::run(a)),
+        Command::Reference(a) => ("reference", nm_reference::run(a)),
+    };
+    match result {
+        Ok(()) => std::process::ExitCode::SUCCESS,
+        Err(e) => {
+            eprintln!("{who}: error: {e:#}");
+            std::process::ExitCode::FAILURE
+        }
+    }
+}

@@ -1,1 +1,11 @@
+//! Launch files: what a mesh runs (robot, clock, period, duration, the scheme
+//! and gains of every joint), parsed and checked before any process starts.
+//!
+//! Parsing is pure (text in, values or errors out); reading the file is the
+//! caller's job, and every error names the file, the joint and the key.
 
+mod launch;
+mod robots;
+
+pub use launch::*;
+pub use robots::{published_mse, Robot};

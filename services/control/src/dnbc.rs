@@ -142,6 +142,11 @@ impl DnbcConfig {
         if !self.chi1_0.is_finite() {
             return Err(DnbcConfigError::NotPositive("chi1_0"));
         }
+        for (name, s, len) in [("ekf1", &self.ekf1, Z1_LEN), ("ekf2", &self.ekf2, Z2_LEN)] {
+            EkfConfig::uniform(len, s.p0, s.q, s.r, s.eta)
+                .validate()
+                .map_err(|e| DnbcConfigError::Ekf(name, e))?;
+        }
         Ok(())
     }
 }

@@ -15,16 +15,24 @@
 //! In exact arithmetic the Joseph form equals SPEC's `P - K H^T P + Q`; in
 //! floating point it is a sum of positive semidefinite terms, so rounding in
 //! `K` cannot push `P` indefinite, and the re-symmetrization removes the
-//! asymmetry rounding leaves. As a last guard, if `P` has a non-finite entry,
-//! a diagonal entry `<= 0`, or `trace(P) > p_max`, it is reset to `P(0)` and
-//! the reset is counted ([`EkfTrainer::resets`]). Nothing is clamped.
+//! asymmetry rounding leaves. Rounding can still make a covariance-form
+//! filter indefinite when `P` spans many decades (e.g. `P(0) = 1e8 I` with
+//! `R = 1e-10`: errors of order `eps |P|` exceed the smallest true
+//! eigenvalues), so after every update `P` is checked: if it has a
+//! non-finite entry, is not positive definite (its Cholesky factorization
+//! fails), or `trace(P) > p_max`, it is reset to `P(0)` and the reset is
+//! counted ([`EkfTrainer::resets`]). Nothing is clamped. Hence every `P` an
+//! [`EkfTrainer`] exposes is exactly symmetric and passes a Cholesky
+//! factorization: positive definite to the resolution of f64 (eigenvalues
+//! below about `eps |P|` cannot be told from 0 by any f64 test).
 //!
 //! Cost: `A = I - K H^T` is a rank-one correction of the identity, so the
 //! products `A P` and `(A P) A^T` are evaluated in place as rank-one updates
-//! (`A P = P - K (P H)^T`, `(A P) A^T = A P - (A P H) K^T`): O(L^2) per
-//! update, no L x L scratch, no allocation.
+//! (`A P = P - K (P H)^T`, `(A P) A^T = A P - (A P H) K^T`): O(L^2). The
+//! positive-definiteness check is a Cholesky factorization into a
+//! preallocated L x L scratch: about L^3/6 multiply-adds. No allocation.
 
-use nalgebra::{Cholesky, DMatrix, DVector, DVectorView, SymmetricEigen};
+use nalgebra::{DMatrix, DVector, DVectorView, SymmetricEigen};
 use std::fmt;
 
 /// Default divergence bound, as a multiple of `trace(P(0))`.
@@ -206,6 +214,8 @@ pub struct EkfTrainer {
     ph: DVector<f64>,
     /// Scratch, length L: the gain `K`.
     k: DVector<f64>,
+    /// Scratch, L x L: Cholesky factor of `P` (positive-definiteness check).
+    chol: DMatrix<f64>,
     resets: u64,
 }
 
@@ -230,6 +240,7 @@ impl EkfTrainer {
             p,
             ph: DVector::zeros(n),
             k: DVector::zeros(n),
+            chol: DMatrix::zeros(n, n),
             resets: 0,
             cfg,
         })
@@ -267,14 +278,15 @@ impl EkfTrainer {
     /// * [`UpdateOutcome::Rejected`], nothing changed: `z.len() != L`, `z` or
     ///   `e` not finite, the gain overflows (`H^T P H` or `P H` not finite:
     ///   `z` too large for f64), or `w + eta K e` would not be finite.
-    /// * [`UpdateOutcome::Reset`]: `R + H^T P H <= 0` (P no longer positive
-    ///   definite; `w` unchanged), or the new `P` has a non-finite entry, a
-    ///   diagonal entry `<= 0`, or `trace(P) > p_max` (`w` has been updated
-    ///   with the gain of the old, healthy `P`). In both cases `P = P(0)` and
+    /// * [`UpdateOutcome::Reset`]: `R + H^T P H <= 0` (cannot happen for a
+    ///   positive definite `P`; `w` unchanged), or the new `P` has a
+    ///   non-finite entry, is not positive definite, or has
+    ///   `trace(P) > p_max` (`w` has been updated with the gain of the old,
+    ///   healthy `P`). In both cases `P = P(0)` and
     ///   [`resets`](Self::resets) is incremented.
     /// * [`UpdateOutcome::Updated`] otherwise.
     ///
-    /// O(L^2); never allocates, never panics.
+    /// O(L^2) + L^3/6 (the check); never allocates, never panics.
     pub fn update(&mut self, z: &[f64], e: f64) -> UpdateOutcome {
         let n = self.len();
         if z.len() != n || !e.is_finite() || !all_finite(z) {
@@ -343,11 +355,12 @@ impl EkfTrainer {
         symmetrize(&mut self.p);
     }
 
-    /// Divergence guard: non-finite entry, diagonal `<= 0`, or trace > p_max.
-    fn p_diverged(&self) -> bool {
+    /// Divergence guard: non-finite entry, trace > p_max, or not positive
+    /// definite.
+    fn p_diverged(&mut self) -> bool {
         !all_finite(self.p.as_slice())
-            || self.p.diagonal().iter().any(|&d| d <= 0.0)
             || self.trace_p() > self.cfg.p_max
+            || !cholesky_in_place(&self.p, &mut self.chol)
     }
 
     /// `P = P(0)`, counted.
@@ -374,7 +387,8 @@ impl EkfTrainer {
         true
     }
 
-    /// The covariance `P` (L x L, symmetric positive definite).
+    /// The covariance `P` (L x L, units of `w` squared): exactly symmetric,
+    /// positive definite (passes the guard's Cholesky factorization).
     pub fn covariance(&self) -> &DMatrix<f64> {
         &self.p
     }
@@ -383,8 +397,8 @@ impl EkfTrainer {
     /// stored re-symmetrized. Returns false (unchanged) if the length is
     /// wrong, an entry is not finite, `|p_ij - p_ji|` exceeds `1e-12` times
     /// the largest `|p_ij|`, `p` is not positive definite (Cholesky fails),
-    /// or `trace(p) > p_max`. Allocates (a Cholesky factor): not for the
-    /// per-step path.
+    /// or `trace(p) > p_max`. Allocates (an L x L copy): not for the per-step
+    /// path.
     pub fn set_covariance(&mut self, p: &[f64]) -> bool {
         let n = self.len();
         if p.len() != n * n || !all_finite(p) {
@@ -400,7 +414,7 @@ impl EkfTrainer {
             return false;
         }
         symmetrize(&mut m);
-        if m.trace() > self.cfg.p_max || Cholesky::new(m.clone()).is_none() {
+        if m.trace() > self.cfg.p_max || !cholesky_in_place(&m, &mut self.chol) {
             return false;
         }
         self.p.copy_from(&m);
@@ -443,6 +457,27 @@ enum Gain {
 
 fn all_finite(x: &[f64]) -> bool {
     x.iter().all(|v| v.is_finite())
+}
+
+/// Cholesky factorization `P = L L^T` of the lower triangle of the symmetric
+/// `p` into `l` (same size; only its lower triangle is written). Returns
+/// false as soon as a pivot is not strictly positive (or NaN): `p` is not
+/// positive definite. About n^3/6 multiply-adds, no allocation.
+fn cholesky_in_place(p: &DMatrix<f64>, l: &mut DMatrix<f64>) -> bool {
+    let n = p.nrows();
+    for j in 0..n {
+        let d = p[(j, j)] - (0..j).map(|k| l[(j, k)] * l[(j, k)]).sum::<f64>();
+        if !(d > 0.0 && d.is_finite()) {
+            return false;
+        }
+        let ljj = d.sqrt();
+        l[(j, j)] = ljj;
+        for i in j + 1..n {
+            let s = p[(i, j)] - (0..j).map(|k| l[(i, k)] * l[(j, k)]).sum::<f64>();
+            l[(i, j)] = s / ljj;
+        }
+    }
+    true
 }
 
 /// `P <- (P + P^T) / 2` in place.

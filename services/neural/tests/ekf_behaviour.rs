@@ -138,9 +138,86 @@ fn covariance_stays_symmetric_positive_definite_over_100k_updates() {
     assert!(min_eig > 0.5 * q, "min eigenvalue {min_eig:e} (q = {q:e})");
     let trace_bound = n as f64 * (1.0 + steps as f64 * q);
     assert!(ekf.trace_p() <= trace_bound * (1.0 + 1e-9), "trace(P) {}", ekf.trace_p());
-    // The data did inform P: it shrank far below P(0) = I.
-    assert!(ekf.trace_p() < 0.5, "trace(P) {}", ekf.trace_p());
+    // The data did inform P: the variance of the best-excited weight (scale
+    // 1e3) fell from 1 to ~1.5e-7, so P ranges over ~9 decades (lambda_min
+    // ends near q = 1e-10): the test really is ill-conditioned.
+    let p55 = ekf.covariance()[(5, 5)];
+    assert!(p55 < 1e-6, "P_55 = {p55:e}");
+    assert!(min_eig < 1e-8, "lambda_min {min_eig:e}: the regressors were not ill-conditioned");
     assert_eq!(ekf.resets(), 0);
+}
+
+/// Textbook covariance update `P <- P - K H^T P + Q` in place (no Joseph
+/// form, no symmetrization, no guard), plain loops.
+fn naive_update(p: &mut [Vec<f64>], h: &[f64], q: f64, r: f64) {
+    let n = h.len();
+    let ph: Vec<f64> = p.iter().map(|row| dot(row, h)).collect();
+    let s = r + dot(h, &ph);
+    for i in 0..n {
+        for j in 0..n {
+            p[i][j] -= ph[i] / s * ph[j];
+        }
+        p[i][i] += q;
+    }
+}
+
+fn to_dmatrix(p: &[Vec<f64>]) -> nalgebra::DMatrix<f64> {
+    let n = p.len();
+    nalgebra::DMatrix::from_fn(n, n, |i, j| p[i][j])
+}
+
+/// A regime where the unguarded textbook covariance update loses positive
+/// definiteness for good: P(0) = 1e8 I, R = 1e-10, Q = 1e-12 I, so P spans
+/// ~20 decades and rounding (~eps |P|) exceeds its smallest eigenvalues. The
+/// trainer must keep P positive definite (its guard may reset P(0), but
+/// rarely) and settle to lambda_min >= q like in exact arithmetic.
+#[test]
+fn covariance_stays_positive_definite_where_textbook_update_fails() {
+    let (n, p0, q, r) = (6, 1e8, 1e-12, 1e-10);
+    let mut cfg = EkfConfig::uniform(n, p0, q, r, 1.0);
+    cfg.p_max = f64::INFINITY;
+    let mut ekf = EkfTrainer::new(&vec![0.0; n], cfg).unwrap();
+    let mut naive: Vec<Vec<f64>> =
+        (0..n).map(|i| (0..n).map(|j| if i == j { p0 } else { 0.0 }).collect()).collect();
+    let mut rng = Rng::new(7);
+    let w_true = rng.vec_range(n, -1.0, 1.0);
+    let mut z = vec![0.0; n];
+    let (mut naive_indefinite, mut settled_min_eig) = (0, f64::INFINITY);
+    for k in 1..=100_000 {
+        let c = rng.range(0.5, 1.5);
+        for (j, zj) in z.iter_mut().enumerate() {
+            *zj = 10f64.powi(j as i32 - 2) * c * (1.0 + 1e-3 * rng.range(-1.0, 1.0));
+        }
+        let e = dot(&w_true, &z) + 1e-3 * rng.gauss() - ekf.predict(&z);
+        assert_ne!(ekf.update(&z, e), UpdateOutcome::Rejected, "step {k}");
+        naive_update(&mut naive, &z, q, r);
+        if k % 100 == 0 {
+            naive_indefinite += usize::from(to_dmatrix(&naive).cholesky().is_none());
+        }
+        // After the transient (P(0) = 1e8 dominates the first steps, where
+        // lambda_min ~ eps |P| is at the resolution of f64), check P with an
+        // independent factorization and eigen-decomposition.
+        if k > 1000 && k % 100 == 0 {
+            assert!(ekf.covariance().clone().cholesky().is_some(), "P not PD at step {k}");
+            settled_min_eig = settled_min_eig.min(ekf.min_eigenvalue_p());
+        }
+    }
+    // Premise: the textbook form was indefinite at most checks.
+    assert!(naive_indefinite > 500, "textbook update stayed PD ({naive_indefinite}/1000 failures)");
+    assert!(settled_min_eig > 0.5 * q, "min eigenvalue {settled_min_eig:e} (q = {q:e})");
+    // Resets happen only in the transient; bound them on both sides of "rare".
+    assert!(ekf.resets() <= 100, "{} resets", ekf.resets());
+    // Predictions are accurate (the weights themselves are not identifiable).
+    let mut se = 0.0;
+    for _ in 0..100 {
+        let c = rng.range(0.5, 1.5);
+        for (j, zj) in z.iter_mut().enumerate() {
+            *zj = 10f64.powi(j as i32 - 2) * c * (1.0 + 1e-3 * rng.range(-1.0, 1.0));
+        }
+        se += (dot(&w_true, &z) - ekf.predict(&z)).powi(2);
+    }
+    let rms = (se / 100.0).sqrt();
+    assert!(rms < 1e-2, "prediction RMS {rms:e}");
 }
 
 #[test]
@@ -186,14 +263,13 @@ fn trained(n: usize) -> EkfTrainer {
 fn non_finite_or_malformed_sample_is_rejected_and_changes_nothing() {
     let mut t = trained(3);
     let (w, p) = (t.weights().to_vec(), t.covariance().clone());
-    let bad: [(&[f64], f64); 7] = [
+    let bad: [(&[f64], f64); 6] = [
         (&[1.0, f64::NAN, 0.0], 0.5),
         (&[1.0, 0.0, f64::INFINITY], 0.5),
         (&[1.0, 0.0, 0.0], f64::NAN),
         (&[1.0, 0.0, 0.0], f64::NEG_INFINITY),
         (&[1.0, 0.0], 0.5),             // wrong length
         (&[1e200, 1e200, 1.0], 0.5),    // H^T P H overflows
-        (&[1.0, 0.0, 0.0], f64::MAX),   // w + eta K e overflows
     ];
     for (z, e) in bad {
         assert_eq!(t.update(z, e), UpdateOutcome::Rejected, "z = {z:?}, e = {e}");
@@ -204,6 +280,13 @@ fn non_finite_or_malformed_sample_is_rejected_and_changes_nothing() {
     assert!(t.predict(&[1.0, 2.0]).is_nan());
     // Still usable afterwards.
     assert_eq!(t.update(&[1.0, 0.0, 0.0], 0.1), UpdateOutcome::Updated);
+
+    // w + eta K e would overflow: gain K_0 = 1e-2 / (1e-4 + 1e-4) = 50, e = f64::MAX.
+    let mut big = EkfTrainer::new(&[0.0; 3], EkfConfig::uniform(3, 1.0, 0.0, 1e-4, 1.0)).unwrap();
+    let p0 = big.covariance().clone();
+    assert_eq!(big.update(&[1e-2, 0.0, 0.0], f64::MAX), UpdateOutcome::Rejected);
+    assert_eq!(big.weights(), &[0.0; 3]);
+    assert_eq!(big.covariance(), &p0);
 }
 
 #[test]
@@ -226,7 +309,7 @@ fn config_validation_rejects_each_bad_field() {
     check(&|c| c.p0[1] = 0.0, EkfConfigError::NonPositiveP0 { index: 1 }, "p0[1]");
     check(&|c| c.p0[2] = -2.0, EkfConfigError::NonPositiveP0 { index: 2 }, "p0[2]");
     check(&|c| c.q[0] = -1e-12, EkfConfigError::NegativeQ { index: 0 }, "q[0]");
-    check(&|c| c.q.pop().map(drop).unwrap_or(()), EkfConfigError::LengthMismatch, "q");
+    check(&|c| c.q.truncate(2), EkfConfigError::LengthMismatch, "q");
     check(&|c| { c.p0.clear(); c.q.clear() }, EkfConfigError::Empty, "p0");
     check(&|c| c.r = f64::NAN, EkfConfigError::NonFinite, "r");
     check(&|c| c.eta = f64::NAN, EkfConfigError::NonFinite, "eta");

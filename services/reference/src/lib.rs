@@ -1,1 +1,111 @@
+//! The reference generator: publishes every joint's desired-position window
+//! [`REFERENCE_LEAD`] ticks ahead of the plant, so it is never a hop on the
+//! per-tick critical path. It follows the plant's progress on `plant/tick`
+//! and tops the windows up in chunks, waking the controllers once per chunk.
 
+use anyhow::Context;
+use ipc_types::iceoryx2::port::update_connections::UpdateConnections;
+use ipc_types::iceoryx2::port::{notifier::Notifier, publisher::Publisher};
+use ipc_types::mesh::{Ipc, REFERENCE_LEAD};
+use ipc_types::{process_kind, Mesh, ReferenceWindow};
+use nm_config::Launch;
+use nm_runtime::{stop_requested, MeshArgs};
+use nm_trajectory::Trajectory;
+
+/// Arguments of `neuromesh reference` (started by `neuromesh run`).
+#[derive(Debug, Clone, clap::Args)]
+pub struct Args {
+    #[command(flatten)]
+    pub mesh: MeshArgs,
+}
+
+/// The trajectory a launch file names.
+pub fn trajectory(launch: &Launch) -> Trajectory {
+    match launch.reference.trajectory {
+        nm_config::Trajectory::TwoDof => Trajectory::two_dof(),
+    }
+}
+
+struct JointOut {
+    publisher: Publisher<Ipc, ReferenceWindow, ()>,
+    wake: Notifier<Ipc>,
+}
+
+/// Run until the last tick's window is out and a stop signal arrives.
+pub fn run(args: &Args) -> anyhow::Result<()> {
+    nm_runtime::install_stop_handler();
+    nm_runtime::set_process_identity("nm-reference");
+    let launch = args.mesh.load()?;
+    let tr = trajectory(&launch);
+    let n = launch.joint.len();
+    anyhow::ensure!(tr.joints() >= n, "{}: trajectory covers {} joints, robot has {n}", args.mesh.launch.display(), tr.joints());
+    let mesh = Mesh::join(&args.mesh.mesh, "reference")?;
+    let outs = (1..=n as u32)
+        .map(|j| -> anyhow::Result<JointOut> {
+            let ctx = || format!("reference: joint {j} services");
+            Ok(JointOut {
+                publisher: mesh.joint_reference(j)?.publisher_builder().create().with_context(ctx)?,
+                wake: mesh.joint_wake(j)?.notifier_builder().create().with_context(ctx)?,
+            })
+        })
+        .collect::<anyhow::Result<Vec<_>>>()?;
+    let plant = mesh.plant_state()?.subscriber_builder().buffer_size(1).create().context("reference: plant/state")?;
+    let tick_in = mesh.plant_tick()?.listener_builder().create().context("reference: plant/tick")?;
+    let mut gen = Generator { tr, period: launch.run.period, end: launch.ticks() + 2, next: 0 };
+    gen.top_up(0, &outs)?;
+    let _announcement = mesh.announce(process_kind::REFERENCE, 0)?;
+    while !stop_requested() {
+        let _ = tick_in.timed_wait(|_| {}, std::time::Duration::from_millis(100));
+        let mut latest = None;
+        while let Some(s) = plant.receive().context("reference: plant/state")? {
+            latest = Some(s.tick);
+        }
+        match latest {
+            Some(k) => gen.top_up(k, &outs)?,
+            None => hand_history_to_new_controllers(&outs),
+        }
+    }
+    Ok(())
+}
+
+/// A publisher hands its history to a new subscriber only when it next sends
+/// or updates its connections: while the plant is idle (start-up, or a
+/// controller restarted), do it now and wake the controllers so they look.
+fn hand_history_to_new_controllers(outs: &[JointOut]) {
+    for out in outs {
+        let _ = out.publisher.update_connections();
+        let _ = out.wake.notify();
+    }
+}
+
+struct Generator {
+    tr: Trajectory,
+    period: f64,
+    /// No windows beyond this tick.
+    end: u64,
+    /// The next tick to publish.
+    next: u64,
+}
+
+impl Generator {
+    /// With the plant at tick k: if fewer than half the lead is left, publish up
+    /// to k + LEAD and wake the controllers once.
+    fn top_up(&mut self, k: u64, outs: &[JointOut]) -> anyhow::Result<()> {
+        let target = (k + REFERENCE_LEAD).min(self.end);
+        if self.next >= target || self.next > k + REFERENCE_LEAD / 2 {
+            return Ok(());
+        }
+        for tick in self.next..target {
+            for (j, out) in outs.iter().enumerate() {
+                let x1d = self.tr.window(j, tick, self.period).expect("joint count checked at start");
+                let w = ReferenceWindow { tick, x1d, joint: j as u32 + 1, _reserved: 0 };
+                out.publisher.send_copy(w).with_context(|| format!("reference: joint {} send", j + 1))?;
+            }
+        }
+        self.next = target;
+        for (j, out) in outs.iter().enumerate() {
+            out.wake.notify().with_context(|| format!("reference: wake joint {}", j + 1))?;
+        }
+        Ok(())
+    }
+}

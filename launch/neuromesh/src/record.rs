@@ -1,0 +1,258 @@
+//! What the launcher makes of `plant/state`: the per-joint figures, the time
+//! series, the round-trip latencies, and the files of a run.
+
+use std::io::Write;
+use std::path::Path;
+
+use anyhow::Context;
+use ipc_types::{joint_mode, PlantState};
+use nm_config::{published_mse, Launch};
+use nm_control::metrics::JointMetrics;
+use nm_trajectory::Trajectory;
+use serde::Serialize;
+
+/// Latency histogram at 1 µs resolution up to 100 ms (beyond: the last bucket).
+pub struct Histogram {
+    buckets: Vec<u32>,
+    count: u64,
+    max_ns: u64,
+}
+
+impl Histogram {
+    const BUCKETS: usize = 100_000;
+
+    pub fn new() -> Self {
+        Self { buckets: vec![0; Self::BUCKETS], count: 0, max_ns: 0 }
+    }
+
+    pub fn add(&mut self, ns: u64) {
+        let us = ((ns / 1000) as usize).min(Self::BUCKETS - 1);
+        self.buckets[us] += 1;
+        self.count += 1;
+        self.max_ns = self.max_ns.max(ns);
+    }
+
+    /// The q-quantile in µs (upper edge of its 1 µs bucket); None if empty.
+    pub fn quantile_us(&self, q: f64) -> Option<f64> {
+        if self.count == 0 {
+            return None;
+        }
+        let rank = ((q * self.count as f64).ceil() as u64).max(1);
+        let mut seen = 0;
+        for (us, &n) in self.buckets.iter().enumerate() {
+            seen += n as u64;
+            if seen >= rank {
+                return Some(us as f64 + 1.0);
+            }
+        }
+        Some(self.max_ns as f64 / 1000.0)
+    }
+}
+
+/// One joint's line of `results.json`.
+#[derive(Debug, Serialize)]
+pub struct JointResult {
+    pub joint: usize,
+    pub scheme: String,
+    pub mse: f64,
+    pub published_mse: Option<f64>,
+    pub max_abs_torque: f64,
+    pub torque_limit: f64,
+    pub deadline_misses: u32,
+    pub saturated_fraction: f64,
+    pub mean_abs_du: f64,
+    pub rms_torque: f64,
+    pub ticks: u64,
+}
+
+/// `run.json`: the mesh as a whole.
+#[derive(Debug, Serialize)]
+pub struct RunResult {
+    pub mesh: String,
+    pub robot: String,
+    pub clock: String,
+    pub period: f64,
+    pub duration: f64,
+    pub ticks_expected: u64,
+    pub ticks_received: u64,
+    pub lost_samples: u64,
+    pub complete: bool,
+    pub wall_seconds: f64,
+    pub ticks_per_second: f64,
+    pub round_trip_us: Option<Latency>,
+    pub mse_of: &'static str,
+}
+
+#[derive(Debug, Serialize)]
+pub struct Latency {
+    pub p50: f64,
+    pub p99: f64,
+    pub max: f64,
+    pub samples: u64,
+}
+
+/// Accumulates a run tick by tick in bounded memory (the CSV streams to disk).
+pub struct Recorder {
+    trajectory: Trajectory,
+    period: f64,
+    n: usize,
+    metrics: Vec<JointMetrics>,
+    misses: Vec<u32>,
+    csv: std::io::BufWriter<std::fs::File>,
+    pub received: u64,
+    pub lost: u64,
+    next_tick: u64,
+    latency: Histogram,
+    first_ns: Option<u64>,
+    last_ns: u64,
+}
+
+impl Recorder {
+    pub fn new(launch: &Launch, trajectory: Trajectory, out: &Path) -> anyhow::Result<Self> {
+        let n = launch.joint.len();
+        let path = out.join("timeseries.csv");
+        let file = std::fs::File::create(&path).with_context(|| format!("cannot create {}", path.display()))?;
+        let mut csv = std::io::BufWriter::new(file);
+        let mut header = String::from("t");
+        for j in 1..=n {
+            header += &format!(",q{j},qd{j},chi{j},u{j}");
+        }
+        writeln!(csv, "{header}")?;
+        Ok(Self {
+            trajectory,
+            period: launch.run.period,
+            n,
+            metrics: (0..n).map(|j| JointMetrics::new(launch.run.robot.torque_limits()[j], 1.0)).collect(),
+            misses: vec![0; n],
+            csv,
+            received: 0,
+            lost: 0,
+            next_tick: 0,
+            latency: Histogram::new(),
+            first_ns: None,
+            last_ns: 0,
+        })
+    }
+
+    /// Take one plant sample received at wall time `now_ns`.
+    pub fn add(&mut self, s: &PlantState, now_ns: u64) -> anyhow::Result<()> {
+        if s.tick != self.next_tick {
+            self.lost += s.tick.saturating_sub(self.next_tick);
+        }
+        self.next_tick = s.tick + 1;
+        self.received += 1;
+        self.first_ns.get_or_insert(now_ns);
+        self.last_ns = now_ns;
+        if s.round_trip_ns > 0 && s.mode[..self.n].iter().all(|&m| m == joint_mode::CONTROLLER) {
+            self.latency.add(s.round_trip_ns);
+        }
+        write!(self.csv, "{}", s.time)?;
+        for j in 0..self.n {
+            let qd = self.trajectory.position(j, s.time).unwrap_or(f64::NAN);
+            self.metrics[j].add(s.time, s.q[j] - qd, s.u[j]);
+            self.misses[j] = s.misses[j];
+            write!(self.csv, ",{},{},{},{}", s.q[j], qd, s.chi1[j], s.u[j])?;
+        }
+        writeln!(self.csv).context("cannot write timeseries.csv")?;
+        Ok(())
+    }
+
+    /// Finish: per-joint and run figures.
+    pub fn finish(&mut self, launch: &Launch, mesh: &str) -> anyhow::Result<(Vec<JointResult>, RunResult)> {
+        self.csv.flush().context("cannot write timeseries.csv")?;
+        let robot = launch.run.robot;
+        let joints = (0..self.n)
+            .map(|j| {
+                let f = self.metrics[j].figures();
+                let scheme = launch.joint[j].scheme.name();
+                JointResult {
+                    joint: j + 1,
+                    scheme: scheme.to_string(),
+                    mse: f.mse,
+                    published_mse: published_mse(robot, scheme, j),
+                    max_abs_torque: f.max_abs_torque,
+                    torque_limit: robot.torque_limits()[j],
+                    deadline_misses: self.misses[j],
+                    saturated_fraction: f.saturated_fraction,
+                    mean_abs_du: f.mean_abs_du,
+                    rms_torque: f.rms_torque,
+                    ticks: f.ticks,
+                }
+            })
+            .collect();
+        let expected = launch.ticks();
+        let wall = self.first_ns.map_or(0.0, |f| (self.last_ns - f) as f64 / 1e9);
+        let latency = self.latency.quantile_us(0.5).map(|p50| Latency {
+            p50,
+            p99: self.latency.quantile_us(0.99).unwrap_or(f64::NAN),
+            max: self.latency.max_ns as f64 / 1000.0,
+            samples: self.latency.count,
+        });
+        let run = RunResult {
+            mesh: mesh.to_string(),
+            robot: robot.name().to_string(),
+            clock: format!("{:?}", launch.run.clock).to_lowercase(),
+            period: self.period,
+            duration: launch.run.duration,
+            ticks_expected: expected,
+            ticks_received: self.received,
+            lost_samples: self.lost,
+            complete: self.received == expected && self.lost == 0,
+            wall_seconds: wall,
+            ticks_per_second: if wall > 0.0 { (self.received.saturating_sub(1)) as f64 / wall } else { f64::NAN },
+            round_trip_us: latency,
+            mse_of: "true joint positions of the simulated plant against the reference trajectory",
+        };
+        Ok((joints, run))
+    }
+}
+
+/// Write results.json and run.json into `out`.
+pub fn write_results(out: &Path, joints: &[JointResult], run: &RunResult) -> anyhow::Result<()> {
+    for (name, body) in [
+        ("results.json", serde_json::to_string_pretty(joints)?),
+        ("run.json", serde_json::to_string_pretty(run)?),
+    ] {
+        let path = out.join(name);
+        std::fs::write(&path, body + "\n").with_context(|| format!("cannot write {}", path.display()))?;
+    }
+    Ok(())
+}
+
+/// The table printed at the end of a run.
+pub fn table(joints: &[JointResult], run: &RunResult) -> String {
+    let mut s = String::from("joint  scheme  MSE (rad²)    published     max|tau| / limit    saturated  mean|du|  misses\n");
+    for j in joints {
+        let published = j.published_mse.map_or("-".to_string(), |p| format!("{p:.4e}"));
+        s += &format!(
+            "{:>5}  {:<6}  {:<12.4e}  {:<12}  {:>7.2} / {:<8.1}  {:>8.2}%  {:>7.2}%  {:>6}\n",
+            j.joint, j.scheme, j.mse, published, j.max_abs_torque, j.torque_limit,
+            100.0 * j.saturated_fraction, 100.0 * j.mean_abs_du, j.deadline_misses
+        );
+    }
+    s += &format!("{} of {} ticks, {} clock, {:.0} ticks/s", run.ticks_received, run.ticks_expected, run.clock, run.ticks_per_second);
+    if let Some(l) = &run.round_trip_us {
+        s += &format!(", round trip p50 {:.0} µs p99 {:.0} µs max {:.0} µs", l.p50, l.p99, l.max);
+    }
+    if run.lost_samples > 0 {
+        s += &format!("\nWARNING: {} plant samples were lost by the launcher: figures are incomplete", run.lost_samples);
+    }
+    s
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn histogram_quantiles() {
+        let mut h = Histogram::new();
+        for us in 1..=100u64 {
+            h.add(us * 1000 - 500);
+        }
+        assert_eq!(h.quantile_us(0.5), Some(50.0));
+        assert_eq!(h.quantile_us(0.99), Some(99.0));
+        assert_eq!(h.quantile_us(1.0), Some(100.0));
+        assert!(Histogram::new().quantile_us(0.5).is_none());
+    }
+}

@@ -1,0 +1,282 @@
+use serde::{Deserialize, Serialize};
+
+use nm_control::dnbc::{DnbcConfig, EkfSettings};
+
+use crate::robots::Robot;
+
+/// How the gateway paces ticks.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum ClockMode {
+    /// As fast as the mesh goes; every tick waits for every command (deterministic).
+    Lockstep,
+    /// Paced at T on an absolute clock; a command later than the deadline is a miss.
+    Realtime,
+}
+
+impl core::str::FromStr for ClockMode {
+    type Err = String;
+    fn from_str(s: &str) -> Result<Self, String> {
+        match s {
+            "lockstep" => Ok(Self::Lockstep),
+            "realtime" => Ok(Self::Realtime),
+            _ => Err(format!("unknown clock mode {s:?} (lockstep or realtime)")),
+        }
+    }
+}
+
+/// `[run]`: the mesh as a whole.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct RunSection {
+    pub robot: Robot,
+    /// Control period T, s.
+    pub period: f64,
+    /// Length of the run, s.
+    pub duration: f64,
+    pub clock: ClockMode,
+    /// Realtime: commands must be in within this fraction of the period.
+    #[serde(default = "default_deadline")]
+    pub deadline: f64,
+    /// Lockstep: a joint silent this long (wall time, s) stops the mesh with an error.
+    #[serde(default = "default_watchdog")]
+    pub watchdog: f64,
+    /// RK4 sub-steps of the simulated plant per period.
+    #[serde(default = "default_substeps")]
+    pub substeps: u32,
+}
+
+fn default_deadline() -> f64 {
+    0.8
+}
+fn default_watchdog() -> f64 {
+    2.0
+}
+fn default_substeps() -> u32 {
+    10
+}
+
+/// `[reference]`: the trajectory generator.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ReferenceSection {
+    /// Trajectory family: "two_dof" (SPEC §7).
+    pub trajectory: Trajectory,
+}
+
+/// Trajectories the reference generator knows.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Trajectory {
+    TwoDof,
+}
+
+/// Which controller a joint runs.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Scheme {
+    Dnbc,
+}
+
+impl Scheme {
+    pub fn name(self) -> &'static str {
+        match self {
+            Scheme::Dnbc => "dnbc",
+        }
+    }
+}
+
+/// What the gateway applies to a joint whose command missed the tick's deadline.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Fallback {
+    /// The joint's last applied command, held (no torque step).
+    Hold,
+    /// Zero torque.
+    Zero,
+}
+
+/// EKF settings of one network (`{ p0, q, r, eta }`).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct EkfSection {
+    pub p0: f64,
+    pub q: f64,
+    pub r: f64,
+    pub eta: f64,
+}
+
+/// `[joint.dnbc]`: DNBC gains (see docs/dnbc.md).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct DnbcSection {
+    pub k1: f64,
+    pub k2: f64,
+    pub inertia: f64,
+    pub beta_q: f64,
+    pub beta_dq: f64,
+    pub max_abs_q: f64,
+    pub max_abs_dq: f64,
+    pub ekf1: EkfSection,
+    pub ekf2: EkfSection,
+}
+
+/// One `[[joint]]`, in joint order (the first is joint 1).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct JointSection {
+    pub scheme: Scheme,
+    #[serde(default = "default_fallback")]
+    pub fallback: Fallback,
+    /// Controller bound u0; defaults to the robot's actuator limit and may not exceed it.
+    #[serde(default)]
+    pub u0: Option<f64>,
+    #[serde(default)]
+    pub dnbc: Option<DnbcSection>,
+}
+
+fn default_fallback() -> Fallback {
+    Fallback::Hold
+}
+
+/// A whole launch file.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Launch {
+    pub run: RunSection,
+    pub reference: ReferenceSection,
+    pub joint: Vec<JointSection>,
+}
+
+/// A launch file that cannot be used, with where and why.
+#[derive(Debug, Clone, PartialEq)]
+pub struct LaunchError {
+    /// The file (as given by the caller).
+    pub file: String,
+    /// The joint concerned (1-based), if any.
+    pub joint: Option<usize>,
+    /// The key concerned, e.g. "dnbc.k1" or "run.period".
+    pub key: String,
+    pub message: String,
+}
+
+impl core::fmt::Display for LaunchError {
+    fn fmt(&self, f: &mut core::fmt::Formatter<'_>) -> core::fmt::Result {
+        write!(f, "{}: ", self.file)?;
+        if let Some(j) = self.joint {
+            write!(f, "joint {j}: ")?;
+        }
+        if !self.key.is_empty() {
+            write!(f, "{}: ", self.key)?;
+        }
+        write!(f, "{}", self.message)
+    }
+}
+
+impl std::error::Error for LaunchError {}
+
+impl Launch {
+    /// Parse and check a launch file's text; `file` names it in errors.
+    pub fn parse(text: &str, file: &str) -> Result<Self, LaunchError> {
+        let launch: Launch = toml::from_str(text).map_err(|e| LaunchError {
+            file: file.to_string(),
+            joint: None,
+            key: String::new(),
+            message: e.to_string().trim_end().replace('\n', "\n  "),
+        })?;
+        launch.validate(file)?;
+        Ok(launch)
+    }
+
+    /// The launch file as TOML (what the launcher hands its children).
+    pub fn to_toml(&self) -> String {
+        toml::to_string(self).expect("a Launch always serializes")
+    }
+
+    /// Number of ticks of the run: round(duration / period).
+    pub fn ticks(&self) -> u64 {
+        (self.run.duration / self.run.period).round() as u64
+    }
+
+    /// The bound u0 of joint `j` (0-based).
+    pub fn u0(&self, j: usize) -> f64 {
+        let limit = self.run.robot.torque_limits()[j];
+        self.joint[j].u0.unwrap_or(limit)
+    }
+
+    /// Check every range; the first problem found is returned.
+    pub fn validate(&self, file: &str) -> Result<(), LaunchError> {
+        let fail = |joint: Option<usize>, key: &str, message: String| LaunchError {
+            file: file.to_string(),
+            joint,
+            key: key.to_string(),
+            message,
+        };
+        let r = &self.run;
+        let positive = [("run.period", r.period), ("run.duration", r.duration), ("run.watchdog", r.watchdog)];
+        for (key, v) in positive {
+            if !(v > 0.0 && v.is_finite()) {
+                return Err(fail(None, key, format!("must be positive and finite, got {v}")));
+            }
+        }
+        if !(r.deadline > 0.0 && r.deadline <= 1.0) {
+            return Err(fail(None, "run.deadline", format!("must be in (0, 1] of the period, got {}", r.deadline)));
+        }
+        if r.substeps == 0 {
+            return Err(fail(None, "run.substeps", "must be at least 1".into()));
+        }
+        let n = r.robot.joints();
+        if self.joint.len() != n {
+            let msg = format!("robot {} has {n} joints, the file lists {}", r.robot.name(), self.joint.len());
+            return Err(fail(None, "joint", msg));
+        }
+        for j in 0..n {
+            self.validate_joint(j).map_err(|(key, msg)| fail(Some(j + 1), &key, msg))?;
+        }
+        Ok(())
+    }
+
+    fn validate_joint(&self, j: usize) -> Result<(), (String, String)> {
+        let limit = self.run.robot.torque_limits()[j];
+        let u0 = self.u0(j);
+        if !(u0 > 0.0 && u0 <= limit) {
+            return Err(("u0".into(), format!("must be in (0, {limit}] (the actuator limit), got {u0}")));
+        }
+        match self.joint[j].scheme {
+            Scheme::Dnbc => {
+                let cfg = self.dnbc_config(j).map_err(|k| (k, "missing: a dnbc joint needs [joint.dnbc]".into()))?;
+                cfg.validate().map_err(|e| (format!("dnbc.{}", error_key(&e)), e.to_string()))
+            }
+        }
+    }
+
+    /// The DNBC configuration of joint `j` (0-based); Err(key) if the section is missing.
+    pub fn dnbc_config(&self, j: usize) -> Result<DnbcConfig, String> {
+        let d = self.joint[j].dnbc.ok_or_else(|| "dnbc".to_string())?;
+        let ekf = |e: EkfSection| EkfSettings { p0: e.p0, q: e.q, r: e.r, eta: e.eta };
+        Ok(DnbcConfig {
+            k1: d.k1,
+            k2: d.k2,
+            u0: self.u0(j),
+            inertia: d.inertia,
+            beta_q: d.beta_q,
+            beta_dq: d.beta_dq,
+            ekf1: ekf(d.ekf1),
+            ekf2: ekf(d.ekf2),
+            max_abs_q: d.max_abs_q,
+            max_abs_dq: d.max_abs_dq,
+            chi1_0: 0.0,
+        })
+    }
+}
+
+fn error_key(e: &nm_control::dnbc::DnbcConfigError) -> String {
+    use nm_control::dnbc::DnbcConfigError as E;
+    match e {
+        E::GainOutOfRange(k) | E::NotPositive(k) => (*k).to_string(),
+        E::Ekf(b, _) => (*b).to_string(),
+    }
+}
+
+#[cfg(test)]
+mod tests;

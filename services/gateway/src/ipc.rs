@@ -1,0 +1,89 @@
+//! The gateway's iceoryx2 ports.
+
+use anyhow::Context;
+use ipc_types::iceoryx2::port::{listener::Listener, notifier::Notifier, publisher::Publisher, subscriber::Subscriber};
+use ipc_types::mesh::Ipc;
+use ipc_types::{process_kind, JointCommand, JointState, Mesh, PlantState, Ready};
+
+pub struct JointPorts {
+    pub state: Publisher<Ipc, JointState, ()>,
+    pub wake: Notifier<Ipc>,
+    pub command: Subscriber<Ipc, JointCommand, ()>,
+}
+
+pub struct Ports {
+    pub joints: Vec<JointPorts>,
+    pub commands_in: Listener<Ipc>,
+    pub plant: Publisher<Ipc, PlantState, ()>,
+    pub plant_tick: Notifier<Ipc>,
+    pub ready: Subscriber<Ipc, Ready, ()>,
+    pub ready_in: Listener<Ipc>,
+}
+
+fn joint_ports(mesh: &Mesh, joint: u32) -> anyhow::Result<JointPorts> {
+    let ctx = || format!("gateway: joint {joint} services");
+    Ok(JointPorts {
+        state: mesh.joint_state(joint)?.publisher_builder().create().with_context(ctx)?,
+        wake: mesh.joint_wake(joint)?.notifier_builder().create().with_context(ctx)?,
+        command: mesh.joint_command(joint)?.subscriber_builder().create().with_context(ctx)?,
+    })
+}
+
+impl Ports {
+    pub fn open(mesh: &Mesh, joints: usize) -> anyhow::Result<Self> {
+        let joints = (1..=joints as u32).map(|j| joint_ports(mesh, j)).collect::<anyhow::Result<_>>()?;
+        let ctx = "gateway: mesh services";
+        Ok(Self {
+            joints,
+            commands_in: mesh.gateway_wake()?.listener_builder().create().context(ctx)?,
+            plant: mesh.plant_state()?.publisher_builder().create().context(ctx)?,
+            plant_tick: mesh.plant_tick()?.notifier_builder().create().context(ctx)?,
+            ready: mesh.ready()?.subscriber_builder().create().context(ctx)?,
+            ready_in: mesh.ready_event()?.listener_builder().create().context(ctx)?,
+        })
+    }
+
+    /// Publish tick k's state to joint j (0-based) and wake its controller.
+    pub fn send_state(&self, j: usize, state: JointState) -> anyhow::Result<()> {
+        let p = &self.joints[j];
+        p.state.send_copy(state).with_context(|| format!("gateway: send joint {} state", j + 1))?;
+        p.wake.notify().with_context(|| format!("gateway: wake joint {}", j + 1))?;
+        Ok(())
+    }
+
+    /// Take joint j's command for `tick` if it has arrived (older ones are discarded).
+    pub fn take_command(&self, j: usize, tick: u64) -> anyhow::Result<Option<JointCommand>> {
+        let mut found = None;
+        while let Some(s) = self.joints[j].command.receive().with_context(|| format!("gateway: joint {} command", j + 1))? {
+            if s.tick == tick {
+                found = Some(*s);
+            }
+        }
+        Ok(found)
+    }
+
+    /// Drain the "command waiting" event.
+    pub fn drain_commands_event(&self) {
+        let _ = self.commands_in.try_wait(|_| {});
+    }
+
+    /// Publish the plant state and wake observers.
+    pub fn publish_plant(&self, state: PlantState) -> anyhow::Result<()> {
+        self.plant.send_copy(state).context("gateway: send plant state")?;
+        self.plant_tick.notify().context("gateway: notify plant tick")?;
+        Ok(())
+    }
+
+    /// Which joints (1-based) and whether the reference generator have announced themselves.
+    pub fn collect_ready(&self, joints: &mut [bool], reference: &mut bool) -> anyhow::Result<()> {
+        let _ = self.ready_in.try_wait(|_| {});
+        while let Some(r) = self.ready.receive().context("gateway: mesh/ready")? {
+            match r.kind {
+                process_kind::JOINT if (1..=joints.len() as u32).contains(&r.joint) => joints[r.joint as usize - 1] = true,
+                process_kind::REFERENCE => *reference = true,
+                _ => {}
+            }
+        }
+        Ok(())
+    }
+}

@@ -1,0 +1,101 @@
+//! The controller process's testable step: wire messages in, wire message out.
+
+use ipc_types::mesh::REFERENCE_BUFFER;
+use ipc_types::{command_status, JointCommand, JointState, ReferenceWindow};
+use nm_config::{Launch, Scheme};
+use nm_control::{Dnbc, JointController, Measurement, Reference, Status};
+
+/// The controller the launch file gives joint `j` (0-based).
+pub fn build_controller(launch: &Launch, j: usize) -> anyhow::Result<Box<dyn JointController + Send>> {
+    match launch.joint[j].scheme {
+        Scheme::Dnbc => {
+            let cfg = launch.dnbc_config(j).map_err(|key| anyhow::anyhow!("missing [joint.{key}]"))?;
+            Ok(Box::new(Dnbc::new(cfg)?))
+        }
+    }
+}
+
+/// The reference windows received ahead of the plant, by tick (fixed size, no allocation per tick).
+pub struct ReferenceRing {
+    slots: Vec<Option<ReferenceWindow>>,
+}
+
+impl Default for ReferenceRing {
+    fn default() -> Self {
+        Self::new()
+    }
+}
+
+impl ReferenceRing {
+    pub fn new() -> Self {
+        Self { slots: vec![None; REFERENCE_BUFFER] }
+    }
+
+    pub fn insert(&mut self, w: ReferenceWindow) {
+        let i = (w.tick % REFERENCE_BUFFER as u64) as usize;
+        self.slots[i] = Some(w);
+    }
+
+    /// The window of `tick`, if it has arrived.
+    pub fn get(&self, tick: u64) -> Option<[f64; 3]> {
+        let i = (tick % REFERENCE_BUFFER as u64) as usize;
+        self.slots[i].filter(|w| w.tick == tick).map(|w| w.x1d)
+    }
+}
+
+/// A controller plus what the process remembers between ticks.
+pub struct Stepper {
+    controller: Box<dyn JointController + Send>,
+    joint: u32,
+    last_tick: Option<u64>,
+}
+
+impl Stepper {
+    pub fn new(controller: Box<dyn JointController + Send>, joint: u32) -> Self {
+        Self { controller, joint, last_tick: None }
+    }
+
+    /// Whether `tick` is one this controller has not answered yet.
+    pub fn is_new(&self, tick: u64) -> bool {
+        self.last_tick.is_none_or(|t| tick > t)
+    }
+
+    /// Compute the command answering `state` with reference window `x1d`.
+    pub fn step(&mut self, state: &JointState, x1d: [f64; 3]) -> JointCommand {
+        let m = Measurement { q: state.q, dq: state.dq };
+        let out = self.controller.step(m, Reference(x1d), state.period);
+        self.last_tick = Some(state.tick);
+        JointCommand {
+            tick: state.tick,
+            u: out.u,
+            chi1: out.chi1,
+            chi2: out.chi2,
+            tracking_error: out.tracking_error,
+            ident_error: out.ident_error,
+            surface: out.surface,
+            trace_p: self.controller.trace_p(),
+            weight_norm: self.controller.weight_norm(),
+            joint: self.joint,
+            status: match out.status {
+                Status::Ok => command_status::OK,
+                Status::MeasurementRejected => command_status::MEASUREMENT_REJECTED,
+            },
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn ring_returns_only_the_matching_tick() {
+        let mut r = ReferenceRing::new();
+        let w = |tick| ReferenceWindow { tick, x1d: [tick as f64; 3], joint: 1, _reserved: 0 };
+        r.insert(w(5));
+        assert_eq!(r.get(5), Some([5.0; 3]));
+        assert_eq!(r.get(6), None);
+        r.insert(w(5 + REFERENCE_BUFFER as u64));
+        assert_eq!(r.get(5), None, "overwritten by the window one lap later");
+    }
+}

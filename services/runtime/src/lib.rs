@@ -1,0 +1,99 @@
+//! Process plumbing shared by every neuromesh service: the common command-line
+//! arguments, loading the launch file, signals, the monotonic clock, process names.
+//!
+//! Not a pure library (it touches signals, files and the clock): services use
+//! it, pure libraries never do.
+
+use std::path::PathBuf;
+use std::sync::atomic::{AtomicBool, Ordering};
+
+use anyhow::Context;
+use nm_config::Launch;
+
+/// Arguments every mesh process takes from the launcher.
+#[derive(Debug, Clone, clap::Args)]
+pub struct MeshArgs {
+    /// Mesh name printed by `neuromesh run` (selects the iceoryx2 prefix).
+    #[arg(long)]
+    pub mesh: String,
+    /// The resolved launch file the launcher wrote into the run directory.
+    #[arg(long)]
+    pub launch: PathBuf,
+}
+
+impl MeshArgs {
+    /// Read and check the launch file; errors name the file.
+    pub fn load(&self) -> anyhow::Result<Launch> {
+        load_launch(&self.launch)
+    }
+}
+
+/// Read and check a launch file; errors name the file and, where it applies, the joint and key.
+pub fn load_launch(path: &std::path::Path) -> anyhow::Result<Launch> {
+    let text = std::fs::read_to_string(path).with_context(|| format!("cannot read launch file {}", path.display()))?;
+    Ok(Launch::parse(&text, &path.display().to_string())?)
+}
+
+static STOP: AtomicBool = AtomicBool::new(false);
+
+extern "C" fn on_signal(_: libc::c_int) {
+    STOP.store(true, Ordering::SeqCst);
+}
+
+/// Install SIGINT/SIGTERM handlers that set the stop flag (no SA_RESTART, so a
+/// blocking wait returns early). iceoryx2's own handling is disabled in
+/// `ipc_types::Mesh::join`.
+pub fn install_stop_handler() {
+    for sig in [libc::SIGINT, libc::SIGTERM] {
+        // SAFETY: the handler only stores to an atomic, which is async-signal-safe.
+        unsafe {
+            let mut sa: libc::sigaction = std::mem::zeroed();
+            sa.sa_sigaction = on_signal as extern "C" fn(libc::c_int) as usize;
+            libc::sigemptyset(&mut sa.sa_mask);
+            libc::sigaction(sig, &sa, std::ptr::null_mut());
+        }
+    }
+}
+
+/// Whether SIGINT or SIGTERM has arrived.
+pub fn stop_requested() -> bool {
+    STOP.load(Ordering::SeqCst)
+}
+
+/// Name the process (what `ps -o comm` and `top` show), e.g. "nm-joint-1",
+/// and ask the kernel to send SIGTERM if the launcher dies, so no mesh process
+/// outlives its launcher.
+pub fn set_process_identity(name: &str) {
+    let mut buf = [0u8; 16];
+    let n = name.len().min(15);
+    buf[..n].copy_from_slice(&name.as_bytes()[..n]);
+    // SAFETY: PR_SET_NAME reads a NUL-terminated buffer of at most 16 bytes.
+    unsafe {
+        libc::prctl(libc::PR_SET_NAME, buf.as_ptr() as libc::c_ulong, 0, 0, 0);
+        libc::prctl(libc::PR_SET_PDEATHSIG, libc::SIGTERM as libc::c_ulong, 0, 0, 0);
+    }
+}
+
+/// CLOCK_MONOTONIC in nanoseconds.
+pub fn monotonic_ns() -> u64 {
+    let mut ts = libc::timespec { tv_sec: 0, tv_nsec: 0 };
+    // SAFETY: clock_gettime writes into the timespec we own.
+    unsafe { libc::clock_gettime(libc::CLOCK_MONOTONIC, &mut ts) };
+    ts.tv_sec as u64 * 1_000_000_000 + ts.tv_nsec as u64
+}
+
+/// Sleep until CLOCK_MONOTONIC reaches `deadline_ns` (absolute: no drift from
+/// repeated relative sleeps). Returns early on a signal.
+pub fn sleep_until_ns(deadline_ns: u64) {
+    let ts = libc::timespec {
+        tv_sec: (deadline_ns / 1_000_000_000) as libc::time_t,
+        tv_nsec: (deadline_ns % 1_000_000_000) as libc::c_long,
+    };
+    // SAFETY: plain syscall with a valid timespec.
+    unsafe { libc::clock_nanosleep(libc::CLOCK_MONOTONIC, libc::TIMER_ABSTIME, &ts, std::ptr::null_mut()) };
+}
+
+/// A Duration from nanoseconds, saturating at zero.
+pub fn until(deadline_ns: u64, now_ns: u64) -> std::time::Duration {
+    std::time::Duration::from_nanos(deadline_ns.saturating_sub(now_ns))
+}
