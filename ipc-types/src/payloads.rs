@@ -22,7 +22,7 @@ pub mod state_flags {
 /// Gateway → controller i, once per tick: what the joint's sensors read.
 #[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
 #[repr(C)]
-#[type_name("neuromesh.JointState.v1")]
+#[type_name("neuromesh.JointState.v2")]
 pub struct JointState {
     /// Tick index k (t = k T).
     pub tick: u64,
@@ -32,6 +32,9 @@ pub struct JointState {
     pub q: f64,
     /// Measured velocity x2 = dq_i (numerical differentiation on the 2-DOF arm).
     pub dq: f64,
+    /// The torque the gateway actually applied during [k-1, k): the joint's own
+    /// command, or its fallback after a miss (NaN at tick 0).
+    pub u_applied: f64,
     /// Sample period T, s (so a controller never assumes it).
     pub period: f64,
     /// Joint number, 1-based.

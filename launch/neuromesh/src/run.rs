@@ -131,7 +131,11 @@ fn start_and_watch(
     let mut last_cleanup = monotonic_ns();
     loop {
         let _ = watch.plant_tick.timed_wait(|_| {}, Duration::from_millis(50));
+        let before = rec.received;
         drain(watch, rec)?;
+        if before == 0 && rec.received > 0 {
+            println!("running: every process is up, the plant is ticking");
+        }
         progress.show(rec.received);
         if stop_requested() {
             progress.done();

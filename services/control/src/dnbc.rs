@@ -202,8 +202,15 @@ impl Dnbc {
     }
 
     /// Train both networks on the errors of the predictions made last step.
-    fn learn(&mut self, m: &Measurement) -> (f64, f64, f64, f64) {
-        let (chi1, chi2) = self.chi.unwrap_or((self.cfg.chi1_0, 0.0));
+    ///
+    /// If the plant reports that another control than ours was applied (a
+    /// fallback), the velocity prediction is corrected to the applied one
+    /// first, so the network does not learn the difference as plant behaviour.
+    fn learn(&mut self, m: &Measurement, period: f64) -> (f64, f64, f64, f64) {
+        let (chi1, mut chi2) = self.chi.unwrap_or((self.cfg.chi1_0, 0.0));
+        if m.applied.is_finite() && self.chi.is_some() {
+            chi2 += period / self.cfg.inertia * (m.applied - self.u_prev);
+        }
         let (e1, e2) = (m.q - chi1, m.dq - chi2);
         if self.chi.is_some() {
             self.ekf1.update(&self.z1_prev, e1);
@@ -212,8 +219,10 @@ impl Dnbc {
         (chi1, chi2, e1, e2)
     }
 
-    fn hold(&self, m: &Measurement, r: &Reference) -> Output {
-        let (chi1, chi2) = self.chi.unwrap_or((f64::NAN, f64::NAN));
+    /// Reject a sample: hold the last output, and forget the pending prediction
+    /// so the next valid sample is not trained against a stale one.
+    fn hold(&mut self, m: &Measurement, r: &Reference) -> Output {
+        let (chi1, chi2) = self.chi.take().unwrap_or((f64::NAN, f64::NAN));
         Output {
             u: self.u_prev,
             chi1,
@@ -232,7 +241,7 @@ impl JointController for Dnbc {
         if !plausible(&m, self.cfg.max_abs_q, self.cfg.max_abs_dq) || !reference_ok || !(period > 0.0) {
             return self.hold(&m, &r);
         }
-        let (chi1, chi2, e1, _e2) = self.learn(&m);
+        let (chi1, chi2, e1, _e2) = self.learn(&m, period);
         let [x1d0, x1d1, x1d2] = r.0;
         let (x1, x2) = (m.q, m.dq);
         // Block 1 now, and one step ahead at the identifier's prediction of x1.

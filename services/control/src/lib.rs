@@ -16,6 +16,17 @@ pub struct Measurement {
     pub q: f64,
     /// x2 = dq_i: rad/s (or m/s).
     pub dq: f64,
+    /// The control actually applied during the last period, if the plant side
+    /// reports it (it differs from the controller's own output when the gateway
+    /// fell back after a missed deadline); NaN if unknown.
+    pub applied: f64,
+}
+
+impl Measurement {
+    /// A measurement without applied-torque feedback.
+    pub fn new(q: f64, dq: f64) -> Self {
+        Self { q, dq, applied: f64::NAN }
+    }
 }
 
 /// The desired positions x1d(k), x1d(k+1), x1d(k+2).

@@ -152,7 +152,8 @@ impl Gateway {
         self.plant.read(self.period, &mut d.q[..n], &mut d.dq[..n]);
         let sent = monotonic_ns();
         for j in 0..n {
-            let s = JointState { tick: k, time, q: d.q[j], dq: d.dq[j], period: self.period, joint: j as u32 + 1, flags };
+            let u_applied = if k == 0 { f64::NAN } else { d.u[j] };
+            let s = JointState { tick: k, time, q: d.q[j], dq: d.dq[j], u_applied, period: self.period, joint: j as u32 + 1, flags };
             ports.send_state(j, s)?;
         }
         let all_in = self.collect(k, tick_start, ports, &mut d.got[..n])?;

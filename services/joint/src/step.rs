@@ -62,7 +62,7 @@ impl Stepper {
 
     /// Compute the command answering `state` with reference window `x1d`.
     pub fn step(&mut self, state: &JointState, x1d: [f64; 3]) -> JointCommand {
-        let m = Measurement { q: state.q, dq: state.dq };
+        let m = Measurement { q: state.q, dq: state.dq, applied: state.u_applied };
         let out = self.controller.step(m, Reference(x1d), state.period);
         self.last_tick = Some(state.tick);
         JointCommand {

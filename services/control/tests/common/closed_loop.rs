@@ -52,7 +52,7 @@ pub fn run(cfgs: [DnbcConfig; 2], duration: f64) -> [Figures; 2] {
         let mut u = [0.0; 2];
         for j in 0..2 {
             let r = Reference(tr.window(j, k, PERIOD).unwrap());
-            u[j] = ctl[j].step(Measurement { q: qm[j], dq: dqm[j] }, r, PERIOD).u;
+            u[j] = ctl[j].step(Measurement::new(qm[j], dqm[j]), r, PERIOD).u;
             met[j].add(t, sim.q()[j] - r.0[0], u[j]);
         }
         assert!(sim.step(&u, PERIOD), "integration failed at tick {k}");

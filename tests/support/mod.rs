@@ -1,0 +1,163 @@
+//! Harness for multi-process system tests: every mesh gets its own name (so its
+//! own iceoryx2 prefix), a watchdog kills a run that overstays, and whatever
+//! happens the run's processes are gone and its shared-memory files removed.
+
+#![allow(dead_code)]
+
+use std::io::{BufRead, BufReader, Read};
+use std::path::PathBuf;
+use std::process::{Child, Command, Stdio};
+use std::sync::atomic::{AtomicU32, Ordering};
+use std::sync::mpsc;
+use std::time::{Duration, Instant};
+
+pub const NEUROMESH: &str = env!("CARGO_BIN_EXE_neuromesh");
+
+/// The repository root (launch files are named relative to it).
+pub fn repo() -> PathBuf {
+    PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../..")
+}
+
+static COUNTER: AtomicU32 = AtomicU32::new(0);
+
+/// A mesh name no other test (or test process) uses.
+pub fn unique_mesh(tag: &str) -> String {
+    let n = COUNTER.fetch_add(1, Ordering::SeqCst);
+    let nanos = std::time::SystemTime::now().duration_since(std::time::UNIX_EPOCH).unwrap().subsec_nanos();
+    format!("t-{tag}-{}-{n}-{nanos:x}", std::process::id())
+}
+
+/// A running `neuromesh run`, killed and cleaned up on drop.
+pub struct MeshRun {
+    pub mesh: String,
+    pub out: PathBuf,
+    child: Child,
+    lines: mpsc::Receiver<String>,
+    stderr: std::thread::JoinHandle<String>,
+    pub stdout: Vec<String>,
+    deadline: Instant,
+}
+
+/// How a run ended.
+pub struct Ended {
+    pub success: bool,
+    pub stdout: String,
+    pub stderr: String,
+    pub out: PathBuf,
+}
+
+impl MeshRun {
+    /// Start `neuromesh run <launch> --out <tmp> --mesh <unique> --quiet <extra…>`
+    /// with a watchdog of `timeout`.
+    pub fn start(launch: &str, tag: &str, extra: &[&str], timeout: Duration) -> Self {
+        let mesh = unique_mesh(tag);
+        let out = std::env::temp_dir().join(format!("neuromesh-test-{mesh}"));
+        let mut child = Command::new(NEUROMESH)
+            .current_dir(repo())
+            .args(["run", launch, "--quiet", "--mesh", &mesh, "--out"])
+            .arg(&out)
+            .args(extra)
+            .stdin(Stdio::null())
+            .stdout(Stdio::piped())
+            .stderr(Stdio::piped())
+            .spawn()
+            .expect("start neuromesh");
+        let (tx, lines) = mpsc::channel();
+        let stdout = child.stdout.take().unwrap();
+        std::thread::spawn(move || {
+            for line in BufReader::new(stdout).lines().map_while(Result::ok) {
+                let _ = tx.send(line);
+            }
+        });
+        let mut err = child.stderr.take().unwrap();
+        let stderr = std::thread::spawn(move || {
+            let mut s = String::new();
+            let _ = err.read_to_string(&mut s);
+            s
+        });
+        Self { mesh, out, child, lines, stderr, stdout: Vec::new(), deadline: Instant::now() + timeout }
+    }
+
+    /// Wait for a stdout line starting with `prefix` (watchdog applies).
+    pub fn wait_line(&mut self, prefix: &str) -> String {
+        loop {
+            let left = self.deadline.saturating_duration_since(Instant::now());
+            match self.lines.recv_timeout(left.min(Duration::from_millis(200))) {
+                Ok(line) => {
+                    self.stdout.push(line.clone());
+                    if line.starts_with(prefix) {
+                        return line;
+                    }
+                }
+                Err(mpsc::RecvTimeoutError::Timeout) if Instant::now() < self.deadline => {}
+                Err(_) => panic!("no line {prefix:?} before the watchdog/exit; stdout so far: {:?}", self.stdout),
+            }
+        }
+    }
+
+    /// The pids of the mesh's processes by name, from the launcher's "processes:" line.
+    pub fn processes(&mut self) -> Vec<(String, u32)> {
+        let line = self.wait_line("processes:");
+        line["processes:".len()..]
+            .split(',')
+            .filter_map(|p| {
+                let p = p.trim();
+                let (name, pid) = p.rsplit_once(' ')?;
+                Some((name.to_string(), pid.parse().ok()?))
+            })
+            .collect()
+    }
+
+    /// Wait for the launcher to exit (watchdog: kill it and fail).
+    pub fn wait(mut self) -> Ended {
+        let status = loop {
+            if let Some(s) = self.child.try_wait().expect("wait") {
+                break s;
+            }
+            if Instant::now() > self.deadline {
+                self.kill();
+                panic!("watchdog: neuromesh run of mesh {} overstayed; stdout {:?}", self.mesh, self.stdout);
+            }
+            std::thread::sleep(Duration::from_millis(20));
+        };
+        while let Ok(l) = self.lines.recv_timeout(Duration::from_millis(500)) {
+            self.stdout.push(l);
+        }
+        let stderr = std::mem::replace(&mut self.stderr, std::thread::spawn(String::new)).join().unwrap_or_default();
+        Ended { success: status.success(), stdout: self.stdout.join("\n"), stderr, out: self.out.clone() }
+    }
+
+    fn kill(&mut self) {
+        // SAFETY: signalling our own child; its children get SIGTERM by PDEATHSIG.
+        unsafe { libc::kill(self.child.id() as libc::pid_t, libc::SIGKILL) };
+        let _ = self.child.wait();
+    }
+}
+
+impl Drop for MeshRun {
+    fn drop(&mut self) {
+        if self.child.try_wait().ok().flatten().is_none() {
+            self.kill();
+            std::thread::sleep(Duration::from_millis(300));
+        }
+        ipc_types::mesh::remove_mesh_files(&self.mesh);
+    }
+}
+
+/// Whether a process is still alive.
+pub fn alive(pid: u32) -> bool {
+    // SAFETY: signal 0 only checks for existence.
+    unsafe { libc::kill(pid as libc::pid_t, 0) == 0 }
+}
+
+/// The kernel's name of a process (/proc/<pid>/comm).
+pub fn comm(pid: u32) -> String {
+    std::fs::read_to_string(format!("/proc/{pid}/comm")).unwrap_or_default().trim().to_string()
+}
+
+/// Parse a JSON file of the run directory.
+pub fn json(out: &std::path::Path, name: &str) -> serde_json::Value {
+    let path = out.join(name);
+    let text = std::fs::read_to_string(&path).unwrap_or_else(|e| panic!("{}: {e}", path.display()));
+    serde_json::from_str(&text).unwrap_or_else(|e| panic!("{}: {e}", path.display()))
+}
