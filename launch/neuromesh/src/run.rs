@@ -142,12 +142,19 @@ fn start_and_watch(
             bail!("interrupted: the mesh was stopped at tick {}", rec.received);
         }
         for c in children.iter_mut() {
-            if let Some(status) = c.poll() {
-                progress.done();
-                if c.name == "gateway" && status.success() {
+            // A controller exits 0 once it has answered the last tick, which
+            // may be seen before the gateway's own exit: a success is an end.
+            match c.poll() {
+                Some(s) if s.success() && c.name != "gateway" => {}
+                Some(s) if s.success() => {
+                    progress.done();
                     return Ok(());
                 }
-                bail!("{} (pid {}) stopped unexpectedly: {}", c.name, c.pid(), describe(status));
+                Some(s) => {
+                    progress.done();
+                    bail!("{} (pid {}) stopped unexpectedly: {}", c.name, c.pid(), describe(s));
+                }
+                None => {}
             }
         }
         if monotonic_ns() - last_cleanup > 1_000_000_000 {

@@ -5,9 +5,11 @@
 //! it (coupling, gravity, friction) is learned on-line.
 
 pub mod dnbc;
+pub mod dnbs;
 pub mod metrics;
 
 pub use dnbc::{Dnbc, DnbcConfig};
+pub use dnbs::{Dnbs, DnbsConfig};
 
 /// What a joint's sensors read at tick k.
 #[derive(Debug, Clone, Copy, PartialEq)]

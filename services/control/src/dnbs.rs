@@ -1,0 +1,237 @@
+//! DNBS — decentralized neural backstepping of one joint (SPEC §5).
+//!
+//! Two high-order neural networks with tanh activations, trained on-line by
+//! the EKF, no identifier. The model is used as a 2-step-ahead predictor:
+//!
+//! ```text
+//! alpha1(k) = w1^T z1(k)     virtual control: the velocity x2 should have
+//!   z1 = [ s(e_a/c1), s(e_0/c1), 1, s(x1), s(x1d(k+2)) ]
+//!        e_a = x1d(k+2) - x1(k),  e_0 = x1d(k) - x1(k)
+//! u(k)      = w2^T z2(k)     actual control, saturated to |u| <= u0
+//!   z2 = [ s((alpha1 - x2)/c2), 1, s(x1), s(beta x2), s(x1) s(beta x2) ]
+//! ```
+//!
+//! Initial weights are the nominal backstepping law of a crude model (a
+//! rough inertia m, nothing else), so the loop is stable from the first
+//! sample and learning refines it (SPEC §5 design note):
+//!
+//! * `alpha1 = (e_a - k1 e_0) / (2T)`: moving at alpha1 for two periods gives
+//!   `x1d - x1` at k+2 equal to `k1` times its value at k — weights
+//!   `c1/(2T)` and `-k1 c1/(2T)` on the first two terms (tanh(v) ≈ v);
+//! * `u = m (1 - k2) (alpha1 - x2) / T`: the velocity error shrinks by `k2`
+//!   per step — weight `m (1 - k2) c2 / T` on the first term.
+//!
+//! Gravity, friction and coupling are what the remaining weights learn.
+//!
+//! Training (SPEC §5 errors, H = z): `e1(k) = x1d(k) - x1(k)`,
+//! `e2(k) = x2(k) - alpha1(k-1)`, each paired with the regressor that
+//! produced the output it judges (the previous step's). Sign convention,
+//! derived in docs/dnbs.md: an update must move each network's output
+//! *against* its error — `alpha1` up when the joint lags its reference
+//! (`w1 += eta K e1`), `u` down when the joint is faster than `alpha1`
+//! (`w2 -= eta K e2`). Each error is expressed in its network's output units
+//! through the crude model (`e1 / (2T)` rad/s, `m e2 / T` N m), so that one
+//! EKF step can correct at most what would cancel the error in one step.
+
+use nm_neural::{EkfConfig, EkfTrainer, HighOrderTerms};
+
+use crate::dnbc::{DnbcConfigError as ConfigError, EkfSettings};
+use crate::{bound, plausible, JointController, Measurement, Output, Reference, Status};
+
+/// Gains and settings of one DNBS joint controller.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct DnbsConfig {
+    /// Two-step position error contraction of the nominal virtual control, |k1| < 1.
+    pub k1: f64,
+    /// One-step velocity error contraction of the nominal control, |k2| < 1.
+    pub k2: f64,
+    /// Actuator bound u0 (N m or N).
+    pub u0: f64,
+    /// Rough inertia m of the joint (kg m² or kg).
+    pub inertia: f64,
+    /// Position-error scale c1 before tanh (rad): errors well below c1 stay linear.
+    pub c1: f64,
+    /// Velocity-error scale c2 before tanh (rad/s).
+    pub c2: f64,
+    /// tanh slope on the velocity input of the friction terms.
+    pub beta_dq: f64,
+    /// EKF of the virtual-control network.
+    pub ekf1: EkfSettings,
+    /// EKF of the control network.
+    pub ekf2: EkfSettings,
+    /// Plausibility box for measurements.
+    pub max_abs_q: f64,
+    pub max_abs_dq: f64,
+}
+
+const Z1_LEN: usize = 5;
+const Z2_LEN: usize = 5;
+
+impl DnbsConfig {
+    /// Check the ranges: |k1|, |k2| < 1; u0, inertia, scales, slope, bounds > 0; EKF settings.
+    pub fn validate(&self) -> Result<(), ConfigError> {
+        for (name, k) in [("k1", self.k1), ("k2", self.k2)] {
+            if !(k.abs() < 1.0) {
+                return Err(ConfigError::GainOutOfRange(name));
+            }
+        }
+        let positive = [
+            ("u0", self.u0),
+            ("inertia", self.inertia),
+            ("c1", self.c1),
+            ("c2", self.c2),
+            ("beta_dq", self.beta_dq),
+            ("max_abs_q", self.max_abs_q),
+            ("max_abs_dq", self.max_abs_dq),
+        ];
+        for (name, v) in positive {
+            if !(v > 0.0 && v.is_finite()) {
+                return Err(ConfigError::NotPositive(name));
+            }
+        }
+        for (name, s, len) in [("ekf1", &self.ekf1, Z1_LEN), ("ekf2", &self.ekf2, Z2_LEN)] {
+            EkfConfig::uniform(len, s.p0, s.q, s.r, s.eta).validate().map_err(|e| ConfigError::Ekf(name, e))?;
+        }
+        Ok(())
+    }
+}
+
+/// The DNBS controller of one joint.
+pub struct Dnbs {
+    cfg: DnbsConfig,
+    terms1: HighOrderTerms,
+    terms2: HighOrderTerms,
+    net1: EkfTrainer,
+    net2: EkfTrainer,
+    /// Regressors and virtual control of the previous step (None before the first).
+    prev: Option<([f64; Z1_LEN], [f64; Z2_LEN], f64)>,
+    /// Sample period the initial weights were built for (set at the first step).
+    period: Option<f64>,
+    u_prev: f64,
+}
+
+fn first_order(n: usize, bias_at: usize) -> Vec<Vec<(usize, u32)>> {
+    let mut t: Vec<Vec<(usize, u32)>> = (0..n).map(|i| vec![(i, 1)]).collect();
+    t.insert(bias_at, vec![]);
+    t
+}
+
+impl Dnbs {
+    /// A controller whose weights are set from the nominal law at its first step
+    /// (the period is only known then).
+    pub fn new(cfg: DnbsConfig) -> Result<Self, ConfigError> {
+        cfg.validate()?;
+        let ekf = |s: &EkfSettings, len: usize, name| {
+            EkfTrainer::new(&vec![0.0; len], EkfConfig::uniform(len, s.p0, s.q, s.r, s.eta))
+                .map_err(|e| ConfigError::Ekf(name, e))
+        };
+        // z1 = [s(ea), s(e0), 1, s(x1), s(x1d2)]; z2 = [s(ev), 1, s(x1), s(bx2), s(x1) s(bx2)].
+        let terms1 = HighOrderTerms::new(4, first_order(4, 2)).expect("static z1 terms");
+        let mut t2 = first_order(3, 1);
+        t2.push(vec![(1, 1), (2, 1)]);
+        let terms2 = HighOrderTerms::new(3, t2).expect("static z2 terms");
+        Ok(Self {
+            net1: ekf(&cfg.ekf1, Z1_LEN, "ekf1")?,
+            net2: ekf(&cfg.ekf2, Z2_LEN, "ekf2")?,
+            terms1,
+            terms2,
+            cfg,
+            prev: None,
+            period: None,
+            u_prev: 0.0,
+        })
+    }
+
+    /// Nominal backstepping weights for period T.
+    fn nominal_weights(&mut self, t: f64) {
+        let c = &self.cfg;
+        let w1 = [c.c1 / (2.0 * t), -c.k1 * c.c1 / (2.0 * t), 0.0, 0.0, 0.0];
+        let w2 = [c.inertia * (1.0 - c.k2) * c.c2 / t, 0.0, 0.0, 0.0, 0.0];
+        self.net1.set_weights(&w1);
+        self.net2.set_weights(&w2);
+        self.period = Some(t);
+    }
+
+    fn z1(&self, x1: f64, r: &Reference) -> [f64; Z1_LEN] {
+        let c1 = self.cfg.c1;
+        let act = [((r.0[2] - x1) / c1).tanh(), ((r.0[0] - x1) / c1).tanh(), x1.tanh(), r.0[2].tanh()];
+        let mut z = [0.0; Z1_LEN];
+        self.terms1.eval(&act, &mut z);
+        z
+    }
+
+    fn z2(&self, x1: f64, x2: f64, alpha1: f64) -> [f64; Z2_LEN] {
+        let act = [((alpha1 - x2) / self.cfg.c2).tanh(), x1.tanh(), (self.cfg.beta_dq * x2).tanh()];
+        let mut z = [0.0; Z2_LEN];
+        self.terms2.eval(&act, &mut z);
+        z
+    }
+
+    /// Train both networks on what the previous step's outputs achieved.
+    fn learn(&mut self, m: &Measurement, r: &Reference, t: f64) {
+        if let Some((z1, z2, alpha1)) = self.prev {
+            let e1 = r.0[0] - m.q;
+            let e2 = m.dq - alpha1;
+            self.net1.update(&z1, e1 / (2.0 * t));
+            self.net2.update(&z2, -self.cfg.inertia * e2 / t);
+        }
+    }
+
+    fn hold(&mut self, m: &Measurement, r: &Reference) -> Output {
+        self.prev = None;
+        Output {
+            u: self.u_prev,
+            chi1: f64::NAN,
+            chi2: f64::NAN,
+            tracking_error: m.q - r.0[0],
+            ident_error: f64::NAN,
+            surface: f64::NAN,
+            status: Status::MeasurementRejected,
+        }
+    }
+}
+
+impl JointController for Dnbs {
+    fn step(&mut self, m: Measurement, r: Reference, period: f64) -> Output {
+        let finite_ref = r.0.iter().all(|v| v.is_finite());
+        if !plausible(&m, self.cfg.max_abs_q, self.cfg.max_abs_dq) || !finite_ref || !(period > 0.0) {
+            return self.hold(&m, &r);
+        }
+        if self.period != Some(period) {
+            self.nominal_weights(period);
+            self.prev = None;
+        }
+        self.learn(&m, &r, period);
+        let z1 = self.z1(m.q, &r);
+        let alpha1 = self.net1.predict(&z1);
+        let z2 = self.z2(m.q, m.dq, alpha1);
+        let u = bound(self.net2.predict(&z2), self.cfg.u0);
+        self.prev = Some((z1, z2, alpha1));
+        self.u_prev = u;
+        Output {
+            u,
+            chi1: f64::NAN,
+            chi2: f64::NAN,
+            tracking_error: m.q - r.0[0],
+            ident_error: f64::NAN,
+            surface: m.dq - alpha1,
+            status: Status::Ok,
+        }
+    }
+
+    fn u0(&self) -> f64 {
+        self.cfg.u0
+    }
+
+    fn trace_p(&self) -> f64 {
+        self.net1.trace_p() + self.net2.trace_p()
+    }
+
+    fn weight_norm(&self) -> f64 {
+        self.net1.weight_norm().hypot(self.net2.weight_norm())
+    }
+
+    fn covariance_resets(&self) -> u64 {
+        self.net1.resets() + self.net2.resets()
+    }
+}
