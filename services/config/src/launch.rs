@@ -1,6 +1,7 @@
 use serde::{Deserialize, Serialize};
 
 use nm_control::dnbc::{DnbcConfig, EkfSettings};
+use nm_control::dnbs::DnbsConfig;
 
 use crate::robots::Robot;
 
@@ -75,13 +76,17 @@ pub enum Trajectory {
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "snake_case")]
 pub enum Scheme {
+    /// Neural block control with a RHONN identifier (SPEC §4).
     Dnbc,
+    /// Neural backstepping, no identifier (SPEC §5).
+    Dnbs,
 }
 
 impl Scheme {
     pub fn name(self) -> &'static str {
         match self {
             Scheme::Dnbc => "dnbc",
+            Scheme::Dnbs => "dnbs",
         }
     }
 }
@@ -121,6 +126,22 @@ pub struct DnbcSection {
     pub ekf2: EkfSection,
 }
 
+/// `[joint.dnbs]`: DNBS gains (see docs/dnbs.md).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct DnbsSection {
+    pub k1: f64,
+    pub k2: f64,
+    pub inertia: f64,
+    pub c1: f64,
+    pub c2: f64,
+    pub beta_dq: f64,
+    pub max_abs_q: f64,
+    pub max_abs_dq: f64,
+    pub ekf1: EkfSection,
+    pub ekf2: EkfSection,
+}
+
 /// One `[[joint]]`, in joint order (the first is joint 1).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
@@ -133,6 +154,8 @@ pub struct JointSection {
     pub u0: Option<f64>,
     #[serde(default)]
     pub dnbc: Option<DnbcSection>,
+    #[serde(default)]
+    pub dnbs: Option<DnbsSection>,
 }
 
 fn default_fallback() -> Fallback {
@@ -146,6 +169,15 @@ pub struct Launch {
     pub run: RunSection,
     pub reference: ReferenceSection,
     pub joint: Vec<JointSection>,
+}
+
+/// A launch file with its joints not yet parsed.
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields)]
+struct RawLaunch {
+    run: RunSection,
+    reference: ReferenceSection,
+    joint: Vec<toml::Table>,
 }
 
 /// A launch file that cannot be used, with where and why.
@@ -177,13 +209,25 @@ impl std::error::Error for LaunchError {}
 
 impl Launch {
     /// Parse and check a launch file's text; `file` names it in errors.
+    ///
+    /// Parsed in two stages so that an error inside a `[[joint]]` names the
+    /// joint: the file as a whole first (joints kept as raw tables), then each
+    /// joint on its own.
     pub fn parse(text: &str, file: &str) -> Result<Self, LaunchError> {
-        let launch: Launch = toml::from_str(text).map_err(|e| LaunchError {
+        let fail = |joint: Option<usize>, e: toml::de::Error| LaunchError {
             file: file.to_string(),
-            joint: None,
+            joint,
             key: String::new(),
             message: e.to_string().trim_end().replace('\n', "\n  "),
-        })?;
+        };
+        let raw: RawLaunch = toml::from_str(text).map_err(|e| fail(None, e))?;
+        let joint = raw
+            .joint
+            .into_iter()
+            .enumerate()
+            .map(|(i, table)| JointSection::deserialize(table).map_err(|e| fail(Some(i + 1), e)))
+            .collect::<Result<Vec<_>, _>>()?;
+        let launch = Launch { run: raw.run, reference: raw.reference, joint };
         launch.validate(file)?;
         Ok(launch)
     }
@@ -242,18 +286,37 @@ impl Launch {
         if !(u0 > 0.0 && u0 <= limit) {
             return Err(("u0".into(), format!("must be in (0, {limit}] (the actuator limit), got {u0}")));
         }
-        match self.joint[j].scheme {
-            Scheme::Dnbc => {
-                let cfg = self.dnbc_config(j).map_err(|k| (k, "missing: a dnbc joint needs [joint.dnbc]".into()))?;
-                cfg.validate().map_err(|e| (format!("dnbc.{}", error_key(&e)), e.to_string()))
-            }
-        }
+        let missing = |k: String| (k.clone(), format!("missing: a {0} joint needs its [joint.{0}] section", k));
+        let checked = match self.joint[j].scheme {
+            Scheme::Dnbc => self.dnbc_config(j).map_err(missing)?.validate(),
+            Scheme::Dnbs => self.dnbs_config(j).map_err(missing)?.validate(),
+        };
+        let scheme = self.joint[j].scheme.name();
+        checked.map_err(|e| (format!("{scheme}.{}", error_key(&e)), error_message(&e)))
+    }
+
+    /// The DNBS configuration of joint `j` (0-based); Err(key) if the section is missing.
+    pub fn dnbs_config(&self, j: usize) -> Result<DnbsConfig, String> {
+        let d = self.joint[j].dnbs.ok_or_else(|| "dnbs".to_string())?;
+        Ok(DnbsConfig {
+            k1: d.k1,
+            k2: d.k2,
+            u0: self.u0(j),
+            inertia: d.inertia,
+            c1: d.c1,
+            c2: d.c2,
+            beta_dq: d.beta_dq,
+            ekf1: d.ekf1.into(),
+            ekf2: d.ekf2.into(),
+            max_abs_q: d.max_abs_q,
+            max_abs_dq: d.max_abs_dq,
+        })
     }
 
     /// The DNBC configuration of joint `j` (0-based); Err(key) if the section is missing.
     pub fn dnbc_config(&self, j: usize) -> Result<DnbcConfig, String> {
         let d = self.joint[j].dnbc.ok_or_else(|| "dnbc".to_string())?;
-        let ekf = |e: EkfSection| EkfSettings { p0: e.p0, q: e.q, r: e.r, eta: e.eta };
+        let ekf = EkfSettings::from;
         Ok(DnbcConfig {
             k1: d.k1,
             k2: d.k2,
@@ -267,6 +330,19 @@ impl Launch {
             max_abs_dq: d.max_abs_dq,
             chi1_0: 0.0,
         })
+    }
+}
+
+impl From<EkfSection> for EkfSettings {
+    fn from(e: EkfSection) -> Self {
+        EkfSettings { p0: e.p0, q: e.q, r: e.r, eta: e.eta }
+    }
+}
+
+fn error_message(e: &nm_control::dnbc::DnbcConfigError) -> String {
+    match e {
+        nm_control::dnbc::DnbcConfigError::Ekf(_, inner) => inner.to_string(),
+        other => other.to_string(),
     }
 }
 

@@ -283,6 +283,10 @@ impl JointController for Dnbc {
         self.ekf1.weight_norm().hypot(self.ekf2.weight_norm())
     }
 
+    fn covariance_health(&self) -> crate::CovarianceHealth {
+        crate::covariance_health(&[&self.ekf1, &self.ekf2])
+    }
+
     fn covariance_resets(&self) -> u64 {
         self.ekf1.resets() + self.ekf2.resets()
     }

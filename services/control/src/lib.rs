@@ -76,6 +76,31 @@ pub trait JointController {
     fn weight_norm(&self) -> f64;
     /// Times an EKF covariance was reset after divergence.
     fn covariance_resets(&self) -> u64;
+    /// Symmetry and definiteness of every EKF covariance (allocates: for
+    /// checks and tests, not the per-step path).
+    fn covariance_health(&self) -> CovarianceHealth;
+}
+
+/// How healthy the EKF covariances of a controller are.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct CovarianceHealth {
+    /// Smallest eigenvalue over all networks' P (must stay > 0).
+    pub min_eigenvalue: f64,
+    /// Largest |P_ij - P_ji| / max |P| over all networks (0 = exactly symmetric).
+    pub max_asymmetry: f64,
+}
+
+/// The health of a set of EKF trainers.
+pub fn covariance_health(nets: &[&nm_neural::EkfTrainer]) -> CovarianceHealth {
+    let mut h = CovarianceHealth { min_eigenvalue: f64::INFINITY, max_asymmetry: 0.0 };
+    for net in nets {
+        h.min_eigenvalue = h.min_eigenvalue.min(net.min_eigenvalue_p());
+        let p = net.covariance();
+        let scale = p.amax().max(f64::MIN_POSITIVE);
+        let asym = (p - p.transpose()).amax() / scale;
+        h.max_asymmetry = h.max_asymmetry.max(asym);
+    }
+    h
 }
 
 /// u0 * v / |v| when |v| > u0, v otherwise; 0 for NaN (SPEC §4 bounded control).

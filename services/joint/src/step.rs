@@ -3,7 +3,7 @@
 use ipc_types::mesh::REFERENCE_BUFFER;
 use ipc_types::{command_status, JointCommand, JointState, ReferenceWindow};
 use nm_config::{Launch, Scheme};
-use nm_control::{Dnbc, JointController, Measurement, Reference, Status};
+use nm_control::{Dnbc, Dnbs, JointController, Measurement, Reference, Status};
 
 /// The controller the launch file gives joint `j` (0-based).
 pub fn build_controller(launch: &Launch, j: usize) -> anyhow::Result<Box<dyn JointController + Send>> {
@@ -11,6 +11,10 @@ pub fn build_controller(launch: &Launch, j: usize) -> anyhow::Result<Box<dyn Joi
         Scheme::Dnbc => {
             let cfg = launch.dnbc_config(j).map_err(|key| anyhow::anyhow!("missing [joint.{key}]"))?;
             Ok(Box::new(Dnbc::new(cfg)?))
+        }
+        Scheme::Dnbs => {
+            let cfg = launch.dnbs_config(j).map_err(|key| anyhow::anyhow!("missing [joint.{key}]"))?;
+            Ok(Box::new(Dnbs::new(cfg)?))
         }
     }
 }

@@ -1,6 +1,8 @@
 use super::*;
 
 const GOOD: &str = include_str!("../../../../launch/two_dof.toml");
+const DNBS: &str = include_str!("../../../../launch/two_dof_dnbs.toml");
+const MIXED: &str = include_str!("../../../../launch/two_dof_mixed.toml");
 
 #[test]
 fn the_shipped_launch_file_parses_and_round_trips() {
@@ -38,4 +40,50 @@ fn unknown_scheme_and_keys_are_refused() {
 fn u0_may_not_exceed_the_actuator() {
     let e = err_of(&GOOD.replacen("scheme = \"dnbc\"", "scheme = \"dnbc\"\nu0 = 151.0", 1));
     assert_eq!((e.joint, e.key.as_str()), (Some(1), "u0"), "{e}");
+}
+
+#[test]
+fn every_shipped_two_dof_launch_file_parses_with_its_schemes() {
+    let schemes = |text: &str| -> Vec<Scheme> { Launch::parse(text, "x").unwrap().joint.iter().map(|j| j.scheme).collect() };
+    assert_eq!(schemes(GOOD), [Scheme::Dnbc, Scheme::Dnbc]);
+    assert_eq!(schemes(DNBS), [Scheme::Dnbs, Scheme::Dnbs]);
+    assert_eq!(schemes(MIXED), [Scheme::Dnbc, Scheme::Dnbs]);
+}
+
+const EKF1: &str = "ekf1 = { p0 = 1.0, q = 1e-4, r = 10.0, eta = 1.0 }";
+const EKF2: &str = "ekf2 = { p0 = 1.0, q = 1e-3, r = 100.0, eta = 1.0 }";
+
+fn dnbs_err(from: &str, to: &str) -> LaunchError {
+    // Replace the *second* occurrence: joint 2's value.
+    let i = DNBS.match_indices(from).nth(1).expect("two occurrences").0;
+    Launch::parse(&format!("{}{to}{}", &DNBS[..i], &DNBS[i + from.len()..]), "d.toml").unwrap_err()
+}
+
+#[test]
+fn dnbs_ranges_are_checked_per_joint_and_key() {
+    let cases = [
+        ("k1 = 0.9", "k1 = -1.0", "dnbs.k1"),
+        ("k2 = 0.5", "k2 = 1.2", "dnbs.k2"),
+        (EKF1, "ekf1 = { p0 = 1.0, q = 1e-4, r = 10.0, eta = 1.01 }", "dnbs.ekf1"),
+        (EKF2, "ekf2 = { p0 = 0.0, q = 1e-3, r = 100.0, eta = 1.0 }", "dnbs.ekf2"),
+        (EKF1, "ekf1 = { p0 = 1.0, q = -1e-4, r = 10.0, eta = 1.0 }", "dnbs.ekf1"),
+        (EKF2, "ekf2 = { p0 = 1.0, q = 1e-3, r = 0.0, eta = 1.0 }", "dnbs.ekf2"),
+        ("c2 = 2.0", "c2 = -2.0", "dnbs.c2"),
+    ];
+    for (from, to, key) in cases {
+        let e = dnbs_err(from, to);
+        assert_eq!((e.joint, e.key.as_str()), (Some(2), key), "{from} -> {to}: {e}");
+        assert!(e.to_string().starts_with(&format!("d.toml: joint 2: {key}:")), "{e}");
+    }
+}
+
+#[test]
+fn a_missing_gain_or_section_names_the_joint() {
+    let e = dnbs_err("k1 = 0.9", "");
+    assert_eq!(e.joint, Some(2), "{e}");
+    assert!(e.to_string().contains("missing field `k1`"), "{e}");
+    // A dnbs joint with a [joint.dnbc] section only.
+    let text = MIXED.replacen("scheme = \"dnbc\"", "scheme = \"dnbs\"", 1);
+    let e = Launch::parse(&text, "m.toml").unwrap_err();
+    assert_eq!((e.joint, e.key.as_str()), (Some(1), "dnbs"), "{e}");
 }

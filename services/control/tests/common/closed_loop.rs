@@ -1,39 +1,64 @@
-//! The 2-DOF arm under two DNBC joint controllers in one process and one
-//! thread, no IPC: plant, encoders and controllers exactly as in the mesh.
+//! The 2-DOF arm under two joint controllers in one process and one thread,
+//! no IPC: plant, encoders and controllers exactly as in the mesh.
 
-use nm_control::metrics::{Figures, JointMetrics};
-use nm_control::{Dnbc, DnbcConfig, JointController, Measurement, Reference};
+#![allow(dead_code)]
+
 use nm_control::dnbc::EkfSettings;
+use nm_control::metrics::{Figures, JointMetrics};
+use nm_control::{Dnbc, DnbcConfig, Dnbs, DnbsConfig, JointController, Measurement, Reference};
 use nm_dynamics::{ArmSimulator, TwoDofArm, TwoDofParams, TWO_DOF_ENCODERS};
 use nm_trajectory::Trajectory;
 
 pub const PERIOD: f64 = 0.0025;
+pub const LIMITS: [f64; 2] = [150.0, 15.0];
+/// Rough inertias of the 2-DOF joints (kg m²).
+pub const INERTIA: [f64; 2] = [2.5, 0.1];
 
-/// The default gains of launch/two_dof.toml (keep the two in step).
-pub fn default_config(joint: usize) -> DnbcConfig {
-    let ekf = EkfSettings { p0: 1e-2, q: 1e-6, r: 1e-2, eta: 1.0 };
-    let common = DnbcConfig {
+/// The DNBC gains of launch/two_dof.toml (keep the two in step).
+pub fn dnbc_config(joint: usize) -> DnbcConfig {
+    DnbcConfig {
         k1: 0.95,
         k2: 0.5,
-        u0: 150.0,
-        inertia: 2.5,
+        u0: LIMITS[joint],
+        inertia: INERTIA[joint],
         beta_q: 1.0,
         beta_dq: 5.0,
         ekf1: EkfSettings { p0: 1e-4, q: 1e-10, r: 1e-6, eta: 1.0 },
-        ekf2: ekf,
+        ekf2: EkfSettings { p0: 1e-2, q: 1e-6, r: 1e-2, eta: 1.0 },
         max_abs_q: 10.0,
         max_abs_dq: 50.0,
         chi1_0: 0.0,
-    };
-    match joint {
-        0 => common,
-        _ => DnbcConfig { u0: 15.0, inertia: 0.1, ..common },
     }
 }
 
-/// Run `duration` seconds; returns the figures per joint and the trajectory of
-/// (t, q, u) per joint if `record`.
-pub fn run(cfgs: [DnbcConfig; 2], duration: f64) -> [Figures; 2] {
+/// The DNBS gains of launch/two_dof_dnbs.toml (keep the two in step).
+pub fn dnbs_config(joint: usize) -> DnbsConfig {
+    DnbsConfig {
+        k1: 0.9,
+        k2: 0.5,
+        u0: LIMITS[joint],
+        inertia: INERTIA[joint],
+        c1: 0.5,
+        c2: 2.0,
+        beta_dq: 5.0,
+        ekf1: EkfSettings { p0: 1.0, q: 1e-4, r: 10.0, eta: 1.0 },
+        ekf2: EkfSettings { p0: 1.0, q: 1e-3, r: 100.0, eta: 1.0 },
+        max_abs_q: 10.0,
+        max_abs_dq: 50.0,
+    }
+}
+
+pub fn dnbc_pair() -> Vec<Box<dyn JointController>> {
+    (0..2).map(|j| Box::new(Dnbc::new(dnbc_config(j)).unwrap()) as Box<dyn JointController>).collect()
+}
+
+pub fn dnbs_pair() -> Vec<Box<dyn JointController>> {
+    (0..2).map(|j| Box::new(Dnbs::new(dnbs_config(j)).unwrap()) as Box<dyn JointController>).collect()
+}
+
+/// Run `duration` seconds of the 2-DOF arm from rest at q = 0 with one
+/// controller per joint; the SPEC §8 figures per joint.
+pub fn run(mut ctl: Vec<Box<dyn JointController>>, duration: f64) -> Vec<Figures> {
     let mut sim = ArmSimulator::new(
         TwoDofArm::new(TwoDofParams::dissertation()),
         &[0.0, 0.0],
@@ -41,9 +66,8 @@ pub fn run(cfgs: [DnbcConfig; 2], duration: f64) -> [Figures; 2] {
         &TWO_DOF_ENCODERS,
         10,
     );
-    let mut ctl = cfgs.map(|c| Dnbc::new(c).expect("valid config"));
     let tr = Trajectory::two_dof();
-    let mut met = cfgs.map(|c| JointMetrics::new(c.u0, 1.0));
+    let mut met: Vec<_> = (0..2).map(|j| JointMetrics::new(LIMITS[j], 1.0)).collect();
     let ticks = (duration / PERIOD).round() as u64;
     let (mut qm, mut dqm) = ([0.0; 2], [0.0; 2]);
     for k in 0..ticks {
@@ -57,5 +81,5 @@ pub fn run(cfgs: [DnbcConfig; 2], duration: f64) -> [Figures; 2] {
         }
         assert!(sim.step(&u, PERIOD), "integration failed at tick {k}");
     }
-    [met[0].figures(), met[1].figures()]
+    met.iter().map(JointMetrics::figures).collect()
 }

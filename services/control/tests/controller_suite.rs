@@ -1,0 +1,171 @@
+//! One suite for the `JointController` trait, run for every scheme (DNBC, DNBS):
+//! the bound holds on any input, the loop converges on the nominal 2-DOF plant
+//! with a usable torque, bad measurements are refused without poisoning the
+//! weights, and the EKF covariances stay symmetric positive definite.
+
+mod common;
+
+use common::closed_loop::{dnbc_config, dnbc_pair, dnbs_config, dnbs_pair, run, LIMITS, PERIOD};
+use nm_control::{Dnbc, Dnbs, JointController, Measurement, Reference, Status};
+
+type Factory = fn(usize) -> Box<dyn JointController>;
+
+fn dnbc(j: usize) -> Box<dyn JointController> {
+    Box::new(Dnbc::new(dnbc_config(j)).unwrap())
+}
+fn dnbs(j: usize) -> Box<dyn JointController> {
+    Box::new(Dnbs::new(dnbs_config(j)).unwrap())
+}
+
+const SCHEMES: [(&str, Factory); 2] = [("dnbc", dnbc), ("dnbs", dnbs)];
+
+/// A deterministic SplitMix64 stream of f64 in [-1, 1).
+struct Rng(u64);
+impl Rng {
+    fn next(&mut self) -> f64 {
+        self.0 = self.0.wrapping_add(0x9E37_79B9_7F4A_7C15);
+        let mut z = self.0;
+        z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
+        z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
+        ((z ^ (z >> 31)) >> 11) as f64 / (1u64 << 52) as f64 - 1.0
+    }
+}
+
+#[test]
+fn output_never_exceeds_u0_on_any_input() {
+    let specials = [f64::NAN, f64::INFINITY, f64::NEG_INFINITY, 1e300, -1e300, 0.0];
+    for (name, make) in SCHEMES {
+        for j in 0..2 {
+            let mut c = make(j);
+            let mut rng = Rng(7 + j as u64);
+            let mut hit_limit = false;
+            for k in 0..20_000 {
+                // Mostly plausible wild values, now and then a special one.
+                let mut v = |scale: f64| if k % 97 == 0 { specials[(k / 97) % specials.len()] } else { scale * rng.next() };
+                let m = Measurement { q: v(8.0), dq: v(40.0), applied: v(200.0) };
+                let r = Reference([v(5.0), v(5.0), v(5.0)]);
+                let u = c.step(m, r, PERIOD).u;
+                assert!(u.is_finite() && u.abs() <= c.u0(), "{name} joint {}: u = {u} at step {k}", j + 1);
+                hit_limit |= u.abs() == c.u0();
+            }
+            assert!(hit_limit, "{name} joint {}: wild inputs never reached the bound: the test did not exercise it", j + 1);
+        }
+    }
+}
+
+#[test]
+fn both_schemes_track_the_two_dof_reference_with_smooth_torque() {
+    // Published real-time figures (SPEC §8), rad².
+    let published = [("dnbc", [8.3325e-6, 1.5e-3]), ("dnbs", [4.1611e-5, 1.3e-3])];
+    for ((name, bound), pair) in published.iter().zip([dnbc_pair(), dnbs_pair()]) {
+        let f = run(pair, 20.0);
+        for j in 0..2 {
+            let f = &f[j];
+            let who = format!("{name} joint {}", j + 1);
+            assert!(f.mse <= bound[j], "{who}: mse {:e} above the published {:e}", f.mse, bound[j]);
+            assert!(f.max_abs_torque <= LIMITS[j], "{who}: |u| {}", f.max_abs_torque);
+            assert!(f.saturated_fraction <= 0.01, "{who}: saturated {}", f.saturated_fraction);
+            assert!(f.mean_abs_du <= 0.05, "{who}: mean |du| {}", f.mean_abs_du);
+            // The loop did real work: holding the arm against gravity takes torque.
+            assert!(f.rms_torque > 0.05 * LIMITS[j], "{who}: rms {} suspiciously small", f.rms_torque);
+        }
+    }
+}
+
+#[test]
+fn learning_is_what_cancels_gravity_and_coupling() {
+    // Each scheme with its learning slowed a million times: its fixed structure
+    // or nominal law alone tracks far worse.
+    let frozen_dnbc = (0..2)
+        .map(|j| {
+            let mut c = dnbc_config(j);
+            c.ekf2.eta = 1e-6;
+            Box::new(Dnbc::new(c).unwrap()) as Box<dyn JointController>
+        })
+        .collect();
+    let frozen_dnbs = (0..2)
+        .map(|j| {
+            let mut c = dnbs_config(j);
+            c.ekf1.eta = 1e-6;
+            c.ekf2.eta = 1e-6;
+            Box::new(Dnbs::new(c).unwrap()) as Box<dyn JointController>
+        })
+        .collect();
+    for (name, frozen, learned) in [("dnbc", frozen_dnbc, dnbc_pair()), ("dnbs", frozen_dnbs, dnbs_pair())] {
+        let (frozen, learned) = (run(frozen, 10.0), run(learned, 10.0));
+        for j in 0..2 {
+            assert!(
+                frozen[j].mse > 10.0 * learned[j].mse,
+                "{name} joint {}: frozen {:e} vs learned {:e}",
+                j + 1,
+                frozen[j].mse,
+                learned[j].mse
+            );
+        }
+    }
+}
+
+#[test]
+fn bad_measurements_are_refused_without_poisoning_the_weights() {
+    let bad = [
+        Measurement::new(f64::NAN, 0.0),
+        Measurement::new(0.1, f64::INFINITY),
+        Measurement::new(f64::NEG_INFINITY, f64::NAN),
+        Measurement::new(1e6, 0.0), // no arm is a million radians away
+        Measurement::new(0.1, -1e4),
+    ];
+    for (name, make) in SCHEMES {
+        let mut c = make(0);
+        let r = Reference([0.01, 0.011, 0.012]);
+        // A few good samples first, so there are weights and an output to keep.
+        let mut u = 0.0;
+        for k in 0..50 {
+            u = c.step(Measurement::new(0.001 * k as f64, 0.4), r, PERIOD).u;
+        }
+        assert!(u != 0.0, "{name}: no output to hold");
+        for m in bad {
+            let (w, p) = (c.weight_norm(), c.trace_p());
+            let out = c.step(m, r, PERIOD);
+            assert_eq!(out.status, Status::MeasurementRejected, "{name}: {m:?} accepted");
+            assert_eq!(out.u, u, "{name}: output not held on {m:?}");
+            assert_eq!((c.weight_norm(), c.trace_p()), (w, p), "{name}: {m:?} changed the weights or P");
+            assert!(c.weight_norm().is_finite() && c.trace_p().is_finite());
+        }
+        // And it goes on working.
+        let out = c.step(Measurement::new(0.05, 0.4), r, PERIOD);
+        assert_eq!(out.status, Status::Ok, "{name}");
+        assert!(out.u.is_finite());
+    }
+}
+
+#[test]
+fn ekf_covariance_stays_symmetric_positive_definite_over_a_long_run() {
+    use nm_dynamics::{ArmSimulator, TwoDofArm, TwoDofParams, TWO_DOF_ENCODERS};
+    use nm_trajectory::Trajectory;
+    for (name, make) in SCHEMES {
+        let mut ctl: Vec<_> = (0..2).map(make).collect();
+        let mut sim = ArmSimulator::new(TwoDofArm::new(TwoDofParams::dissertation()), &[0.0; 2], &[0.0; 2], &TWO_DOF_ENCODERS, 10);
+        let tr = Trajectory::two_dof();
+        let (mut qm, mut dqm) = ([0.0; 2], [0.0; 2]);
+        // 200 s of closed loop: 80,000 EKF updates per network.
+        for k in 0..80_000u64 {
+            sim.measure(PERIOD, &mut qm, &mut dqm);
+            let mut u = [0.0; 2];
+            for j in 0..2 {
+                let r = Reference(tr.window(j, k, PERIOD).unwrap());
+                u[j] = ctl[j].step(Measurement::new(qm[j], dqm[j]), r, PERIOD).u;
+            }
+            assert!(sim.step(&u, PERIOD));
+            if k % 20_000 == 19_999 {
+                for (j, c) in ctl.iter().enumerate() {
+                    let h = c.covariance_health();
+                    assert!(h.min_eigenvalue > 0.0, "{name} joint {}: P not positive definite at tick {k}: {h:?}", j + 1);
+                    assert!(h.max_asymmetry < 1e-12, "{name} joint {}: P asymmetric at tick {k}: {h:?}", j + 1);
+                }
+            }
+        }
+        for c in &ctl {
+            assert_eq!(c.covariance_resets(), 0, "{name}: covariance was reset in a nominal run");
+        }
+    }
+}
