@@ -80,6 +80,10 @@ pub struct RunResult {
     pub wall_seconds: f64,
     pub ticks_per_second: f64,
     pub round_trip_us: Option<Latency>,
+    /// Ticks whose round trip (all commands in) took longer than the realtime
+    /// deadline, though the gateway still found every command when it looked
+    /// (it was late itself); not deadline misses, but overruns.
+    pub round_trips_over_deadline: u64,
     pub mse_of: &'static str,
 }
 
@@ -103,6 +107,8 @@ pub struct Recorder {
     pub lost: u64,
     next_tick: u64,
     latency: Histogram,
+    deadline_ns: u64,
+    over_deadline: u64,
     first_ns: Option<u64>,
     last_ns: u64,
 }
@@ -129,6 +135,8 @@ impl Recorder {
             lost: 0,
             next_tick: 0,
             latency: Histogram::new(),
+            deadline_ns: (launch.run.deadline * launch.run.period * 1e9) as u64,
+            over_deadline: 0,
             first_ns: None,
             last_ns: 0,
         })
@@ -145,6 +153,7 @@ impl Recorder {
         self.last_ns = now_ns;
         if s.round_trip_ns > 0 && s.mode[..self.n].iter().all(|&m| m == joint_mode::CONTROLLER) {
             self.latency.add(s.round_trip_ns);
+            self.over_deadline += u64::from(s.round_trip_ns > self.deadline_ns);
         }
         write!(self.csv, "{}", s.time)?;
         for j in 0..self.n {
@@ -201,6 +210,7 @@ impl Recorder {
             wall_seconds: wall,
             ticks_per_second: if wall > 0.0 { (self.received.saturating_sub(1)) as f64 / wall } else { f64::NAN },
             round_trip_us: latency,
+            round_trips_over_deadline: if launch.run.clock == nm_config::ClockMode::Realtime { self.over_deadline } else { 0 },
             mse_of: "true joint positions of the simulated plant against the reference trajectory",
         };
         Ok((joints, run))

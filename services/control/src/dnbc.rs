@@ -110,6 +110,9 @@ pub struct Dnbc {
     z2_prev: [f64; Z2_LEN],
     /// Predictions chi1(k), chi2(k) made at k-1 (None before the first step).
     chi: Option<(f64, f64)>,
+    /// Whether a step has run (before it, chi(0) is the configured initial estimate;
+    /// after a lost prediction, the measurement itself).
+    started: bool,
     u_prev: f64,
 }
 
@@ -172,6 +175,7 @@ impl Dnbc {
             z1_prev: [0.0; Z1_LEN],
             z2_prev: [0.0; Z2_LEN],
             chi: None,
+            started: false,
             u_prev: 0.0,
         })
     }
@@ -207,7 +211,11 @@ impl Dnbc {
     /// fallback), the velocity prediction is corrected to the applied one
     /// first, so the network does not learn the difference as plant behaviour.
     fn learn(&mut self, m: &Measurement, period: f64) -> (f64, f64, f64, f64) {
-        let (chi1, mut chi2) = self.chi.unwrap_or((self.cfg.chi1_0, 0.0));
+        let (chi1, mut chi2) = match self.chi {
+            Some(c) => c,
+            None if self.started => (m.q, m.dq),
+            None => (self.cfg.chi1_0, 0.0),
+        };
         if m.applied.is_finite() && self.chi.is_some() {
             chi2 += period / self.cfg.inertia * (m.applied - self.u_prev);
         }
@@ -260,6 +268,7 @@ impl JointController for Dnbc {
         self.z1_prev = z1;
         self.z2_prev = z2;
         self.u_prev = u;
+        self.started = true;
         Output {
             u,
             chi1,
@@ -269,6 +278,10 @@ impl JointController for Dnbc {
             surface,
             status: Status::Ok,
         }
+    }
+
+    fn resync(&mut self) {
+        self.chi = None;
     }
 
     fn u0(&self) -> f64 {

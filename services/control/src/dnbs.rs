@@ -223,6 +223,10 @@ impl JointController for Dnbs {
         }
     }
 
+    fn resync(&mut self) {
+        self.prev = None;
+    }
+
     fn u0(&self) -> f64 {
         self.cfg.u0
     }

@@ -68,6 +68,10 @@ pub trait JointController {
     /// One control period: measurement and reference of tick k in, u(k) out.
     /// `period` is T in seconds. Never panics on any input; never returns |u| > u0.
     fn step(&mut self, measured: Measurement, reference: Reference, period: f64) -> Output;
+    /// Samples were lost since the last step (the process missed ticks): forget
+    /// the pending one-step predictions, so the next step does not learn from a
+    /// prediction that spans several periods. The weights are kept.
+    fn resync(&mut self);
     /// The actuator bound u0.
     fn u0(&self) -> f64;
     /// EKF health: sum of trace(P) over the controller's networks.

@@ -35,14 +35,35 @@ pub fn run(args: &Args) -> anyhow::Result<()> {
         .with_context(|| format!("{}: joint {j}", args.mesh.launch.display()))?;
     let mesh = Mesh::join(&args.mesh.mesh, &format!("joint-{j}"))?;
     let ports = Ports::open(&mesh, args.joint)?;
+    let mut refs = ReferenceRing::new();
+    await_references(&ports, &mut refs, args.joint)?;
     let _announcement = mesh.announce(process_kind::JOINT, args.joint)?;
-    serve(&ports, Stepper::new(controller, args.joint))
+    serve(&ports, refs, Stepper::new(controller, args.joint))
+}
+
+/// Announce only once the reference windows are flowing, so the first tick
+/// never waits for them (iceoryx2 hands the history to a new subscriber when
+/// the generator next sends or refreshes its connections).
+fn await_references(ports: &Ports, refs: &mut ReferenceRing, joint: u32) -> anyhow::Result<()> {
+    let give_up = nm_runtime::monotonic_ns() + 30_000_000_000;
+    loop {
+        ports.drain_references(refs)?;
+        if refs.newest().is_some() {
+            return Ok(());
+        }
+        if stop_requested() {
+            bail!("joint {joint}: stopped during start-up");
+        }
+        if nm_runtime::monotonic_ns() > give_up {
+            bail!("joint {joint}: no reference windows from the reference generator within 30 s");
+        }
+        ports.wait(std::time::Duration::from_millis(100));
+    }
 }
 
 /// The loop: sleep until woken; when the state of a new tick and its reference
 /// are both in, compute and publish the command.
-fn serve(ports: &Ports, mut stepper: Stepper) -> anyhow::Result<()> {
-    let mut refs = ReferenceRing::new();
+fn serve(ports: &Ports, mut refs: ReferenceRing, mut stepper: Stepper) -> anyhow::Result<()> {
     let mut pending = None;
     loop {
         if stop_requested() {

@@ -22,6 +22,7 @@ pub fn build_controller(launch: &Launch, j: usize) -> anyhow::Result<Box<dyn Joi
 /// The reference windows received ahead of the plant, by tick (fixed size, no allocation per tick).
 pub struct ReferenceRing {
     slots: Vec<Option<ReferenceWindow>>,
+    newest: Option<u64>,
 }
 
 impl Default for ReferenceRing {
@@ -32,12 +33,18 @@ impl Default for ReferenceRing {
 
 impl ReferenceRing {
     pub fn new() -> Self {
-        Self { slots: vec![None; REFERENCE_BUFFER] }
+        Self { slots: vec![None; REFERENCE_BUFFER], newest: None }
     }
 
     pub fn insert(&mut self, w: ReferenceWindow) {
         let i = (w.tick % REFERENCE_BUFFER as u64) as usize;
         self.slots[i] = Some(w);
+        self.newest = self.newest.max(Some(w.tick));
+    }
+
+    /// The latest tick a window has arrived for.
+    pub fn newest(&self) -> Option<u64> {
+        self.newest
     }
 
     /// The window of `tick`, if it has arrived.
@@ -52,11 +59,13 @@ pub struct Stepper {
     controller: Box<dyn JointController + Send>,
     joint: u32,
     last_tick: Option<u64>,
+    /// Times ticks were skipped (resynchronizations).
+    pub gaps: u64,
 }
 
 impl Stepper {
     pub fn new(controller: Box<dyn JointController + Send>, joint: u32) -> Self {
-        Self { controller, joint, last_tick: None }
+        Self { controller, joint, last_tick: None, gaps: 0 }
     }
 
     /// Whether `tick` is one this controller has not answered yet.
@@ -65,7 +74,15 @@ impl Stepper {
     }
 
     /// Compute the command answering `state` with reference window `x1d`.
+    ///
+    /// If ticks were skipped since the last answered one (this process was
+    /// too late and the gateway moved on), the controller is resynchronized
+    /// first: it must not learn across the gap.
     pub fn step(&mut self, state: &JointState, x1d: [f64; 3]) -> JointCommand {
+        if self.last_tick.is_some_and(|t| state.tick != t + 1) {
+            self.controller.resync();
+            self.gaps += 1;
+        }
         let m = Measurement { q: state.q, dq: state.dq, applied: state.u_applied };
         let out = self.controller.step(m, Reference(x1d), state.period);
         self.last_tick = Some(state.tick);
@@ -101,5 +118,29 @@ mod tests {
         assert_eq!(r.get(6), None);
         r.insert(w(5 + REFERENCE_BUFFER as u64));
         assert_eq!(r.get(5), None, "overwritten by the window one lap later");
+    }
+
+    fn launch() -> Launch {
+        let text = include_str!("../../../launch/two_dof.toml");
+        Launch::parse(text, "two_dof.toml").unwrap()
+    }
+
+    fn state(tick: u64, q: f64) -> JointState {
+        JointState { tick, time: tick as f64 * 0.0025, q, dq: 0.0, u_applied: f64::NAN, period: 0.0025, joint: 1, flags: 0 }
+    }
+
+    #[test]
+    fn a_skipped_tick_resynchronizes_instead_of_learning_across_the_gap() {
+        let mut s = Stepper::new(build_controller(&launch(), 0).unwrap(), 1);
+        for k in 0..10 {
+            s.step(&state(k, 0.0), [0.0; 3]);
+        }
+        assert_eq!(s.gaps, 0);
+        let c = s.step(&state(15, 0.02), [0.0; 3]);
+        assert_eq!(s.gaps, 1);
+        // No identification error is learned from a prediction five periods old.
+        assert!(c.ident_error.abs() < 0.02, "ident error {} spans the gap", c.ident_error);
+        assert!(c.u.is_finite() && c.u.abs() <= 150.0);
+        assert!(!s.is_new(15) && s.is_new(16));
     }
 }
