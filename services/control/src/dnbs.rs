@@ -108,8 +108,8 @@ pub struct Dnbs {
     /// Sample period the initial weights were built for (set at the first step).
     period: Option<f64>,
     u_prev: f64,
-    /// +1: the convergent convention (docs/dnbs.md). -1 only in a test that
-    /// shows the dissertation's literal `w - eta K e1` on the first network diverging.
+    /// +1: the convergent convention (docs/dnbs.md); -1: the dissertation's
+    /// literal `w - eta K e1` on the first network, kept only to show it diverge.
     sign1: f64,
 }
 
@@ -144,6 +144,15 @@ impl Dnbs {
             u_prev: 0.0,
             sign1: 1.0,
         })
+    }
+
+    /// The same controller with the dissertation's literal update sign on the
+    /// virtual-control network (`w1 - eta K e1`, e1 = x1d - x1). It diverges:
+    /// this exists for the test that shows it, not for use.
+    #[doc(hidden)]
+    pub fn with_literal_dissertation_sign(mut self) -> Self {
+        self.sign1 = -1.0;
+        self
     }
 
     /// Nominal backstepping weights for period T.
@@ -248,66 +257,3 @@ impl JointController for Dnbs {
     }
 }
 
-#[cfg(test)]
-mod tests {
-    use super::*;
-    use nm_dynamics::{ArmSimulator, TwoDofArm, TwoDofParams, TWO_DOF_ENCODERS};
-    use nm_trajectory::Trajectory;
-
-    fn config(j: usize) -> DnbsConfig {
-        DnbsConfig {
-            k1: 0.9,
-            k2: 0.5,
-            u0: [150.0, 15.0][j],
-            inertia: [2.5, 0.1][j],
-            c1: 0.5,
-            c2: 2.0,
-            beta_dq: 5.0,
-            ekf1: EkfSettings { p0: 1.0, q: 1e-4, r: 10.0, eta: 1.0 },
-            ekf2: EkfSettings { p0: 1.0, q: 1e-3, r: 100.0, eta: 1.0 },
-            max_abs_q: 10.0,
-            max_abs_dq: 50.0,
-        }
-    }
-
-    /// Joint 1's MSE over 10 s on the 2-DOF arm with the given first-network sign.
-    fn joint1_mse(sign1: f64) -> f64 {
-        let mut ctl: Vec<Dnbs> = (0..2).map(|j| Dnbs::new(config(j)).unwrap()).collect();
-        ctl[0].sign1 = sign1;
-        let mut sim = ArmSimulator::new(TwoDofArm::new(TwoDofParams::dissertation()), &[0.0; 2], &[0.0; 2], &TWO_DOF_ENCODERS, 10);
-        let (tr, t) = (Trajectory::two_dof(), 0.0025);
-        let (mut qm, mut dqm, mut sum) = ([0.0; 2], [0.0; 2], 0.0);
-        for k in 0..4000u64 {
-            sim.measure(t, &mut qm, &mut dqm);
-            let mut u = [0.0; 2];
-            for j in 0..2 {
-                let r = Reference(tr.window(j, k, t).unwrap());
-                u[j] = ctl[j].step(Measurement::new(qm[j], dqm[j]), r, t).u;
-            }
-            sum += (sim.q()[0] - tr.position(0, k as f64 * t).unwrap()).powi(2);
-            if !sim.step(&u, t) {
-                return f64::INFINITY;
-            }
-        }
-        sum / 4000.0
-    }
-
-    #[test]
-    fn one_update_moves_the_virtual_control_against_the_error() {
-        let mut c = Dnbs::new(config(0)).unwrap();
-        let still = Measurement::new(0.0, 0.0);
-        let ahead = Reference([0.01, 0.01, 0.01]); // the joint lags its reference by 0.01 rad
-        c.step(still, ahead, 0.0025);
-        let alpha_before = c.prev.unwrap().2;
-        c.step(still, ahead, 0.0025);
-        let alpha_after = c.prev.unwrap().2;
-        assert!(alpha_after > alpha_before, "alpha1 {alpha_before} -> {alpha_after}: learning must ask for more velocity");
-    }
-
-    #[test]
-    fn the_literal_sign_on_the_first_network_makes_tracking_far_worse() {
-        let (ours, literal) = (joint1_mse(1.0), joint1_mse(-1.0));
-        eprintln!("joint 1 MSE over 10 s: convergent sign {ours:e}, literal sign {literal:e}");
-        assert!(literal > 100.0 * ours, "literal {literal:e} vs ours {ours:e}");
-    }
-}

@@ -79,7 +79,10 @@ pub fn run(mut ctl: Vec<Box<dyn JointController>>, duration: f64) -> Vec<Figures
             u[j] = ctl[j].step(Measurement::new(qm[j], dqm[j]), r, PERIOD).u;
             met[j].add(t, sim.q()[j] - r.0[0], u[j]);
         }
-        assert!(sim.step(&u, PERIOD), "integration failed at tick {k}");
+        if !sim.step(&u, PERIOD) {
+            // The arm left any sane state (a diverging controller): report infinite error.
+            return met.iter().map(|m| Figures { mse: f64::INFINITY, ..m.figures() }).collect();
+        }
     }
     met.iter().map(JointMetrics::figures).collect()
 }
