@@ -6,6 +6,7 @@
 mod children;
 mod record;
 mod run;
+mod sim;
 
 use clap::{Parser, Subcommand};
 
@@ -20,6 +21,8 @@ struct Cli {
 enum Command {
     /// Start a mesh from a launch file, watch it, and write the results.
     Run(run::RunArgs),
+    /// Run a launch file in one process, no IPC (tuning; the compute lower bound).
+    Sim(sim::SimArgs),
     /// The gateway process: plant and clock (started by `run`).
     Gateway(nm_gateway::Args),
     /// One joint's controller process (started by `run`).
@@ -32,6 +35,7 @@ fn main() -> std::process::ExitCode {
     let cli = Cli::parse();
     let (who, result) = match &cli.command {
         Command::Run(a) => ("neuromesh", run::run(a)),
+        Command::Sim(a) => ("neuromesh sim", sim::sim(a)),
         Command::Gateway(a) => ("gateway", nm_gateway::run(a)),
         Command::Joint(a) => ("joint", nm_joint::run(a)),
         Command::Reference(a) => ("reference", nm_reference::run(a)),

@@ -128,7 +128,7 @@ impl Recorder {
             trajectory,
             period: launch.run.period,
             n,
-            metrics: (0..n).map(|j| JointMetrics::new(launch.run.robot.torque_limits()[j], 1.0)).collect(),
+            metrics: launch.robot().effort_limits().into_iter().map(|limit| JointMetrics::new(limit, 1.0)).collect(),
             misses: vec![0; n],
             csv,
             received: 0,
@@ -169,7 +169,7 @@ impl Recorder {
     /// Finish: per-joint and run figures.
     pub fn finish(&mut self, launch: &Launch, mesh: &str) -> anyhow::Result<(Vec<JointResult>, RunResult)> {
         self.csv.flush().context("cannot write timeseries.csv")?;
-        let robot = launch.run.robot;
+        let robot = launch.robot();
         let joints = (0..self.n)
             .map(|j| {
                 let f = self.metrics[j].figures();
@@ -178,9 +178,9 @@ impl Recorder {
                     joint: j + 1,
                     scheme: scheme.to_string(),
                     mse: f.mse,
-                    published_mse: published_mse(robot, scheme, j),
+                    published_mse: published_mse(&robot.name, scheme, j),
                     max_abs_torque: f.max_abs_torque,
-                    torque_limit: robot.torque_limits()[j],
+                    torque_limit: robot.link[j].effort_limit,
                     deadline_misses: self.misses[j],
                     saturated_fraction: f.saturated_fraction,
                     mean_abs_du: f.mean_abs_du,
@@ -199,7 +199,7 @@ impl Recorder {
         });
         let run = RunResult {
             mesh: mesh.to_string(),
-            robot: robot.name().to_string(),
+            robot: robot.name.clone(),
             clock: format!("{:?}", launch.run.clock).to_lowercase(),
             period: self.period,
             duration: launch.run.duration,

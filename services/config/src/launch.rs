@@ -3,7 +3,7 @@ use serde::{Deserialize, Serialize};
 use nm_control::dnbc::{DnbcConfig, EkfSettings};
 use nm_control::dnbs::DnbsConfig;
 
-use crate::robots::Robot;
+use crate::robot::{RobotError, RobotFile};
 
 /// How the gateway paces ticks.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
@@ -30,7 +30,8 @@ impl core::str::FromStr for ClockMode {
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct RunSection {
-    pub robot: Robot,
+    /// The robot description file, relative to the launch file (docs/robots.md).
+    pub robot: String,
     /// Control period T, s.
     pub period: f64,
     /// Length of the run, s.
@@ -61,15 +62,29 @@ fn default_substeps() -> u32 {
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct ReferenceSection {
-    /// Trajectory family: "two_dof" (SPEC §7).
+    /// Trajectory family of SPEC §7: "two_dof", "anat" or "pa10".
     pub trajectory: Trajectory,
+    /// Constant added to each joint's reference (e.g. the lift's start height), per joint; default 0.
+    #[serde(default)]
+    pub offsets: Vec<f64>,
 }
 
-/// Trajectories the reference generator knows.
+/// Trajectories the reference generator knows (SPEC §7).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "snake_case")]
 pub enum Trajectory {
     TwoDof,
+    Anat,
+    Pa10,
+}
+
+/// `[plant]`: the simulated plant's initial state (default: at rest at q = 0).
+#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct PlantSection {
+    /// Initial joint positions, one per joint (empty: all zero).
+    #[serde(default)]
+    pub q0: Vec<f64>,
 }
 
 /// Which controller a joint runs.
@@ -167,8 +182,15 @@ fn default_fallback() -> Fallback {
 #[serde(deny_unknown_fields)]
 pub struct Launch {
     pub run: RunSection,
+    #[serde(default)]
+    pub plant: PlantSection,
     pub reference: ReferenceSection,
     pub joint: Vec<JointSection>,
+    /// The robot file's content. In a launch file a user writes `run.robot`
+    /// (a path); the resolved launch file the launcher hands its children
+    /// carries the description inline, so every process sees the same robot.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub robot: Option<RobotFile>,
 }
 
 /// A launch file with its joints not yet parsed.
@@ -176,8 +198,12 @@ pub struct Launch {
 #[serde(deny_unknown_fields)]
 struct RawLaunch {
     run: RunSection,
+    #[serde(default)]
+    plant: PlantSection,
     reference: ReferenceSection,
     joint: Vec<toml::Table>,
+    #[serde(default)]
+    robot: Option<toml::Table>,
 }
 
 /// A launch file that cannot be used, with where and why.
@@ -213,23 +239,53 @@ impl Launch {
     /// Parsed in two stages so that an error inside a `[[joint]]` names the
     /// joint: the file as a whole first (joints kept as raw tables), then each
     /// joint on its own.
-    pub fn parse(text: &str, file: &str) -> Result<Self, LaunchError> {
-        let fail = |joint: Option<usize>, e: toml::de::Error| LaunchError {
+    ///
+    /// `load_robot(path)` returns the text of the robot file `run.robot` names
+    /// (relative to the launch file) and the name to use for it in errors; it
+    /// is not called when the description is inline (a resolved launch file).
+    pub fn parse(
+        text: &str,
+        file: &str,
+        load_robot: &dyn Fn(&str) -> Result<(String, String), String>,
+    ) -> Result<Self, LaunchError> {
+        let fail = |joint: Option<usize>, key: &str, message: String| LaunchError {
             file: file.to_string(),
             joint,
-            key: String::new(),
-            message: e.to_string().trim_end().replace('\n', "\n  "),
+            key: key.to_string(),
+            message,
         };
-        let raw: RawLaunch = toml::from_str(text).map_err(|e| fail(None, e))?;
+        let toml_fail = |joint, e: toml::de::Error| fail(joint, "", e.to_string().trim_end().replace('\n', "\n  "));
+        let raw: RawLaunch = toml::from_str(text).map_err(|e| toml_fail(None, e))?;
         let joint = raw
             .joint
             .into_iter()
             .enumerate()
-            .map(|(i, table)| JointSection::deserialize(table).map_err(|e| fail(Some(i + 1), e)))
+            .map(|(i, table)| JointSection::deserialize(table).map_err(|e| toml_fail(Some(i + 1), e)))
             .collect::<Result<Vec<_>, _>>()?;
-        let launch = Launch { run: raw.run, reference: raw.reference, joint };
+        let robot_err = |e: RobotError| fail(None, "run.robot", e.to_string());
+        let robot = match raw.robot {
+            Some(table) => RobotFile::parse(&toml::to_string(&table).unwrap_or_default(), &format!("{file} [robot]")),
+            None => {
+                let (text, name) = load_robot(&raw.run.robot).map_err(|e| fail(None, "run.robot", e))?;
+                RobotFile::parse(&text, &name)
+            }
+        }
+        .map_err(robot_err)?;
+        let launch = Launch { run: raw.run, plant: raw.plant, reference: raw.reference, joint, robot: Some(robot) };
         launch.validate(file)?;
         Ok(launch)
+    }
+
+    /// The robot (always present after [`Launch::parse`]).
+    pub fn robot(&self) -> &RobotFile {
+        self.robot.as_ref().expect("Launch::parse always sets the robot")
+    }
+
+    /// Initial position of every joint of the simulated plant.
+    pub fn q0(&self) -> Vec<f64> {
+        let mut q = self.plant.q0.clone();
+        q.resize(self.joint.len(), 0.0);
+        q
     }
 
     /// The launch file as TOML (what the launcher hands its children).
@@ -244,7 +300,7 @@ impl Launch {
 
     /// The bound u0 of joint `j` (0-based).
     pub fn u0(&self, j: usize) -> f64 {
-        let limit = self.run.robot.torque_limits()[j];
+        let limit = self.robot().link[j].effort_limit;
         self.joint[j].u0.unwrap_or(limit)
     }
 
@@ -269,10 +325,27 @@ impl Launch {
         if r.substeps == 0 {
             return Err(fail(None, "run.substeps", "must be at least 1".into()));
         }
-        let n = r.robot.joints();
+        let n = self.robot().joints();
         if self.joint.len() != n {
-            let msg = format!("robot {} has {n} joints, the file lists {}", r.robot.name(), self.joint.len());
+            let msg = format!("robot {} has {n} joints, the file lists {}", self.robot().name, self.joint.len());
             return Err(fail(None, "joint", msg));
+        }
+        if n > 8 {
+            return Err(fail(None, "run.robot", format!("{n} joints: a mesh carries at most 8")));
+        }
+        for (key, v) in [("plant.q0", &self.plant.q0), ("reference.offsets", &self.reference.offsets)] {
+            if v.len() > n || v.iter().any(|x| !x.is_finite()) {
+                return Err(fail(None, key, format!("at most {n} finite values, got {v:?}")));
+            }
+        }
+        let wanted = match self.reference.trajectory {
+            Trajectory::TwoDof => 2,
+            Trajectory::Anat => 5,
+            Trajectory::Pa10 => 7,
+        };
+        if wanted != n {
+            let msg = format!("the {:?} trajectory has {wanted} joints, the robot {n}", self.reference.trajectory);
+            return Err(fail(None, "reference.trajectory", msg));
         }
         for j in 0..n {
             self.validate_joint(j).map_err(|(key, msg)| fail(Some(j + 1), &key, msg))?;
@@ -281,7 +354,7 @@ impl Launch {
     }
 
     fn validate_joint(&self, j: usize) -> Result<(), (String, String)> {
-        let limit = self.run.robot.torque_limits()[j];
+        let limit = self.robot().link[j].effort_limit;
         let u0 = self.u0(j);
         if !(u0 > 0.0 && u0 <= limit) {
             return Err(("u0".into(), format!("must be in (0, {limit}] (the actuator limit), got {u0}")));
@@ -328,7 +401,9 @@ impl Launch {
             ekf2: ekf(d.ekf2),
             max_abs_q: d.max_abs_q,
             max_abs_dq: d.max_abs_dq,
-            chi1_0: 0.0,
+            // SPEC §6: the identifier starts where the reference starts (every
+            // trajectory shape is 0 at t = 0), not where the plant is.
+            chi1_0: self.reference.offsets.get(j).copied().unwrap_or(0.0),
         })
     }
 }

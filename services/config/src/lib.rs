@@ -5,7 +5,9 @@
 //! caller's job, and every error names the file, the joint and the key.
 
 mod launch;
-mod robots;
+mod published;
+pub mod robot;
 
 pub use launch::*;
-pub use robots::{published_mse, Robot};
+pub use published::published_mse;
+pub use robot::{RobotError, RobotFile};

@@ -21,18 +21,32 @@ pub const TWO_DOF_ENCODERS: [Encoder; 2] = [
 ];
 
 impl Encoder {
+    /// An encoder of the given resolution (rad or m per count; for a prismatic
+    /// joint the "revolution" is 2 pi metres), or an exact reading for `None`
+    /// (counts_per_rev = +inf: [`quantize`](Encoder::quantize) passes q through).
+    pub fn with_resolution(resolution: Option<f64>) -> Self {
+        match resolution {
+            Some(r) => Self { counts_per_rev: TAU / r },
+            None => Self { counts_per_rev: f64::INFINITY },
+        }
+    }
+
     /// Resolution `r = 2 pi / counts_per_rev` (rad per count).
     pub fn resolution(&self) -> f64 {
         TAU / self.counts_per_rev
     }
 
-    /// Quantized position `qm = floor(q / r) r` (rad), `r` = [`resolution`],
+    /// Quantized position `qm = floor(q / r) r` (rad), `r` = [`resolution`]
+    /// (q itself for an exact encoder, counts_per_rev = +inf),
     /// corrected for rounding so that `qm <= q < qm + r` holds in floating
     /// point. Returns NaN if `q` is not finite or `counts_per_rev` is not
     /// finite and positive.
     ///
     /// [`resolution`]: Encoder::resolution
     pub fn quantize(&self, q: f64) -> f64 {
+        if self.counts_per_rev == f64::INFINITY {
+            return if q.is_finite() { q } else { f64::NAN };
+        }
         let r = self.resolution();
         if !(q.is_finite() && r.is_finite() && r > 0.0) {
             return f64::NAN;

@@ -7,6 +7,9 @@
 //!   caller-provided slices, no allocation.
 //! * [`TwoDofArm`]: the 2-DOF direct-drive arm in closed form
 //!   (`docs/PLANTS.md`, dissertation Table 5.1).
+//! * [`SerialChain`]: any serial chain of up to [`MAX_DOF`] revolute or
+//!   prismatic joints from DH parameters (RNEA, CRBA, Cholesky forward
+//!   dynamics).
 //! * [`Rk4`]: fixed-step RK4 with zero-order-hold torque.
 //! * [`Encoder`], [`DifferentiatingEncoder`]: position quantization and
 //!   backward-difference velocity, as measured on the real arm.
@@ -15,11 +18,13 @@
 //! No clock, no files, no environment: time and the sample period are
 //! arguments.
 
+mod chain;
 mod encoder;
 mod integrate;
 mod sim;
 mod two_dof;
 
+pub use chain::{ChainError, DhConvention, JointType, LinkSpec, SerialChain, MAX_DOF};
 pub use encoder::{DifferentiatingEncoder, Encoder, TWO_DOF_ENCODERS};
 pub use integrate::Rk4;
 pub use sim::ArmSimulator;

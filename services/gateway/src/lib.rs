@@ -7,8 +7,8 @@ mod ipc;
 
 use anyhow::bail;
 use ipc_types::{joint_mode, process_kind, state_flags, JointState, Mesh, PlantState, MAX_JOINTS};
-use nm_config::{ClockMode, Launch, Robot};
-use nm_dynamics::{ArmSimulator, TwoDofArm, TwoDofParams, TWO_DOF_ENCODERS};
+use nm_config::{ClockMode, Launch};
+use nm_dynamics::{ArmSimulator, Encoder};
 use nm_runtime::{monotonic_ns, sleep_until_ns, stop_requested, until, MeshArgs};
 
 use crate::core::{CommandMixer, Plant};
@@ -24,14 +24,14 @@ pub struct Args {
     pub startup_timeout: f64,
 }
 
-/// The simulated plant a launch file names.
-pub fn build_plant(launch: &Launch) -> Box<dyn Plant> {
-    match launch.run.robot {
-        Robot::TwoDof => {
-            let arm = TwoDofArm::new(TwoDofParams::dissertation());
-            Box::new(ArmSimulator::new(arm, &[0.0; 2], &[0.0; 2], &TWO_DOF_ENCODERS, launch.run.substeps))
-        }
-    }
+/// The simulated plant a launch file names: the robot's serial chain, its
+/// encoders, the `[plant]` initial state, RK4 with the run's sub-steps.
+pub fn build_plant(launch: &Launch) -> anyhow::Result<Box<dyn Plant>> {
+    let robot = launch.robot();
+    let chain = robot.chain().map_err(|e| anyhow::anyhow!("robot {}: {e}", robot.name))?;
+    let encoders: Vec<Encoder> = robot.encoder_resolutions().into_iter().map(Encoder::with_resolution).collect();
+    let n = robot.joints();
+    Ok(Box::new(ArmSimulator::new(chain, &launch.q0(), &vec![0.0; n], &encoders, launch.run.substeps)))
 }
 
 /// Run the gateway until the launch file's duration is done (Ok) or something fails.
@@ -47,7 +47,7 @@ pub fn run(args: &Args) -> anyhow::Result<()> {
     let ports = Ports::open(&mesh, n)?;
     let _announcement = mesh.announce(process_kind::GATEWAY, 0)?;
     wait_for_mesh(&ports, n, args.startup_timeout)?;
-    let mut gw = Gateway::new(&launch, build_plant(&launch));
+    let mut gw = Gateway::new(&launch, build_plant(&launch)?);
     gw.run(&ports)
 }
 
@@ -102,12 +102,12 @@ struct TickData {
 impl Gateway {
     fn new(launch: &Launch, plant: Box<dyn Plant>) -> Self {
         let n = launch.joint.len();
-        let limits = launch.run.robot.torque_limits();
+        let limits = launch.robot().effort_limits();
         let fallback: Vec<_> = launch.joint.iter().map(|j| j.fallback).collect();
         let period_ns = (launch.run.period * 1e9).round() as u64;
         Self {
             plant,
-            mixer: CommandMixer::new(limits, &fallback),
+            mixer: CommandMixer::new(&limits, &fallback),
             n,
             period: launch.run.period,
             ticks: launch.ticks(),

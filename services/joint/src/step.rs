@@ -121,8 +121,8 @@ mod tests {
     }
 
     fn launch() -> Launch {
-        let text = include_str!("../../../launch/two_dof.toml");
-        Launch::parse(text, "two_dof.toml").unwrap()
+        let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../../launch/two_dof.toml");
+        nm_runtime::load_launch(&path).unwrap()
     }
 
     fn state(tick: u64, q: f64) -> JointState {

@@ -21,9 +21,12 @@ pub struct Args {
 
 /// The trajectory a launch file names.
 pub fn trajectory(launch: &Launch) -> Trajectory {
-    match launch.reference.trajectory {
-        nm_config::Trajectory::TwoDof => Trajectory::two_dof(),
-    }
+    let shapes = match launch.reference.trajectory {
+        nm_config::Trajectory::TwoDof => nm_trajectory::two_dof_shapes(),
+        nm_config::Trajectory::Anat => nm_trajectory::anat_shapes(),
+        nm_config::Trajectory::Pa10 => nm_trajectory::pa10_shapes(),
+    };
+    Trajectory::new(&shapes, &launch.reference.offsets)
 }
 
 struct JointOut {

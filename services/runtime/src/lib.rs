@@ -28,10 +28,18 @@ impl MeshArgs {
     }
 }
 
-/// Read and check a launch file; errors name the file and, where it applies, the joint and key.
+/// Read and check a launch file and the robot file it names (relative to the
+/// launch file's folder); errors name the file and, where it applies, the
+/// joint, link and key.
 pub fn load_launch(path: &std::path::Path) -> anyhow::Result<Launch> {
     let text = std::fs::read_to_string(path).with_context(|| format!("cannot read launch file {}", path.display()))?;
-    Ok(Launch::parse(&text, &path.display().to_string())?)
+    let dir = path.parent().unwrap_or(std::path::Path::new(".")).to_path_buf();
+    let load_robot = |rel: &str| -> Result<(String, String), String> {
+        let p = dir.join(rel);
+        let shown = p.display().to_string();
+        std::fs::read_to_string(&p).map(|t| (t, shown.clone())).map_err(|e| format!("cannot read robot file {shown}: {e}"))
+    };
+    Ok(Launch::parse(&text, &path.display().to_string(), &load_robot)?)
 }
 
 static STOP: AtomicBool = AtomicBool::new(false);

@@ -1,20 +1,30 @@
 use super::*;
 
+/// Robot files as the launch files name them (relative to launch/).
+fn robots(rel: &str) -> Result<(String, String), String> {
+    let dir = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../../launch");
+    std::fs::read_to_string(dir.join(rel)).map(|t| (t, rel.to_string())).map_err(|e| e.to_string())
+}
+
+fn parse(text: &str, file: &str) -> Result<Launch, LaunchError> {
+    Launch::parse(text, file, &robots)
+}
+
 const GOOD: &str = include_str!("../../../../launch/two_dof.toml");
 const DNBS: &str = include_str!("../../../../launch/two_dof_dnbs.toml");
 const MIXED: &str = include_str!("../../../../launch/two_dof_mixed.toml");
 
 #[test]
 fn the_shipped_launch_file_parses_and_round_trips() {
-    let l = Launch::parse(GOOD, "two_dof.toml").unwrap();
+    let l = parse(GOOD, "two_dof.toml").unwrap();
     assert_eq!(l.joint.len(), 2);
     assert_eq!(l.ticks(), 8000);
-    let again = Launch::parse(&l.to_toml(), "resolved").unwrap();
+    let again = parse(&l.to_toml(), "resolved").unwrap();
     assert_eq!(l, again);
 }
 
 fn err_of(text: &str) -> LaunchError {
-    Launch::parse(text, "f.toml").unwrap_err()
+    parse(text, "f.toml").unwrap_err()
 }
 
 #[test]
@@ -44,7 +54,7 @@ fn u0_may_not_exceed_the_actuator() {
 
 #[test]
 fn every_shipped_two_dof_launch_file_parses_with_its_schemes() {
-    let schemes = |text: &str| -> Vec<Scheme> { Launch::parse(text, "x").unwrap().joint.iter().map(|j| j.scheme).collect() };
+    let schemes = |text: &str| -> Vec<Scheme> { parse(text, "x").unwrap().joint.iter().map(|j| j.scheme).collect() };
     assert_eq!(schemes(GOOD), [Scheme::Dnbc, Scheme::Dnbc]);
     assert_eq!(schemes(DNBS), [Scheme::Dnbs, Scheme::Dnbs]);
     assert_eq!(schemes(MIXED), [Scheme::Dnbc, Scheme::Dnbs]);
@@ -56,7 +66,7 @@ const EKF2: &str = "ekf2 = { p0 = 1.0, q = 1e-3, r = 100.0, eta = 1.0 }";
 fn dnbs_err(from: &str, to: &str) -> LaunchError {
     // Replace the *second* occurrence: joint 2's value.
     let i = DNBS.match_indices(from).nth(1).expect("two occurrences").0;
-    Launch::parse(&format!("{}{to}{}", &DNBS[..i], &DNBS[i + from.len()..]), "d.toml").unwrap_err()
+    parse(&format!("{}{to}{}", &DNBS[..i], &DNBS[i + from.len()..]), "d.toml").unwrap_err()
 }
 
 #[test]
@@ -84,6 +94,6 @@ fn a_missing_gain_or_section_names_the_joint() {
     assert!(e.to_string().contains("missing field `k1`"), "{e}");
     // A dnbs joint with a [joint.dnbc] section only.
     let text = MIXED.replacen("scheme = \"dnbc\"", "scheme = \"dnbs\"", 1);
-    let e = Launch::parse(&text, "m.toml").unwrap_err();
+    let e = parse(&text, "m.toml").unwrap_err();
     assert_eq!((e.joint, e.key.as_str()), (Some(1), "dnbs"), "{e}");
 }

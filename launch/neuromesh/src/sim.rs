@@ -1,0 +1,73 @@
+//! `neuromesh sim`: a launch file run in one process and one thread, no IPC —
+//! the same plant, controllers, reference, mixing and recording as the mesh,
+//! called directly. For tuning gains quickly, and as the pure-compute lower
+//! bound the mesh is measured against. A lockstep mesh run of the same launch
+//! file gives the same numbers bit for bit (system test).
+
+use std::path::PathBuf;
+
+use anyhow::Context;
+use ipc_types::{joint_mode, state_flags, JointState, PlantState};
+use nm_gateway::core::CommandMixer;
+use nm_joint::step::{build_controller, Stepper};
+use nm_runtime::monotonic_ns;
+
+use crate::record::{table, write_results, Recorder};
+
+/// Arguments of `neuromesh sim`.
+#[derive(Debug, Clone, clap::Args)]
+pub struct SimArgs {
+    /// The launch file (TOML).
+    pub launch: PathBuf,
+    /// Directory for results.json, run.json and timeseries.csv.
+    #[arg(long)]
+    pub out: PathBuf,
+    /// Override the launch file's duration, s.
+    #[arg(long)]
+    pub duration: Option<f64>,
+}
+
+pub fn sim(args: &SimArgs) -> anyhow::Result<()> {
+    let mut launch = nm_runtime::load_launch(&args.launch)?;
+    if let Some(d) = args.duration {
+        launch.run.duration = d;
+        launch.validate(&args.launch.display().to_string())?;
+    }
+    std::fs::create_dir_all(&args.out).with_context(|| format!("cannot create {}", args.out.display()))?;
+    let n = launch.joint.len();
+    let mut plant = nm_gateway::build_plant(&launch)?;
+    let mut joints = (0..n)
+        .map(|j| Ok(Stepper::new(build_controller(&launch, j).with_context(|| format!("joint {}", j + 1))?, j as u32 + 1)))
+        .collect::<anyhow::Result<Vec<_>>>()?;
+    let fallback: Vec<_> = launch.joint.iter().map(|j| j.fallback).collect();
+    let mut mixer = CommandMixer::new(&launch.robot().effort_limits(), &fallback);
+    let tr = nm_reference::trajectory(&launch);
+    let mut rec = Recorder::new(&launch, tr.clone(), &args.out)?;
+    let (period, ticks) = (launch.run.period, launch.ticks());
+    let (mut q, mut dq, mut u) = (vec![0.0; n], vec![0.0; n], vec![0.0; n]);
+    let mut out = PlantState::empty(n);
+    for k in 0..ticks {
+        let time = k as f64 * period;
+        plant.read(period, &mut q, &mut dq);
+        out.q_meas[..n].copy_from_slice(&q);
+        out.dq_meas[..n].copy_from_slice(&dq);
+        plant.truth(&mut out.q[..n], &mut out.dq[..n]);
+        let flags = if k + 1 == ticks { state_flags::LAST_TICK } else { 0 };
+        for j in 0..n {
+            let u_applied = if k == 0 { f64::NAN } else { u[j] };
+            let s = JointState { tick: k, time, q: q[j], dq: dq[j], u_applied, period, joint: j as u32 + 1, flags };
+            let window = tr.window(j, k, period).expect("trajectory covers every joint (checked at parse)");
+            let c = joints[j].step(&s, window);
+            (u[j], _) = mixer.select(j, Some(c.u));
+            (out.u[j], out.chi1[j], out.mode[j], out.misses[j]) = (u[j], c.chi1, joint_mode::CONTROLLER, 0);
+        }
+        (out.tick, out.time, out.flags) = (k, time, flags);
+        plant.apply(&u, period).map_err(|e| anyhow::anyhow!("tick {k}: {e}"))?;
+        rec.add(&out, monotonic_ns())?;
+    }
+    let (joints, run) = rec.finish(&launch, "in-process")?;
+    write_results(&args.out, &joints, &run)?;
+    println!("{}", table(&joints, &run));
+    println!("results: {}", args.out.join("results.json").display());
+    Ok(())
+}
