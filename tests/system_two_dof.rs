@@ -6,43 +6,18 @@ use std::time::Duration;
 
 use support::*;
 
-/// Published real-time figures (SPEC §8), rad², and the actuator limits, N m.
+/// The 2-DOF arm's published real-time figures (SPEC §8), rad², and actuator limits, N m.
 const DNBC: [f64; 2] = [8.3325e-6, 1.5e-3];
 const DNBS: [f64; 2] = [4.1611e-5, 1.3e-3];
 const LIMITS: [f64; 2] = [150.0, 15.0];
 
-fn lockstep_run(launch: &str, tag: &str) -> (Ended, String) {
-    let run = MeshRun::start(launch, tag, &["--clock", "lockstep"], Duration::from_secs(240));
-    let mesh = run.mesh.clone();
-    let ended = run.wait();
-    assert!(ended.success, "run failed\nstdout:\n{}\nstderr:\n{}", ended.stdout, ended.stderr);
-    assert_eq!(ipc_types::mesh::count_mesh_files(&mesh), 0, "the run left shared-memory files");
-    (ended, mesh)
-}
-
-/// Check results.json and run.json of a full 20 s lockstep run: per joint the
-/// scheme, the MSE against the published figure, the torque and effort
-/// figures, no misses, nothing lost.
 fn check_full_run(e: &Ended, schemes: [&str; 2], published: [f64; 2]) -> serde_json::Value {
-    let results = json(&e.out, "results.json");
-    let joints = results.as_array().expect("results.json is a list");
-    assert_eq!(joints.len(), 2);
-    for (j, r) in joints.iter().enumerate() {
-        let f = |k: &str| r[k].as_f64().unwrap_or_else(|| panic!("joint {}: no {k} in {r}", j + 1));
-        assert_eq!(r["joint"].as_u64(), Some(j as u64 + 1));
-        assert_eq!(r["scheme"].as_str(), Some(schemes[j]));
-        assert_eq!(f("published_mse"), published[j]);
-        assert!(f("mse") <= published[j] && f("mse") > 0.0, "joint {}: mse {}", j + 1, f("mse"));
-        assert!(f("max_abs_torque") <= LIMITS[j], "joint {}: |tau| {}", j + 1, f("max_abs_torque"));
-        assert_eq!(f("torque_limit"), LIMITS[j]);
-        assert_eq!(r["deadline_misses"].as_u64(), Some(0), "joint {}", j + 1);
-        assert!(f("saturated_fraction") <= 0.01, "joint {}: saturated {}", j + 1, f("saturated_fraction"));
-        assert!(f("mean_abs_du") <= 0.05, "joint {}: mean |du| {}", j + 1, f("mean_abs_du"));
-        assert!(f("rms_torque") > 0.05 * LIMITS[j], "joint {}: rms {} (did the loop run?)", j + 1, f("rms_torque"));
+    let results = check_complete_run(&e.out, &schemes, 8000);
+    for (j, r) in results.as_array().unwrap().iter().enumerate() {
+        assert_eq!(r["published_mse"].as_f64(), Some(published[j]), "joint {}", j + 1);
+        assert_eq!(r["torque_limit"].as_f64(), Some(LIMITS[j]), "joint {}", j + 1);
+        assert!(r["rms_torque"].as_f64().unwrap() > 0.05 * LIMITS[j], "joint {}: holding the arm takes torque", j + 1);
     }
-    let run = json(&e.out, "run.json");
-    assert_eq!(run["ticks_received"].as_u64(), Some(8000), "{run}");
-    assert_eq!(run["lost_samples"].as_u64(), Some(0));
     results
 }
 

@@ -161,3 +161,55 @@ pub fn json(out: &std::path::Path, name: &str) -> serde_json::Value {
     let text = std::fs::read_to_string(&path).unwrap_or_else(|e| panic!("{}: {e}", path.display()));
     serde_json::from_str(&text).unwrap_or_else(|e| panic!("{}: {e}", path.display()))
 }
+
+/// Check results.json and run.json of a complete lockstep run: per joint the
+/// scheme, the MSE at or below the published figure of its robot, scheme and
+/// joint, |tau| within the limit, no misses, a usable torque (SPEC §8 effort
+/// rule: saturated ≤ 1 %, mean |du| ≤ 5 % of the limit after the first
+/// second), the joint inside its position limits; nothing lost. Returns results.json.
+pub fn check_complete_run(out: &std::path::Path, schemes: &[&str], ticks: u64) -> serde_json::Value {
+    let results = json(out, "results.json");
+    let joints = results.as_array().expect("results.json is a list");
+    assert_eq!(joints.len(), schemes.len());
+    for (j, r) in joints.iter().enumerate() {
+        let f = |k: &str| r[k].as_f64().unwrap_or_else(|| panic!("joint {}: no {k} in {r}", j + 1));
+        let who = format!("joint {} ({})", j + 1, schemes[j]);
+        assert_eq!(r["joint"].as_u64(), Some(j as u64 + 1));
+        assert_eq!(r["scheme"].as_str(), Some(schemes[j]), "{who}");
+        assert!(f("mse") <= f("published_mse") && f("mse") > 0.0, "{who}: mse {} vs published {}", f("mse"), f("published_mse"));
+        assert!(f("max_abs_torque") <= f("torque_limit"), "{who}: |tau| {}", f("max_abs_torque"));
+        assert_eq!(r["deadline_misses"].as_u64(), Some(0), "{who}");
+        assert!(f("saturated_fraction") <= 0.01, "{who}: saturated {}", f("saturated_fraction"));
+        assert!(f("mean_abs_du") <= 0.05, "{who}: mean |du| {}", f("mean_abs_du"));
+        assert!(f("rms_torque") > 1e-3 * f("torque_limit"), "{who}: rms {} (did the loop run?)", f("rms_torque"));
+        assert_eq!(r["within_position_limits"].as_bool(), Some(true), "{who}: left its position limits: {r}");
+        assert_eq!(r["ticks"].as_u64(), Some(ticks), "{who}");
+    }
+    let run = json(out, "run.json");
+    assert_eq!(run["ticks_received"].as_u64(), Some(ticks), "{run}");
+    assert_eq!(run["lost_samples"].as_u64(), Some(0));
+    results
+}
+
+/// Run `neuromesh sim` (one process, no IPC) on a launch file.
+pub fn sim(launch: &str, out: &std::path::Path) {
+    let o = Command::new(NEUROMESH).current_dir(repo()).args(["sim", launch, "--out"]).arg(out).output().expect("run sim");
+    assert!(o.status.success(), "sim failed: {}", String::from_utf8_lossy(&o.stderr));
+}
+
+/// A complete `neuromesh run` in lockstep (watchdog 240 s) that must succeed
+/// and leave no shared-memory files. Returns how it ended and the mesh name.
+pub fn lockstep_run(launch: &str, tag: &str) -> (Ended, String) {
+    let run = MeshRun::start(launch, tag, &["--clock", "lockstep"], Duration::from_secs(240));
+    let mesh = run.mesh.clone();
+    let ended = run.wait();
+    assert!(ended.success, "run failed\nstdout:\n{}\nstderr:\n{}", ended.stdout, ended.stderr);
+    assert_eq!(ipc_types::mesh::count_mesh_files(&mesh), 0, "the run left shared-memory files");
+    (ended, mesh)
+}
+
+/// The process names of the launcher's "processes:" line of a finished run.
+pub fn process_names(ended: &Ended) -> Vec<String> {
+    let line = ended.stdout.lines().find(|l| l.starts_with("processes:")).expect("a processes: line");
+    line["processes:".len()..].split(',').filter_map(|p| p.trim().rsplit_once(' ').map(|(n, _)| n.to_string())).collect()
+}

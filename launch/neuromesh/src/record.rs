@@ -63,6 +63,11 @@ pub struct JointResult {
     pub mean_abs_du: f64,
     pub rms_torque: f64,
     pub ticks: u64,
+    /// Range of the joint's true position over the run, and whether it stayed
+    /// inside the robot file's position limits.
+    pub q_min: f64,
+    pub q_max: f64,
+    pub within_position_limits: bool,
 }
 
 /// `run.json`: the mesh as a whole.
@@ -102,6 +107,7 @@ pub struct Recorder {
     n: usize,
     metrics: Vec<JointMetrics>,
     misses: Vec<u32>,
+    q_range: Vec<(f64, f64)>,
     csv: std::io::BufWriter<std::fs::File>,
     pub received: u64,
     pub lost: u64,
@@ -130,6 +136,7 @@ impl Recorder {
             n,
             metrics: launch.robot().effort_limits().into_iter().map(|limit| JointMetrics::new(limit, 1.0)).collect(),
             misses: vec![0; n],
+            q_range: vec![(f64::INFINITY, f64::NEG_INFINITY); n],
             csv,
             received: 0,
             lost: 0,
@@ -160,6 +167,8 @@ impl Recorder {
             let qd = self.trajectory.position(j, s.time).unwrap_or(f64::NAN);
             self.metrics[j].add(s.time, s.q[j] - qd, s.u[j]);
             self.misses[j] = s.misses[j];
+            let r = &mut self.q_range[j];
+            *r = (r.0.min(s.q[j]), r.1.max(s.q[j]));
             write!(self.csv, ",{},{},{},{}", s.q[j], qd, s.chi1[j], s.u[j])?;
         }
         writeln!(self.csv).context("cannot write timeseries.csv")?;
@@ -174,6 +183,8 @@ impl Recorder {
             .map(|j| {
                 let f = self.metrics[j].figures();
                 let scheme = launch.joint[j].scheme.name();
+                let (q_min, q_max) = self.q_range[j];
+                let [lo, hi] = robot.link[j].position_limits;
                 JointResult {
                     joint: j + 1,
                     scheme: scheme.to_string(),
@@ -186,6 +197,9 @@ impl Recorder {
                     mean_abs_du: f.mean_abs_du,
                     rms_torque: f.rms_torque,
                     ticks: f.ticks,
+                    q_min,
+                    q_max,
+                    within_position_limits: lo <= q_min && q_max <= hi,
                 }
             })
             .collect();
@@ -231,15 +245,18 @@ pub fn write_results(out: &Path, joints: &[JointResult], run: &RunResult) -> any
 
 /// The table printed at the end of a run.
 pub fn table(joints: &[JointResult], run: &RunResult) -> String {
-    let mut s = String::from("joint  scheme  MSE (rad²)    published     max|tau| / limit    saturated  mean|du|  misses\n");
+    let mut s = String::from("joint  scheme  MSE          published     ratio    max|tau| / limit    saturated  mean|du|  misses  in limits\n");
     for j in joints {
         let published = j.published_mse.map_or("-".to_string(), |p| format!("{p:.4e}"));
+        let ratio = j.published_mse.map_or("-".to_string(), |p| format!("{:.1e}", j.mse / p));
         s += &format!(
-            "{:>5}  {:<6}  {:<12.4e}  {:<12}  {:>7.2} / {:<8.1}  {:>8.2}%  {:>7.2}%  {:>6}\n",
-            j.joint, j.scheme, j.mse, published, j.max_abs_torque, j.torque_limit,
-            100.0 * j.saturated_fraction, 100.0 * j.mean_abs_du, j.deadline_misses
+            "{:>5}  {:<6}  {:<11.4e}  {:<12}  {:>6}  {:>8.2} / {:<8.1}  {:>8.2}%  {:>7.2}%  {:>6}  {}\n",
+            j.joint, j.scheme, j.mse, published, ratio, j.max_abs_torque, j.torque_limit,
+            100.0 * j.saturated_fraction, 100.0 * j.mean_abs_du, j.deadline_misses,
+            if j.within_position_limits { "yes" } else { "NO" }
         );
     }
+    s += "(MSE in rad², m² for a prismatic joint; ratio = ours / published; effort figures after the first second)\n";
     s += &format!("{} of {} ticks, {} clock, {:.0} ticks/s", run.ticks_received, run.ticks_expected, run.clock, run.ticks_per_second);
     if let Some(l) = &run.round_trip_us {
         s += &format!(", round trip p50 {:.0} µs p99 {:.0} µs max {:.0} µs", l.p50, l.p99, l.max);

@@ -181,8 +181,15 @@ impl Dnbs {
     }
 
     /// Train both networks on what the previous step's outputs achieved.
+    ///
+    /// Anti-windup: no update after a step whose control sat on the bound.
+    /// The joint could not follow the networks then, so the errors say
+    /// nothing about their weights, and integrating them winds the outputs up
+    /// (on the PA10's start-up offset that turned into a limit cycle at the
+    /// bounds).
     fn learn(&mut self, m: &Measurement, r: &Reference, t: f64) {
-        if let Some((z1, z2, alpha1)) = self.prev {
+        let saturated = self.u_prev.abs() >= self.cfg.u0 * (1.0 - 1e-9);
+        if let (Some((z1, z2, alpha1)), false) = (self.prev, saturated) {
             let e1 = r.0[0] - m.q;
             let e2 = m.dq - alpha1;
             self.net1.update(&z1, self.sign1 * e1 / (2.0 * t));

@@ -41,7 +41,7 @@ pub fn dnbs_config(joint: usize) -> DnbsConfig {
         c1: 0.5,
         c2: 2.0,
         beta_dq: 5.0,
-        ekf1: EkfSettings { p0: 1.0, q: 1e-4, r: 10.0, eta: 1.0 },
+        ekf1: EkfSettings { p0: 0.1, q: 1e-6, r: 100.0, eta: 1.0 },
         ekf2: EkfSettings { p0: 1.0, q: 1e-3, r: 100.0, eta: 1.0 },
         max_abs_q: 10.0,
         max_abs_dq: 50.0,
