@@ -60,7 +60,7 @@ fn every_shipped_two_dof_launch_file_parses_with_its_schemes() {
     assert_eq!(schemes(MIXED), [Scheme::Dnbc, Scheme::Dnbs]);
 }
 
-const EKF1: &str = "ekf1 = { p0 = 1.0, q = 1e-4, r = 10.0, eta = 1.0 }";
+const EKF1: &str = "ekf1 = { p0 = 0.1, q = 1e-6, r = 100.0, eta = 1.0 }";
 const EKF2: &str = "ekf2 = { p0 = 1.0, q = 1e-3, r = 100.0, eta = 1.0 }";
 
 fn dnbs_err(from: &str, to: &str) -> LaunchError {
@@ -74,9 +74,9 @@ fn dnbs_ranges_are_checked_per_joint_and_key() {
     let cases = [
         ("k1 = 0.9", "k1 = -1.0", "dnbs.k1"),
         ("k2 = 0.5", "k2 = 1.2", "dnbs.k2"),
-        (EKF1, "ekf1 = { p0 = 1.0, q = 1e-4, r = 10.0, eta = 1.01 }", "dnbs.ekf1"),
+        (EKF1, "ekf1 = { p0 = 0.1, q = 1e-6, r = 100.0, eta = 1.01 }", "dnbs.ekf1"),
         (EKF2, "ekf2 = { p0 = 0.0, q = 1e-3, r = 100.0, eta = 1.0 }", "dnbs.ekf2"),
-        (EKF1, "ekf1 = { p0 = 1.0, q = -1e-4, r = 10.0, eta = 1.0 }", "dnbs.ekf1"),
+        (EKF1, "ekf1 = { p0 = 0.1, q = -1e-6, r = 100.0, eta = 1.0 }", "dnbs.ekf1"),
         (EKF2, "ekf2 = { p0 = 1.0, q = 1e-3, r = 0.0, eta = 1.0 }", "dnbs.ekf2"),
         ("c2 = 2.0", "c2 = -2.0", "dnbs.c2"),
     ];
