@@ -235,3 +235,60 @@ impl LinkFile {
         }
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use nm_dynamics::Dynamics;
+
+    const PA10: &str = include_str!("../../../launch/robots/pa10.toml");
+    const ANAT: &str = include_str!("../../../launch/robots/anat.toml");
+    const TWO_DOF: &str = include_str!("../../../launch/robots/two_dof.toml");
+
+    #[test]
+    fn the_shipped_robots_parse_into_chains() {
+        for (text, name, n) in [(PA10, "pa10", 7), (ANAT, "anat", 5), (TWO_DOF, "two_dof", 2)] {
+            let r = RobotFile::parse(text, name).unwrap();
+            assert_eq!((r.name.as_str(), r.joints()), (name, n));
+            assert_eq!(r.chain().unwrap().dof(), n);
+        }
+        let anat = RobotFile::parse(ANAT, "anat").unwrap();
+        assert!(anat.synthetic && anat.link[0].joint == JointKind::Prismatic);
+        assert_eq!(anat.link[0].position_limits, [0.57, 1.27]);
+    }
+
+    #[test]
+    fn the_two_dof_file_is_the_dissertation_arm() {
+        // Gravity torque at q = (pi/2, pi/4) from PLANTS.md: (39.7577, 1.2919) N m.
+        let chain = RobotFile::parse(TWO_DOF, "two_dof").unwrap().chain().unwrap();
+        let mut g = [0.0; 2];
+        chain.gravity(&[core::f64::consts::FRAC_PI_2, core::f64::consts::FRAC_PI_4], &mut g);
+        assert!((g[0] - 39.7577).abs() < 1e-4 && (g[1] - 1.2919).abs() < 1e-4, "{g:?}");
+    }
+
+    fn err(text: &str) -> RobotError {
+        RobotFile::parse(text, "r.toml").unwrap_err()
+    }
+
+    #[test]
+    fn errors_name_the_file_and_the_link() {
+        // Third link of the PA10 ("S3"): each mutation of its block.
+        let i = PA10.find("name = \"S3\"").unwrap();
+        let (head, tail) = PA10.split_at(i);
+        let with = |from: &str, to: &str| format!("{head}{}", tail.replacen(from, to, 1));
+        let cases = [
+            with("mass = 5.64\n", ""),                                          // missing field
+            with("joint = \"revolute\"", "joint = \"spherical\""),              // unknown joint type
+            with("inertia = [0.008124, 0.008124, 0.00572413]", "inertia = [0.008124, -0.008124, 0.00572413]"), // not positive definite
+            with("inertia = [0.008124, 0.008124, 0.00572413]", "inertia = [0.001, 0.001, 0.05]"), // triangle inequality
+            with("mass = 5.64", "mass = 0.0"),
+            with("effort_limit = 100.0", "effort_limit = 100.0\nencoder_counts_per_rev = -5"),
+        ];
+        for text in cases {
+            let e = err(&text);
+            assert_eq!(e.link.as_ref().map(|(i, n)| (*i, n.as_str())), Some((3, "S3")), "{e}");
+            assert!(e.to_string().starts_with("r.toml: link 3 (\"S3\"): "), "{e}");
+        }
+        assert!(err("name = 1").to_string().starts_with("r.toml: "));
+    }
+}
