@@ -282,6 +282,24 @@ impl JointController for Dnbc {
 
     fn resync(&mut self) {
         self.chi = None;
+        self.started = true;
+    }
+
+    fn snapshot(&self) -> crate::LearnedState {
+        crate::LearnedState {
+            scheme: "dnbc".into(),
+            nets: crate::snapshot_nets(&[&self.ekf1, &self.ekf2]),
+            memory: vec![self.u_prev],
+        }
+    }
+
+    /// The pending prediction is not restored (a snapshot is older than the
+    /// present sample): the next step starts from the measurement.
+    fn restore(&mut self, s: &crate::LearnedState) -> Result<(), String> {
+        crate::restore_nets(s, "dnbc", &mut [&mut self.ekf1, &mut self.ekf2], 1)?;
+        self.u_prev = crate::bound(s.memory[0], self.cfg.u0);
+        self.resync();
+        Ok(())
     }
 
     fn u0(&self) -> f64 {

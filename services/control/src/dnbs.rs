@@ -243,6 +243,28 @@ impl JointController for Dnbs {
         self.prev = None;
     }
 
+    fn snapshot(&self) -> crate::LearnedState {
+        crate::LearnedState {
+            scheme: "dnbs".into(),
+            nets: crate::snapshot_nets(&[&self.net1, &self.net2]),
+            memory: vec![self.period.unwrap_or(f64::NAN), self.u_prev],
+        }
+    }
+
+    /// Restores the period the weights were learned at, so the first step does
+    /// not reset them to the nominal law.
+    fn restore(&mut self, s: &crate::LearnedState) -> Result<(), String> {
+        let period = s.memory.first().copied().unwrap_or(f64::NAN);
+        if !(period > 0.0 && period.is_finite()) {
+            return Err("snapshot has no valid period".into());
+        }
+        crate::restore_nets(s, "dnbs", &mut [&mut self.net1, &mut self.net2], 2)?;
+        self.period = Some(period);
+        self.u_prev = crate::bound(s.memory[1], self.cfg.u0);
+        self.prev = None;
+        Ok(())
+    }
+
     fn u0(&self) -> f64 {
         self.cfg.u0
     }

@@ -83,6 +83,51 @@ pub trait JointController {
     /// Symmetry and definiteness of every EKF covariance (allocates: for
     /// checks and tests, not the per-step path).
     fn covariance_health(&self) -> CovarianceHealth;
+    /// The learned state (weights, covariances, last estimates) for a warm
+    /// restart. Allocates: call now and then, not every tick.
+    fn snapshot(&self) -> LearnedState;
+    /// Resume from a snapshot. Refused (state unchanged) if it is of another
+    /// scheme or shape, or holds a non-finite weight or a covariance that is not
+    /// symmetric positive definite.
+    fn restore(&mut self, s: &LearnedState) -> Result<(), String>;
+}
+
+/// What a controller has learned, as plain data (the joint process writes it
+/// to a snapshot file).
+#[derive(Debug, Clone, PartialEq)]
+pub struct LearnedState {
+    /// "dnbc" or "dnbs".
+    pub scheme: String,
+    /// Per network: weights (length L) and covariance (L x L, row-major).
+    pub nets: Vec<(Vec<f64>, Vec<f64>)>,
+    /// Scheme-specific memory (DNBC: the last estimates chi1, chi2 and output; DNBS: the period and output).
+    pub memory: Vec<f64>,
+}
+
+/// Put a snapshot's networks into EKF trainers, all or nothing.
+pub fn restore_nets(s: &LearnedState, scheme: &str, nets: &mut [&mut nm_neural::EkfTrainer], memory: usize) -> Result<(), String> {
+    if s.scheme != scheme {
+        return Err(format!("snapshot is of scheme {}, this controller is {scheme}", s.scheme));
+    }
+    if s.nets.len() != nets.len() || s.memory.len() != memory {
+        return Err(format!("snapshot has {} networks and {} memory values, expected {} and {memory}", s.nets.len(), s.memory.len(), nets.len()));
+    }
+    let backup = snapshot_nets(&nets.iter().map(|n| &**n).collect::<Vec<_>>());
+    for (i, (net, (w, p))) in nets.iter_mut().zip(&s.nets).enumerate() {
+        if w.len() != net.len() || !net.set_weights(w) || !net.set_covariance(p) {
+            for (net, (w, p)) in nets.iter_mut().zip(&backup) {
+                net.set_weights(w);
+                net.set_covariance(p);
+            }
+            return Err(format!("network {}: weights or covariance of the wrong size, not finite, or P not positive definite", i + 1));
+        }
+    }
+    Ok(())
+}
+
+/// A learned state's networks, from EKF trainers.
+pub fn snapshot_nets(nets: &[&nm_neural::EkfTrainer]) -> Vec<(Vec<f64>, Vec<f64>)> {
+    nets.iter().map(|n| (n.weights().to_vec(), n.covariance().transpose().as_slice().to_vec())).collect()
 }
 
 /// How healthy the EKF covariances of a controller are.

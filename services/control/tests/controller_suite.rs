@@ -169,3 +169,60 @@ fn ekf_covariance_stays_symmetric_positive_definite_over_a_long_run() {
         }
     }
 }
+
+#[test]
+fn a_restored_snapshot_resumes_as_if_never_stopped() {
+    use common::closed_loop::{new_plant, run_on};
+    for (name, make) in SCHEMES {
+        // Learn for 10 s and snapshot. Then, from the same plant state, the
+        // next 0.25 s under (a) the original controllers, uninterrupted, and
+        // (b) fresh controllers restored from the snapshot, which is what a
+        // restarted joint process does. (b) must track like (a): a restore
+        // loses only the one pending prediction.
+        let mut learned: Vec<_> = (0..2).map(make).collect();
+        let mut plant = new_plant();
+        run_on(&mut plant, &mut learned, 0.0, 10.0);
+        let mut warm: Vec<_> = (0..2).map(make).collect();
+        for (c, l) in warm.iter_mut().zip(&learned) {
+            let s = l.snapshot();
+            c.restore(&s).unwrap_or_else(|e| panic!("{name}: {e}"));
+            assert_eq!(c.snapshot().nets, s.nets, "{name}: restore is exact");
+        }
+        let mut cold: Vec<_> = (0..2).map(make).collect();
+        for c in cold.iter_mut() {
+            c.resync();
+        }
+        let warm_f = run_on(&mut plant.clone(), &mut warm, 10.0, 0.25);
+        let cold_f = run_on(&mut plant.clone(), &mut cold, 10.0, 0.25);
+        let on_f = run_on(&mut plant.clone(), &mut learned, 10.0, 0.25);
+        for j in 0..2 {
+            let (w, u, c) = (warm_f[j].mse, on_f[j].mse, cold_f[j].mse);
+            eprintln!("{name} joint {}: 0.25 s after a restart at 10 s: warm {w:e}, uninterrupted {u:e}, cold {c:e}", j + 1);
+            assert!((w - u).abs() <= 0.05 * u, "{name} joint {}: warm {w:e} vs uninterrupted {u:e}", j + 1);
+        }
+    }
+}
+
+#[test]
+fn a_mismatched_or_corrupt_snapshot_is_refused_and_changes_nothing() {
+    let good_dnbc = dnbc(0).snapshot();
+    let good_dnbs = dnbs(0).snapshot();
+    for (name, make) in SCHEMES {
+        let mut c = make(0);
+        c.step(Measurement::new(0.01, 0.1), Reference([0.0; 3]), PERIOD);
+        let before = c.snapshot();
+        let other = if name == "dnbc" { good_dnbs.clone() } else { good_dnbc.clone() };
+        assert!(c.restore(&other).is_err(), "{name}: took another scheme's snapshot");
+        let mut short = before.clone();
+        short.nets[0].0.pop();
+        assert!(c.restore(&short).is_err(), "{name}: took a short weight vector");
+        let mut nan = before.clone();
+        nan.nets[1].0[0] = f64::NAN;
+        assert!(c.restore(&nan).is_err(), "{name}: took a NaN weight");
+        let mut indefinite = before.clone();
+        let l = (indefinite.nets[1].1.len() as f64).sqrt() as usize;
+        indefinite.nets[1].1[l + 1] = -1.0; // P[1][1] < 0
+        assert!(c.restore(&indefinite).is_err(), "{name}: took an indefinite P");
+        assert_eq!(c.snapshot(), before, "{name}: a refused snapshot changed the controller");
+    }
+}

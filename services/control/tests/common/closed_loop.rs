@@ -59,18 +59,24 @@ pub fn dnbs_pair() -> Vec<Box<dyn JointController>> {
 /// Run `duration` seconds of the 2-DOF arm from rest at q = 0 with one
 /// controller per joint; the SPEC §8 figures per joint.
 pub fn run(mut ctl: Vec<Box<dyn JointController>>, duration: f64) -> Vec<Figures> {
-    let mut sim = ArmSimulator::new(
-        TwoDofArm::new(TwoDofParams::dissertation()),
-        &[0.0, 0.0],
-        &[0.0, 0.0],
-        &TWO_DOF_ENCODERS,
-        10,
-    );
+    run_on(&mut new_plant(), &mut ctl, 0.0, duration)
+}
+
+/// The simulated 2-DOF arm at rest at q = 0, encoders included.
+pub fn new_plant() -> ArmSimulator<TwoDofArm> {
+    ArmSimulator::new(TwoDofArm::new(TwoDofParams::dissertation()), &[0.0; 2], &[0.0; 2], &TWO_DOF_ENCODERS, 10)
+}
+
+/// Run `plant` from time `start` (s) for `duration` s under `ctl`; the
+/// figures (effort figures from `start` + 1 s). The plant keeps its state, so
+/// a run can be continued, or cloned and continued twice.
+pub fn run_on(sim: &mut ArmSimulator<TwoDofArm>, ctl: &mut [Box<dyn JointController>], start: f64, duration: f64) -> Vec<Figures> {
     let tr = Trajectory::two_dof();
-    let mut met: Vec<_> = (0..2).map(|j| JointMetrics::new(LIMITS[j], 1.0)).collect();
-    let ticks = (duration / PERIOD).round() as u64;
+    let mut met: Vec<_> = (0..2).map(|j| JointMetrics::new(LIMITS[j], start + 1.0)).collect();
+    let first = (start / PERIOD).round() as u64;
+    let ticks = first + (duration / PERIOD).round() as u64;
     let (mut qm, mut dqm) = ([0.0; 2], [0.0; 2]);
-    for k in 0..ticks {
+    for k in first..ticks {
         let t = k as f64 * PERIOD;
         sim.measure(PERIOD, &mut qm, &mut dqm);
         let mut u = [0.0; 2];
