@@ -51,8 +51,10 @@ fn a_mixed_mesh_runs_one_scheme_per_joint_and_tracks() {
 }
 
 #[test]
-fn every_process_is_separate_and_a_dead_joint_stops_the_mesh_naming_it() {
-    let mut run = MeshRun::start("launch/two_dof.toml", "kill", &["--clock", "realtime", "--duration", "60"], Duration::from_secs(60));
+fn every_process_is_separate_and_a_dead_joint_without_restart_policy_stops_the_mesh_naming_it() {
+    let launch = launch_variant("launch/two_dof.toml", "never", "[supervise]\njoints = { policy = \"never\" }");
+    let launch = launch.to_str().unwrap();
+    let mut run = MeshRun::start(launch, "kill", &["--clock", "realtime", "--duration", "60"], Duration::from_secs(60));
     let procs = run.processes();
     run.wait_line("running:");
     let names: Vec<&str> = procs.iter().map(|(n, _)| n.as_str()).collect();
@@ -66,7 +68,7 @@ fn every_process_is_separate_and_a_dead_joint_stops_the_mesh_naming_it() {
     unsafe { libc::kill(joint1 as libc::pid_t, libc::SIGKILL) };
     let ended = run.wait();
     assert!(!ended.success, "the launcher must fail when a joint dies");
-    assert!(ended.stderr.contains("joint 1") && ended.stderr.contains("signal 9"), "stderr: {}", ended.stderr);
+    assert!(ended.stderr.contains("joint 1") && ended.stderr.contains("signal 9") && ended.stderr.contains("policy never"), "stderr: {}", ended.stderr);
     for (name, pid) in &procs {
         assert!(!alive(*pid), "{name} (pid {pid}) outlived the mesh");
     }

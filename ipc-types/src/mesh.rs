@@ -211,6 +211,40 @@ impl Mesh {
     }
 }
 
+/// An opened request-response service of the mesh.
+pub type ReqRes<Q, A> = iceoryx2::service::port_factory::request_response::PortFactory<Ipc, Q, (), A, ()>;
+
+impl Mesh {
+    /// `mesh/events`: a buffer of 256 events per observer.
+    pub fn events(&self) -> Result<PubSub<MeshEvent>, MeshError> {
+        self.pubsub(ServiceId::Events, 256, 0)
+    }
+
+    fn control_builder(&self) -> Result<(String, iceoryx2::service::builder::request_response::Builder<CtlRequest, (), CtlResponse, (), Ipc>), MeshError> {
+        let (text, name) = self.name_of(ServiceId::Control)?;
+        let b = self
+            .node
+            .service_builder(&name)
+            .request_response::<CtlRequest, CtlResponse>()
+            .max_clients(8)
+            .max_servers(1)
+            .max_nodes(MAX_NODES);
+        Ok((text, b))
+    }
+
+    /// `mesh/control`, created by the launcher (its one server).
+    pub fn control_create(&self) -> Result<ReqRes<CtlRequest, CtlResponse>, MeshError> {
+        let (text, b) = self.control_builder()?;
+        b.open_or_create().map_err(|e| err(text, e))
+    }
+
+    /// `mesh/control`, opened by `neuromesh ctl`: fails if no launcher serves this mesh.
+    pub fn control_open(&self) -> Result<ReqRes<CtlRequest, CtlResponse>, MeshError> {
+        let (text, b) = self.control_builder()?;
+        b.open().map_err(|e| err(text, e))
+    }
+}
+
 /// Remove every file the mesh left under /dev/shm and /tmp/iceoryx2, and its
 /// config file. For the launcher at the end of a run (and tests), after all the
 /// mesh's processes have exited. Returns how many entries were removed.

@@ -25,6 +25,10 @@ pub enum ServiceId {
     Ready,
     /// `mesh/ready` (event).
     ReadyEvent,
+    /// `mesh/events`: fallbacks, restarts, warm starts…
+    Events,
+    /// `mesh/control` (request-response): `neuromesh ctl` → launcher.
+    Control,
 }
 
 /// The service name of `id` in mesh `mesh`, e.g. `neuromesh/two_dof-1a2b/joint/1/state`.
@@ -39,6 +43,8 @@ pub fn service_name(mesh: &str, id: ServiceId) -> String {
         ServiceId::PlantTick => "plant/tick".to_string(),
         ServiceId::Ready => "mesh/ready".to_string(),
         ServiceId::ReadyEvent => "mesh/ready-event".to_string(),
+        ServiceId::Events => "mesh/events".to_string(),
+        ServiceId::Control => "mesh/control".to_string(),
     };
     format!("neuromesh/{mesh}/{path}")
 }

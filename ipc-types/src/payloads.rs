@@ -103,8 +103,11 @@ pub struct JointCommand {
 pub mod joint_mode {
     /// The joint's controller command for this tick was applied.
     pub const CONTROLLER: u8 = 0;
-    /// The command missed the deadline: the joint's safe (fallback) command was applied.
+    /// The command missed the deadline (or the controller is not yet trusted
+    /// again): the joint's fallback was applied.
     pub const FALLBACK: u8 = 1;
+    /// The applied torque is slewing from the fallback's to the controller's.
+    pub const HANDOVER: u8 = 2;
 }
 
 /// Gateway → launcher and observers, once per tick: the whole plant.
@@ -182,4 +185,122 @@ impl PlantState {
             flags: 0,
         }
     }
+}
+
+/// Kinds of [`MeshEvent`].
+pub mod event_kind {
+    /// A joint's command missed the deadline: its fallback is applied (value: tick of the first miss).
+    pub const FALLBACK_ENGAGED: u32 = 1;
+    /// A joint's controller has control again, after the bumpless hand-over (value: fallback ticks).
+    pub const CONTROL_RESTORED: u32 = 2;
+    /// A process exited (value: exit code, or -signal).
+    pub const PROCESS_EXITED: u32 = 3;
+    /// A process was started again by the supervisor (value: restarts so far).
+    pub const PROCESS_RESTARTED: u32 = 4;
+    /// A controller resumed from a snapshot (value: the snapshot's tick).
+    pub const WARM_START: u32 = 5;
+    /// A controller started with nothing learned (value: 1 if a snapshot was refused).
+    pub const COLD_START: u32 = 6;
+}
+
+/// Anyone → launcher and observers: something happened in the mesh.
+#[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
+#[repr(C)]
+#[type_name("neuromesh.MeshEvent.v1")]
+pub struct MeshEvent {
+    /// Plant tick when it happened (the latest known to the sender).
+    pub tick: u64,
+    /// [`event_kind`] value.
+    pub kind: u32,
+    /// Joint concerned, 1-based (0: none).
+    pub joint: u32,
+    /// Kind-specific value.
+    pub value: f64,
+}
+
+/// Commands of [`CtlRequest::command`].
+pub mod ctl_command {
+    pub const STATUS: u32 = 1;
+    pub const KILL: u32 = 2;
+    pub const RESTART: u32 = 3;
+    pub const STOP: u32 = 4;
+}
+
+/// `neuromesh ctl` → launcher.
+#[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
+#[repr(C)]
+#[type_name("neuromesh.CtlRequest.v1")]
+pub struct CtlRequest {
+    /// [`ctl_command`] value.
+    pub command: u32,
+    /// Joint for KILL / RESTART, 1-based.
+    pub joint: u32,
+}
+
+/// Most processes a status reply lists.
+pub const MAX_PROCESSES: usize = MAX_JOINTS + 4;
+
+/// States of [`ProcessStatus::state`].
+pub mod process_state {
+    pub const STARTING: u32 = 1;
+    pub const RUNNING: u32 = 2;
+    /// Exited; waiting out the restart back-off.
+    pub const BACKOFF: u32 = 3;
+    /// Exited for good (policy, limit, or the mesh is ending).
+    pub const STOPPED: u32 = 4;
+}
+
+/// One process in a status reply.
+#[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
+#[repr(C)]
+pub struct ProcessStatus {
+    /// "gateway", "reference", "joint 3", NUL-padded.
+    pub name: [u8; 16],
+    /// [`process_state`] value.
+    pub state: u32,
+    pub pid: u32,
+    pub restarts: u32,
+    /// Joint, 1-based (0: not a controller).
+    pub joint: u32,
+    /// Ticks this joint spent under its fallback so far.
+    pub fallback_ticks: u64,
+    /// Last fault, e.g. "killed by signal 9 at t = 5.00 s", NUL-padded UTF-8.
+    pub last_fault: [u8; 96],
+}
+
+/// Launcher → `neuromesh ctl`.
+#[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
+#[repr(C)]
+#[type_name("neuromesh.CtlResponse.v1")]
+pub struct CtlResponse {
+    /// 1 if the command was carried out.
+    pub ok: u32,
+    /// Entries of `processes` in use.
+    pub count: u32,
+    /// Current plant tick.
+    pub tick: u64,
+    pub processes: [ProcessStatus; MAX_PROCESSES],
+    /// What was done, or why not, NUL-padded UTF-8.
+    pub message: [u8; 160],
+}
+
+/// Copy `s` into a NUL-padded fixed buffer, cut at a character boundary.
+pub fn put_str<const N: usize>(s: &str) -> [u8; N] {
+    let mut out = [0u8; N];
+    let mut end = s.len().min(N);
+    while !s.is_char_boundary(end) {
+        end -= 1;
+    }
+    out[..end].copy_from_slice(&s.as_bytes()[..end]);
+    out
+}
+
+/// The text of a NUL-padded buffer.
+pub fn get_str(b: &[u8]) -> String {
+    let end = b.iter().position(|&c| c == 0).unwrap_or(b.len());
+    String::from_utf8_lossy(&b[..end]).into_owned()
+}
+
+impl ProcessStatus {
+    pub const EMPTY: Self = Self { name: [0; 16], state: 0, pid: 0, restarts: 0, joint: 0, fallback_ticks: 0, last_fault: [0; 96] };
 }

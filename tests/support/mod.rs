@@ -213,3 +213,18 @@ pub fn process_names(ended: &Ended) -> Vec<String> {
     let line = ended.stdout.lines().find(|l| l.starts_with("processes:")).expect("a processes: line");
     line["processes:".len()..].split(',').filter_map(|p| p.trim().rsplit_once(' ').map(|(n, _)| n.to_string())).collect()
 }
+
+/// A copy of a repository launch file with `extra` TOML appended (and the
+/// robot named by its absolute path), in a fresh temporary folder.
+pub fn launch_variant(launch: &str, tag: &str, extra: &str) -> PathBuf {
+    let text = std::fs::read_to_string(repo().join(launch)).unwrap();
+    let dir = repo().join(launch).parent().unwrap().canonicalize().unwrap();
+    let robot_line = text.lines().find(|l| l.starts_with("robot = ")).expect("a robot line");
+    let rel = robot_line.trim_start_matches("robot = ").trim_matches('"');
+    let text = text.replace(robot_line, &format!("robot = {:?}", dir.join(rel).display().to_string()));
+    let out = std::env::temp_dir().join(unique_mesh(tag));
+    std::fs::create_dir_all(&out).unwrap();
+    let path = out.join("launch.toml");
+    std::fs::write(&path, format!("{text}\n{extra}\n")).unwrap();
+    path
+}

@@ -48,14 +48,15 @@ impl MeshChild {
         self.exited
     }
 
-    fn signal(&self, sig: libc::c_int) {
+    /// Send a signal to the process (if it has not been reaped yet).
+    pub fn signal(&self, sig: libc::c_int) {
         // SAFETY: signalling our own child by pid.
         unsafe { libc::kill(self.child.id() as libc::pid_t, sig) };
     }
 }
 
 /// Stop every child still running: SIGTERM, then SIGKILL after `grace`.
-pub fn stop_all(children: &mut [MeshChild], grace: Duration) {
+pub fn stop_all(mut children: Vec<&mut MeshChild>, grace: Duration) {
     for c in children.iter_mut() {
         if c.poll().is_none() {
             c.signal(libc::SIGTERM);

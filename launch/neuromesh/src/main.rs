@@ -4,9 +4,11 @@
 //! built from another version of the wire types.
 
 mod children;
+mod ctl;
 mod record;
 mod run;
 mod sim;
+mod supervise;
 
 use clap::{Parser, Subcommand};
 
@@ -23,6 +25,8 @@ enum Command {
     Run(run::RunArgs),
     /// Run a launch file in one process, no IPC (tuning; the compute lower bound).
     Sim(sim::SimArgs),
+    /// Control a running mesh: status, kill or restart a joint's controller, stop.
+    Ctl(ctl::CtlArgs),
     /// The gateway process: plant and clock (started by `run`).
     Gateway(nm_gateway::Args),
     /// One joint's controller process (started by `run`).
@@ -36,6 +40,7 @@ fn main() -> std::process::ExitCode {
     let (who, result) = match &cli.command {
         Command::Run(a) => ("neuromesh", run::run(a)),
         Command::Sim(a) => ("neuromesh sim", sim::sim(a)),
+        Command::Ctl(a) => ("neuromesh ctl", ctl::ctl(a)),
         Command::Gateway(a) => ("gateway", nm_gateway::run(a)),
         Command::Joint(a) => ("joint", nm_joint::run(a)),
         Command::Reference(a) => ("reference", nm_reference::run(a)),

@@ -59,6 +59,10 @@ pub struct JointResult {
     pub max_abs_torque: f64,
     pub torque_limit: f64,
     pub deadline_misses: u32,
+    /// Ticks the joint was under its fallback or in the hand-over back to its controller.
+    pub fallback_ticks: u64,
+    /// Times the supervisor started this joint's controller again.
+    pub restarts: u32,
     pub saturated_fraction: f64,
     pub mean_abs_du: f64,
     pub rms_torque: f64,
@@ -107,6 +111,7 @@ pub struct Recorder {
     n: usize,
     metrics: Vec<JointMetrics>,
     misses: Vec<u32>,
+    fallback_ticks: Vec<u64>,
     q_range: Vec<(f64, f64)>,
     csv: std::io::BufWriter<std::fs::File>,
     pub received: u64,
@@ -127,7 +132,7 @@ impl Recorder {
         let mut csv = std::io::BufWriter::new(file);
         let mut header = String::from("t");
         for j in 1..=n {
-            header += &format!(",q{j},qd{j},chi{j},u{j}");
+            header += &format!(",q{j},qd{j},chi{j},u{j},mode{j}");
         }
         writeln!(csv, "{header}")?;
         Ok(Self {
@@ -136,6 +141,7 @@ impl Recorder {
             n,
             metrics: launch.robot().effort_limits().into_iter().map(|limit| JointMetrics::new(limit, 1.0)).collect(),
             misses: vec![0; n],
+            fallback_ticks: vec![0; n],
             q_range: vec![(f64::INFINITY, f64::NEG_INFINITY); n],
             csv,
             received: 0,
@@ -167,16 +173,32 @@ impl Recorder {
             let qd = self.trajectory.position(j, s.time).unwrap_or(f64::NAN);
             self.metrics[j].add(s.time, s.q[j] - qd, s.u[j]);
             self.misses[j] = s.misses[j];
+            self.fallback_ticks[j] += u64::from(s.mode[j] != joint_mode::CONTROLLER);
             let r = &mut self.q_range[j];
             *r = (r.0.min(s.q[j]), r.1.max(s.q[j]));
-            write!(self.csv, ",{},{},{},{}", s.q[j], qd, s.chi1[j], s.u[j])?;
+            write!(self.csv, ",{},{},{},{},{}", s.q[j], qd, s.chi1[j], s.u[j], s.mode[j])?;
         }
         writeln!(self.csv).context("cannot write timeseries.csv")?;
         Ok(())
     }
 
     /// Finish: per-joint and run figures.
-    pub fn finish(&mut self, launch: &Launch, mesh: &str) -> anyhow::Result<(Vec<JointResult>, RunResult)> {
+    /// Fallback ticks per joint so far.
+    pub fn fallback_ticks(&self) -> &[u64] {
+        &self.fallback_ticks
+    }
+
+    /// The control period, s.
+    pub fn period(&self) -> f64 {
+        self.period
+    }
+
+    /// Plant time of the latest sample, s.
+    pub fn time(&self) -> f64 {
+        self.next_tick.saturating_sub(1) as f64 * self.period
+    }
+
+    pub fn finish(&mut self, launch: &Launch, mesh: &str, restarts: &[u32]) -> anyhow::Result<(Vec<JointResult>, RunResult)> {
         self.csv.flush().context("cannot write timeseries.csv")?;
         let robot = launch.robot();
         let joints = (0..self.n)
@@ -193,6 +215,8 @@ impl Recorder {
                     max_abs_torque: f.max_abs_torque,
                     torque_limit: robot.link[j].effort_limit,
                     deadline_misses: self.misses[j],
+                    fallback_ticks: self.fallback_ticks[j],
+                    restarts: restarts.get(j).copied().unwrap_or(0),
                     saturated_fraction: f.saturated_fraction,
                     mean_abs_du: f.mean_abs_du,
                     rms_torque: f.rms_torque,

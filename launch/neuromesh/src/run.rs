@@ -5,13 +5,14 @@ use std::path::{Path, PathBuf};
 use std::time::Duration;
 
 use anyhow::{bail, Context};
-use ipc_types::iceoryx2::port::{listener::Listener, subscriber::Subscriber};
+use ipc_types::iceoryx2::port::{listener::Listener, publisher::Publisher, server::Server, subscriber::Subscriber};
 use ipc_types::mesh::{remove_mesh_files, Ipc};
-use ipc_types::{process_kind, Mesh, PlantState, Ready};
+use ipc_types::{ctl_command, event_kind, process_kind, CtlRequest, CtlResponse, Mesh, MeshEvent, PlantState, Ready};
 use nm_config::Launch;
 use nm_runtime::{monotonic_ns, stop_requested};
 
-use crate::children::{describe, spawn, stop_all, MeshChild};
+use crate::children::{describe, stop_all};
+use crate::supervise::{Happening, Supervisor};
 use crate::record::{table, write_results, Recorder};
 
 /// Arguments of `neuromesh run`.
@@ -67,6 +68,17 @@ struct Watch {
     plant: Subscriber<Ipc, PlantState, ()>,
     plant_tick: Listener<Ipc>,
     ready: Subscriber<Ipc, Ready, ()>,
+    events_in: Subscriber<Ipc, MeshEvent, ()>,
+    events_out: Publisher<Ipc, MeshEvent, ()>,
+    control: Server<Ipc, CtlRequest, (), CtlResponse, ()>,
+}
+
+/// Why the watch ended without an error.
+enum End {
+    /// The gateway ran the whole duration.
+    Completed,
+    /// `neuromesh ctl stop`.
+    StoppedByCtl,
 }
 
 pub fn run(args: &RunArgs) -> anyhow::Result<()> {
@@ -75,89 +87,129 @@ pub fn run(args: &RunArgs) -> anyhow::Result<()> {
     std::fs::create_dir_all(&args.out).with_context(|| format!("cannot create {}", args.out.display()))?;
     let resolved = args.out.join("launch.resolved.toml");
     std::fs::write(&resolved, launch.to_toml()).with_context(|| format!("cannot write {}", resolved.display()))?;
+    // Snapshots are this run's own: never resume from an earlier run's.
+    let snapshots = args.out.join("snapshots");
+    let _ = std::fs::remove_dir_all(&snapshots);
     let mesh_name = mesh_name(args)?;
+    refuse_running_mesh(&mesh_name)?;
     println!("mesh: {mesh_name}");
-    let result = run_mesh(args, &launch, &mesh_name, &resolved);
+    let result = run_mesh(args, &launch, &mesh_name, &resolved, snapshots);
     remove_mesh_files(&mesh_name);
     result
 }
 
-fn run_mesh(args: &RunArgs, launch: &Launch, mesh_name: &str, resolved: &Path) -> anyhow::Result<()> {
+/// Two launchers must never share a mesh name; files a crashed run left are removed.
+fn refuse_running_mesh(name: &str) -> anyhow::Result<()> {
+    if !ipc_types::mesh::config_path(name).exists() {
+        return Ok(());
+    }
+    let running = Mesh::join(name, &format!("probe-{}", std::process::id())).is_ok_and(|m| m.control_open().is_ok());
+    if running {
+        bail!("a mesh named {name:?} is already running (`neuromesh ctl --mesh {name} status`); choose another --mesh");
+    }
+    let removed = remove_mesh_files(name);
+    eprintln!("neuromesh: removed {removed} files a previous run of mesh {name:?} left behind");
+    Ok(())
+}
+
+fn open_watch(mesh: &Mesh) -> anyhow::Result<Watch> {
+    let ctx = "launcher: mesh services";
+    Ok(Watch {
+        plant: mesh.plant_state()?.subscriber_builder().create().context(ctx)?,
+        plant_tick: mesh.plant_tick()?.listener_builder().create().context(ctx)?,
+        ready: mesh.ready()?.subscriber_builder().create().context(ctx)?,
+        events_in: mesh.events()?.subscriber_builder().create().context(ctx)?,
+        events_out: mesh.events()?.publisher_builder().create().context(ctx)?,
+        control: mesh.control_create()?.server_builder().create().context(ctx)?,
+    })
+}
+
+fn run_mesh(args: &RunArgs, launch: &Launch, mesh_name: &str, resolved: &Path, snapshots: PathBuf) -> anyhow::Result<()> {
     let mesh = Mesh::join(mesh_name, "launcher")?;
-    let watch = Watch {
-        plant: mesh.plant_state()?.subscriber_builder().create().context("launcher: plant/state")?,
-        plant_tick: mesh.plant_tick()?.listener_builder().create().context("launcher: plant/tick")?,
-        ready: mesh.ready()?.subscriber_builder().create().context("launcher: mesh/ready")?,
-    };
-    let trajectory = nm_reference::trajectory(launch);
-    let mut rec = Recorder::new(launch, trajectory, &args.out)?;
-    let mut children = Vec::new();
-    let outcome = start_and_watch(args, launch, &mesh, &watch, resolved, &mut children, &mut rec);
-    stop_all(&mut children, Duration::from_secs(3));
+    let watch = open_watch(&mesh)?;
+    let mut rec = Recorder::new(launch, nm_reference::trajectory(launch), &args.out)?;
+    let mut log = EventLog::create(&args.out.join("events.log"))?;
+    let mut sup = Supervisor::new(launch, mesh_name, resolved.to_path_buf(), snapshots);
+    let outcome = start_and_watch(args, launch, &mesh, &watch, &mut sup, &mut rec, &mut log);
+    sup.ending();
+    stop_all(sup.children(), Duration::from_secs(3));
     drain(&watch, &mut rec)?;
-    let (joints, run) = rec.finish(launch, mesh_name)?;
+    drain_events(&watch, &rec, &mut log);
+    let (joints, run) = rec.finish(launch, mesh_name, &sup.joint_restarts())?;
     write_results(&args.out, &joints, &run)?;
     println!("{}", table(&joints, &run));
     println!("results: {}", args.out.join("results.json").display());
-    outcome?;
-    if !run.complete {
-        bail!("run incomplete: {} of {} ticks received, {} lost", run.ticks_received, run.ticks_expected, run.lost_samples);
+    match outcome? {
+        End::StoppedByCtl => println!("stopped by `neuromesh ctl stop` at tick {}", run.ticks_received),
+        End::Completed if !run.complete => {
+            bail!("run incomplete: {} of {} ticks received, {} lost", run.ticks_received, run.ticks_expected, run.lost_samples)
+        }
+        End::Completed => {}
     }
     Ok(())
 }
 
 /// Start the gateway, wait until it is up, then the reference and the joints
 /// (so the gateway's subscriber sees their announcements), then watch until
-/// the gateway finishes or something fails.
+/// the gateway finishes or something fails, supervising and answering `ctl`.
 fn start_and_watch(
     args: &RunArgs,
     launch: &Launch,
     mesh: &Mesh,
     watch: &Watch,
-    resolved: &Path,
-    children: &mut Vec<MeshChild>,
+    sup: &mut Supervisor,
     rec: &mut Recorder,
-) -> anyhow::Result<()> {
-    let name = mesh.name();
-    children.push(spawn("gateway", "gateway", name, resolved, &[])?);
-    wait_ready(watch, children, process_kind::GATEWAY)?;
-    children.push(spawn("reference", "reference", name, resolved, &[])?);
-    for j in 1..=launch.joint.len() {
-        children.push(spawn(&format!("joint {j}"), "joint", name, resolved, &["--joint".into(), j.to_string()])?);
+    log: &mut EventLog,
+) -> anyhow::Result<End> {
+    sup.start(0, false)?;
+    wait_ready(watch, sup, process_kind::GATEWAY)?;
+    for i in 1..sup.procs.len() {
+        sup.start(i, false)?;
     }
-    let pids: Vec<String> = children.iter().map(|c| format!("{} {}", c.name, c.pid())).collect();
+    let pids: Vec<String> = sup.procs.iter().map(|p| format!("{} {}", p.name, p.child.as_ref().map_or(0, |c| c.pid()))).collect();
     println!("processes: {}", pids.join(", "));
     let mut progress = Progress::new(launch.ticks(), !args.quiet);
     let mut last_cleanup = monotonic_ns();
     loop {
-        let _ = watch.plant_tick.timed_wait(|_| {}, Duration::from_millis(50));
+        let _ = watch.plant_tick.timed_wait(|_| {}, Duration::from_millis(20));
         let before = rec.received;
         drain(watch, rec)?;
         if before == 0 && rec.received > 0 {
             println!("running: every process is up, the plant is ticking");
         }
         progress.show(rec.received);
+        drain_ready(watch, sup)?;
+        drain_events(watch, rec, log);
+        if serve_control(watch, sup, rec, log)? {
+            progress.done();
+            return Ok(End::StoppedByCtl);
+        }
         if stop_requested() {
             progress.done();
             bail!("interrupted: the mesh was stopped at tick {}", rec.received);
         }
-        for c in children.iter_mut() {
-            // A controller exits 0 once it has answered the last tick, which
-            // may be seen before the gateway's own exit: a success is an end.
-            match c.poll() {
-                Some(s) if s.success() && c.name != "gateway" => {}
-                Some(s) if s.success() => {
+        let mut exited = false;
+        for h in sup.poll(rec.time()) {
+            match h {
+                Happening::GatewayEnded(Ok(())) => {
                     progress.done();
-                    return Ok(());
+                    return Ok(End::Completed);
                 }
-                Some(s) => {
-                    progress.done();
-                    bail!("{} (pid {}) stopped unexpectedly: {}", c.name, c.pid(), describe(s));
+                Happening::GatewayEnded(Err(e)) => bail!("gateway stopped unexpectedly: {e}"),
+                Happening::Fatal(msg) => bail!("{msg}"),
+                Happening::Exited { name, joint, fault, restart_in } => {
+                    exited = true;
+                    let then = restart_in.map_or(String::new(), |s| format!("; restarting in {s:.2} s"));
+                    log.line(rec.time(), &format!("{name} exited: {fault}{then}"));
+                    publish(watch, rec, event_kind::PROCESS_EXITED, joint, 0.0);
                 }
-                None => {}
+                Happening::Restarted { name, joint, pid, restarts } => {
+                    log.line(rec.time(), &format!("{name} restarted (pid {pid}, restart {restarts})"));
+                    publish(watch, rec, event_kind::PROCESS_RESTARTED, joint, restarts as f64);
+                }
             }
         }
-        if monotonic_ns() - last_cleanup > 1_000_000_000 {
+        if exited || monotonic_ns() - last_cleanup > 1_000_000_000 {
             mesh.cleanup_dead_nodes();
             last_cleanup = monotonic_ns();
         }
@@ -165,17 +217,18 @@ fn start_and_watch(
 }
 
 /// Wait until a process of `kind` announces itself; fail if a child dies first.
-fn wait_ready(watch: &Watch, children: &mut [MeshChild], kind: u32) -> anyhow::Result<()> {
+fn wait_ready(watch: &Watch, sup: &mut Supervisor, kind: u32) -> anyhow::Result<()> {
     let give_up = monotonic_ns() + 30_000_000_000;
     loop {
         while let Some(r) = watch.ready.receive().context("launcher: mesh/ready")? {
+            sup.mark_ready(r.pid);
             if r.kind == kind {
                 return Ok(());
             }
         }
-        for c in children.iter_mut() {
-            if let Some(status) = c.poll() {
-                bail!("{} (pid {}) stopped during start-up: {}", c.name, c.pid(), describe(status));
+        for p in sup.procs.iter_mut() {
+            if let Some(status) = p.child.as_mut().and_then(|c| c.poll()) {
+                bail!("{} stopped during start-up: {}", p.name, describe(status));
             }
         }
         if stop_requested() || monotonic_ns() > give_up {
@@ -190,6 +243,92 @@ fn drain(watch: &Watch, rec: &mut Recorder) -> anyhow::Result<()> {
         rec.add(&s, monotonic_ns())?;
     }
     Ok(())
+}
+
+fn drain_ready(watch: &Watch, sup: &mut Supervisor) -> anyhow::Result<()> {
+    while let Some(r) = watch.ready.receive().context("launcher: mesh/ready")? {
+        sup.mark_ready(r.pid);
+    }
+    Ok(())
+}
+
+fn publish(watch: &Watch, rec: &Recorder, kind: u32, joint: u32, value: f64) {
+    let tick = rec.received.saturating_sub(1);
+    let _ = watch.events_out.send_copy(MeshEvent { tick, kind, joint, value });
+}
+
+/// Write the mesh's events into events.log and on standard output.
+fn drain_events(watch: &Watch, rec: &Recorder, log: &mut EventLog) {
+    while let Ok(Some(e)) = watch.events_in.receive() {
+        let what = match e.kind {
+            event_kind::FALLBACK_ENGAGED => "fallback engaged (command missed the deadline)".to_string(),
+            event_kind::CONTROL_RESTORED => format!("control handed back to the controller ({} ticks under fallback so far)", e.value),
+            event_kind::WARM_START => format!("controller warm-started from its snapshot of tick {}", e.value),
+            event_kind::COLD_START if e.value > 0.0 => "controller started cold (its snapshot was refused)".to_string(),
+            event_kind::COLD_START => "controller started cold".to_string(),
+            _ => continue, // the launcher's own events are logged where they happen
+        };
+        let t = if e.tick > 0 { e.tick as f64 * rec.period() } else { rec.time() };
+        log.line(t, &format!("joint {}: {what}", e.joint));
+    }
+}
+
+/// Answer `neuromesh ctl` requests; true if asked to stop the mesh.
+fn serve_control(watch: &Watch, sup: &mut Supervisor, rec: &Recorder, log: &mut EventLog) -> anyhow::Result<bool> {
+    let mut stop = false;
+    while let Some(req) = watch.control.receive().context("launcher: mesh/control")? {
+        let r = *req.payload();
+        let (ok, message) = match r.command {
+            ctl_command::STATUS => (true, String::new()),
+            ctl_command::KILL => flat(sup.kill(r.joint)),
+            ctl_command::RESTART => flat(sup.restart(r.joint)),
+            ctl_command::STOP => {
+                stop = true;
+                (true, "stopping the mesh".to_string())
+            }
+            other => (false, format!("unknown command {other}")),
+        };
+        if !message.is_empty() {
+            log.line(rec.time(), &format!("ctl: {message}"));
+        }
+        let (processes, count) = sup.status(rec.fallback_ticks());
+        let resp = CtlResponse {
+            ok: ok as u32,
+            count,
+            tick: rec.received.saturating_sub(1),
+            processes,
+            message: ipc_types::put_str(&message),
+        };
+        let _ = req.send_copy(resp);
+    }
+    Ok(stop)
+}
+
+fn flat(r: Result<String, String>) -> (bool, String) {
+    match r {
+        Ok(m) => (true, m),
+        Err(m) => (false, m),
+    }
+}
+
+/// events.log in the run directory, echoed on standard output.
+struct EventLog {
+    file: std::io::BufWriter<std::fs::File>,
+}
+
+impl EventLog {
+    fn create(path: &Path) -> anyhow::Result<Self> {
+        let file = std::fs::File::create(path).with_context(|| format!("cannot create {}", path.display()))?;
+        Ok(Self { file: std::io::BufWriter::new(file) })
+    }
+
+    fn line(&mut self, t: f64, what: &str) {
+        use std::io::Write;
+        let line = format!("t = {t:9.4} s  {what}");
+        println!("{line}");
+        let _ = writeln!(self.file, "{line}");
+        let _ = self.file.flush();
+    }
 }
 
 /// A progress bar on a terminal, a line every few seconds otherwise.

@@ -7,8 +7,7 @@
 use std::path::PathBuf;
 
 use anyhow::Context;
-use ipc_types::{joint_mode, state_flags, JointState, PlantState};
-use nm_gateway::core::CommandMixer;
+use ipc_types::{state_flags, JointState, PlantState};
 use nm_joint::step::{build_controller, Stepper};
 use nm_runtime::monotonic_ns;
 
@@ -39,8 +38,7 @@ pub fn sim(args: &SimArgs) -> anyhow::Result<()> {
     let mut joints = (0..n)
         .map(|j| Ok(Stepper::new(build_controller(&launch, j).with_context(|| format!("joint {}", j + 1))?, j as u32 + 1)))
         .collect::<anyhow::Result<Vec<_>>>()?;
-    let fallback: Vec<_> = launch.joint.iter().map(|j| j.fallback).collect();
-    let mut mixer = CommandMixer::new(&launch.robot().effort_limits(), &fallback);
+    let mut mixer = nm_gateway::core::mixer(&launch);
     let tr = nm_reference::trajectory(&launch);
     let mut rec = Recorder::new(&launch, tr.clone(), &args.out)?;
     let (period, ticks) = (launch.run.period, launch.ticks());
@@ -58,14 +56,15 @@ pub fn sim(args: &SimArgs) -> anyhow::Result<()> {
             let s = JointState { tick: k, time, q: q[j], dq: dq[j], u_applied, period, joint: j as u32 + 1, flags };
             let window = tr.window(j, k, period).expect("trajectory covers every joint (checked at parse)");
             let c = joints[j].step(&s, window);
-            (u[j], _) = mixer.select(j, Some(c.u));
-            (out.u[j], out.chi1[j], out.mode[j], out.misses[j]) = (u[j], c.chi1, joint_mode::CONTROLLER, 0);
+            let a = mixer.select(j, Some(c.u), q[j], dq[j], f64::NAN);
+            u[j] = a.u;
+            (out.u[j], out.chi1[j], out.mode[j], out.misses[j]) = (u[j], c.chi1, a.mode, 0);
         }
         (out.tick, out.time, out.flags) = (k, time, flags);
         plant.apply(&u, period).map_err(|e| anyhow::anyhow!("tick {k}: {e}"))?;
         rec.add(&out, monotonic_ns())?;
     }
-    let (joints, run) = rec.finish(&launch, "in-process")?;
+    let (joints, run) = rec.finish(&launch, "in-process", &[])?;
     write_results(&args.out, &joints, &run)?;
     println!("{}", table(&joints, &run));
     println!("results: {}", args.out.join("results.json").display());

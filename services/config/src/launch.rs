@@ -46,6 +46,102 @@ pub struct RunSection {
     /// RK4 sub-steps of the simulated plant per period.
     #[serde(default = "default_substeps")]
     pub substeps: u32,
+    /// Missed ticks in a row during which the last torque is held and the
+    /// controller may take over again at once; past them the joint's fallback
+    /// law engages and the controller must earn the joint back.
+    #[serde(default = "default_grace_ticks")]
+    pub grace_ticks: u32,
+    /// After a fallback, a controller must send valid commands for this many
+    /// consecutive ticks before it gets the joint back.
+    #[serde(default = "default_handback_ticks")]
+    pub handback_ticks: u32,
+    /// During a hand-over (and entering a fallback), the applied torque moves
+    /// at most this fraction of the joint's limit per tick.
+    #[serde(default = "default_handback_step")]
+    pub handback_step: f64,
+    /// Controllers snapshot their learned state every this many seconds of plant time.
+    #[serde(default = "default_snapshot_period")]
+    pub snapshot_period: f64,
+    /// Realtime mode: the gateway and the controllers run under SCHED_FIFO at
+    /// this priority (1–99; 0: normal scheduling). Where not permitted they say
+    /// so and run at normal priority.
+    #[serde(default = "default_rt_priority")]
+    pub rt_priority: u32,
+    /// A restarted controller resumes from its latest snapshot (false: starts cold).
+    #[serde(default = "default_true")]
+    pub warm_restart: bool,
+}
+
+fn default_grace_ticks() -> u32 {
+    2
+}
+fn default_handback_ticks() -> u32 {
+    3
+}
+fn default_handback_step() -> f64 {
+    0.1
+}
+fn default_snapshot_period() -> f64 {
+    0.5
+}
+fn default_rt_priority() -> u32 {
+    20
+}
+fn default_true() -> bool {
+    true
+}
+
+/// When the supervisor starts a process again.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum RestartPolicy {
+    Never,
+    /// Only after a failure (a non-zero exit or a signal).
+    OnFailure,
+    /// After any exit before the run's end.
+    Always,
+}
+
+/// A restart policy with its back-off: the first restart waits `backoff` s,
+/// each next one twice as long up to `max_backoff`; at most `limit` restarts.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Restart {
+    pub policy: RestartPolicy,
+    #[serde(default = "default_backoff")]
+    pub backoff: f64,
+    #[serde(default = "default_max_backoff")]
+    pub max_backoff: f64,
+    #[serde(default = "default_limit")]
+    pub limit: u32,
+}
+
+fn default_backoff() -> f64 {
+    0.1
+}
+fn default_max_backoff() -> f64 {
+    2.0
+}
+fn default_limit() -> u32 {
+    10
+}
+
+impl Default for Restart {
+    fn default() -> Self {
+        Self { policy: RestartPolicy::OnFailure, backoff: default_backoff(), max_backoff: default_max_backoff(), limit: default_limit() }
+    }
+}
+
+/// `[supervise]`: restart policies (a joint's own `restart` overrides `joints`).
+/// The gateway is never restarted: it owns the plant and the clock, and its
+/// death ends the run.
+#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct SuperviseSection {
+    #[serde(default)]
+    pub joints: Restart,
+    #[serde(default)]
+    pub reference: Restart,
 }
 
 fn default_deadline() -> f64 {
@@ -110,9 +206,15 @@ impl Scheme {
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "snake_case")]
 pub enum Fallback {
-    /// The joint's last applied command, held (no torque step).
+    /// The joint's last applied torque, held (no torque step).
     Hold,
-    /// Zero torque.
+    /// PD hold at the position where the fallback engaged, on top of the last
+    /// applied torque (which was holding the load): `u_last - kp (q - q_hold) - kd dq`.
+    Brake,
+    /// Gravity compensation from the plant model plus the PD hold:
+    /// `g(q) - kp (q - q_hold) - kd dq` (simulated plants only).
+    Gravity,
+    /// Zero torque (on a vertical arm the joint falls).
     Zero,
 }
 
@@ -164,6 +266,14 @@ pub struct JointSection {
     pub scheme: Scheme,
     #[serde(default = "default_fallback")]
     pub fallback: Fallback,
+    /// PD gains of the brake and gravity fallbacks (N m/rad, N m s/rad).
+    #[serde(default)]
+    pub brake_kp: Option<f64>,
+    #[serde(default)]
+    pub brake_kd: Option<f64>,
+    /// This joint's restart policy (default: `[supervise] joints`).
+    #[serde(default)]
+    pub restart: Option<Restart>,
     /// Controller bound u0; defaults to the robot's actuator limit and may not exceed it.
     #[serde(default)]
     pub u0: Option<f64>,
@@ -184,6 +294,8 @@ pub struct Launch {
     pub run: RunSection,
     #[serde(default)]
     pub plant: PlantSection,
+    #[serde(default)]
+    pub supervise: SuperviseSection,
     pub reference: ReferenceSection,
     pub joint: Vec<JointSection>,
     /// The robot file's content. In a launch file a user writes `run.robot`
@@ -200,6 +312,8 @@ struct RawLaunch {
     run: RunSection,
     #[serde(default)]
     plant: PlantSection,
+    #[serde(default)]
+    supervise: SuperviseSection,
     reference: ReferenceSection,
     joint: Vec<toml::Table>,
     #[serde(default)]
@@ -271,7 +385,14 @@ impl Launch {
             }
         }
         .map_err(robot_err)?;
-        let launch = Launch { run: raw.run, plant: raw.plant, reference: raw.reference, joint, robot: Some(robot) };
+        let launch = Launch {
+            run: raw.run,
+            plant: raw.plant,
+            supervise: raw.supervise,
+            reference: raw.reference,
+            joint,
+            robot: Some(robot),
+        };
         launch.validate(file)?;
         Ok(launch)
     }
@@ -279,6 +400,11 @@ impl Launch {
     /// The robot (always present after [`Launch::parse`]).
     pub fn robot(&self) -> &RobotFile {
         self.robot.as_ref().expect("Launch::parse always sets the robot")
+    }
+
+    /// The restart policy of joint `j` (0-based).
+    pub fn joint_restart(&self, j: usize) -> Restart {
+        self.joint[j].restart.unwrap_or(self.supervise.joints)
     }
 
     /// Initial position of every joint of the simulated plant.
@@ -325,6 +451,24 @@ impl Launch {
         if r.substeps == 0 {
             return Err(fail(None, "run.substeps", "must be at least 1".into()));
         }
+        if !(r.handback_step > 0.0 && r.handback_step <= 1.0) {
+            return Err(fail(None, "run.handback_step", format!("must be in (0, 1] of the limit, got {}", r.handback_step)));
+        }
+        if r.rt_priority > 99 {
+            return Err(fail(None, "run.rt_priority", format!("must be 0 (off) to 99, got {}", r.rt_priority)));
+        }
+        if !(r.snapshot_period > 0.0 && r.snapshot_period.is_finite()) {
+            return Err(fail(None, "run.snapshot_period", format!("must be positive, got {}", r.snapshot_period)));
+        }
+        let restarts = [("supervise.joints", Some(self.supervise.joints)), ("supervise.reference", Some(self.supervise.reference))];
+        let joint_restarts = self.joint.iter().enumerate().map(|(j, s)| (j, s.restart));
+        for (key, r) in restarts.into_iter().chain(joint_restarts.map(|(_, r)| ("restart", r))) {
+            if let Some(r) = r {
+                if !(r.backoff >= 0.0 && r.max_backoff >= r.backoff && r.max_backoff.is_finite()) {
+                    return Err(fail(None, key, format!("need 0 <= backoff <= max_backoff, got {} and {}", r.backoff, r.max_backoff)));
+                }
+            }
+        }
         let n = self.robot().joints();
         if self.joint.len() != n {
             let msg = format!("robot {} has {n} joints, the file lists {}", self.robot().name, self.joint.len());
@@ -358,6 +502,16 @@ impl Launch {
         let u0 = self.u0(j);
         if !(u0 > 0.0 && u0 <= limit) {
             return Err(("u0".into(), format!("must be in (0, {limit}] (the actuator limit), got {u0}")));
+        }
+        let js = &self.joint[j];
+        if matches!(js.fallback, Fallback::Brake | Fallback::Gravity) {
+            for (key, v) in [("brake_kp", js.brake_kp), ("brake_kd", js.brake_kd)] {
+                match v {
+                    None => return Err((key.into(), format!("missing: the {:?} fallback needs brake_kp and brake_kd", js.fallback).to_lowercase())),
+                    Some(v) if !(v >= 0.0 && v.is_finite()) => return Err((key.into(), format!("must be >= 0 and finite, got {v}"))),
+                    _ => {}
+                }
+            }
         }
         let missing = |k: String| (k.clone(), format!("missing: a {0} joint needs its [joint.{0}] section", k));
         let checked = match self.joint[j].scheme {

@@ -3,7 +3,7 @@
 use anyhow::Context;
 use ipc_types::iceoryx2::port::{listener::Listener, notifier::Notifier, publisher::Publisher, subscriber::Subscriber};
 use ipc_types::mesh::Ipc;
-use ipc_types::{process_kind, JointCommand, JointState, Mesh, PlantState, Ready};
+use ipc_types::{event_kind, process_kind, JointCommand, JointState, Mesh, MeshEvent, PlantState, Ready};
 
 pub struct JointPorts {
     pub state: Publisher<Ipc, JointState, ()>,
@@ -18,6 +18,7 @@ pub struct Ports {
     pub plant_tick: Notifier<Ipc>,
     pub ready: Subscriber<Ipc, Ready, ()>,
     pub ready_in: Listener<Ipc>,
+    pub events: Publisher<Ipc, MeshEvent, ()>,
 }
 
 fn joint_ports(mesh: &Mesh, joint: u32) -> anyhow::Result<JointPorts> {
@@ -40,6 +41,7 @@ impl Ports {
             plant_tick: mesh.plant_tick()?.notifier_builder().create().context(ctx)?,
             ready: mesh.ready()?.subscriber_builder().create().context(ctx)?,
             ready_in: mesh.ready_event()?.listener_builder().create().context(ctx)?,
+            events: mesh.events()?.publisher_builder().create().context(ctx)?,
         })
     }
 
@@ -60,6 +62,26 @@ impl Ports {
             }
         }
         Ok(found)
+    }
+
+    /// Publish a joint's fallback transition, if any, on mesh/events (rare: not every tick).
+    pub fn report(&self, tick: u64, j: usize, t: crate::Transition, fallback_ticks: u64) {
+        let kind = match t {
+            crate::Transition::None => return,
+            crate::Transition::FallbackEngaged => event_kind::FALLBACK_ENGAGED,
+            crate::Transition::ControlRestored => event_kind::CONTROL_RESTORED,
+        };
+        let e = MeshEvent { tick, kind, joint: j as u32 + 1, value: fallback_ticks as f64 };
+        let _ = self.events.send_copy(e);
+    }
+
+    /// Sleep until a command is signalled or `deadline_ns` (precise: see
+    /// [`nm_runtime::wait_readable_until`]).
+    pub fn wait_for_commands(&self, deadline_ns: u64) {
+        use ipc_types::iceoryx2::prelude::FileDescriptorBased;
+        // SAFETY: the listener owns the descriptor for its whole life; we only poll it.
+        let fd = unsafe { self.commands_in.file_descriptor().native_handle() };
+        nm_runtime::wait_readable_until(fd, deadline_ns);
     }
 
     /// Drain the "command waiting" event.

@@ -6,12 +6,13 @@ pub mod core;
 mod ipc;
 
 use anyhow::bail;
-use ipc_types::{joint_mode, process_kind, state_flags, JointState, Mesh, PlantState, MAX_JOINTS};
+use ipc_types::{process_kind, state_flags, JointState, Mesh, PlantState, MAX_JOINTS};
 use nm_config::{ClockMode, Launch};
 use nm_dynamics::{ArmSimulator, Encoder};
 use nm_runtime::{monotonic_ns, sleep_until_ns, stop_requested, until, MeshArgs};
 
 use crate::core::{CommandMixer, Plant};
+pub use crate::core::Transition;
 use crate::ipc::Ports;
 
 /// Arguments of `neuromesh gateway` (started by `neuromesh run`).
@@ -43,6 +44,7 @@ pub fn run(args: &Args) -> anyhow::Result<()> {
     if n > MAX_JOINTS {
         bail!("{}: {n} joints, the wire carries at most {MAX_JOINTS}", args.mesh.launch.display());
     }
+    nm_runtime::realtime_priority_for(&launch, "gateway");
     let mesh = Mesh::join(&args.mesh.mesh, "gateway")?;
     let ports = Ports::open(&mesh, n)?;
     let _announcement = mesh.announce(process_kind::GATEWAY, 0)?;
@@ -95,6 +97,7 @@ struct TickData {
     q: [f64; MAX_JOINTS],
     dq: [f64; MAX_JOINTS],
     u: [f64; MAX_JOINTS],
+    gravity: [f64; MAX_JOINTS],
     got: [Option<ipc_types::JointCommand>; MAX_JOINTS],
     out: PlantState,
 }
@@ -102,12 +105,10 @@ struct TickData {
 impl Gateway {
     fn new(launch: &Launch, plant: Box<dyn Plant>) -> Self {
         let n = launch.joint.len();
-        let limits = launch.robot().effort_limits();
-        let fallback: Vec<_> = launch.joint.iter().map(|j| j.fallback).collect();
         let period_ns = (launch.run.period * 1e9).round() as u64;
         Self {
             plant,
-            mixer: CommandMixer::new(&limits, &fallback),
+            mixer: core::mixer(launch),
             n,
             period: launch.run.period,
             ticks: launch.ticks(),
@@ -123,6 +124,7 @@ impl Gateway {
             q: [0.0; MAX_JOINTS],
             dq: [0.0; MAX_JOINTS],
             u: [0.0; MAX_JOINTS],
+            gravity: [f64::NAN; MAX_JOINTS],
             got: [None; MAX_JOINTS],
             out: PlantState::empty(self.n),
         };
@@ -162,13 +164,17 @@ impl Gateway {
         o.q_meas[..n].copy_from_slice(&d.q[..n]);
         o.dq_meas[..n].copy_from_slice(&d.dq[..n]);
         self.plant.truth(&mut o.q[..n], &mut o.dq[..n]);
+        if (0..n).any(|j| self.mixer.needs_gravity(j)) && !self.plant.gravity(&d.q[..n], &mut d.gravity[..n]) {
+            d.gravity[..n].fill(f64::NAN);
+        }
         for j in 0..n {
-            let (u, fell_back) = self.mixer.select(j, d.got[j].map(|c| c.u));
-            d.u[j] = u;
-            o.u[j] = u;
+            let a = self.mixer.select(j, d.got[j].map(|c| c.u), d.q[j], d.dq[j], d.gravity[j]);
+            d.u[j] = a.u;
+            o.u[j] = a.u;
             o.chi1[j] = d.got[j].map_or(f64::NAN, |c| c.chi1);
-            o.mode[j] = if fell_back { joint_mode::FALLBACK } else { joint_mode::CONTROLLER };
+            o.mode[j] = a.mode;
             o.misses[j] = self.mixer.misses(j);
+            ports.report(k, j, a.transition, self.mixer.fallback_ticks(j));
         }
         (o.tick, o.time, o.round_trip_ns, o.flags) = (k, time, rtt, flags);
         self.plant.apply(&d.u[..n], self.period).map_err(|e| anyhow::anyhow!("gateway: tick {k}: {e}"))?;
@@ -181,8 +187,11 @@ impl Gateway {
     /// Returns whether all commands arrived.
     fn collect(&self, k: u64, tick_start: u64, ports: &Ports, got: &mut [Option<ipc_types::JointCommand>]) -> anyhow::Result<bool> {
         got.fill(None);
+        // Realtime: due `deadline` after the period boundary; but if the
+        // gateway itself published late, the controllers still get half the
+        // deadline from the moment they were sent their state.
         let limit = match self.clock {
-            ClockMode::Realtime => tick_start + self.deadline_ns,
+            ClockMode::Realtime => (tick_start + self.deadline_ns).max(monotonic_ns() + self.deadline_ns / 2),
             ClockMode::Lockstep => tick_start + self.watchdog_ns,
         };
         loop {
@@ -199,7 +208,7 @@ impl Gateway {
             if now >= limit || stop_requested() {
                 break;
             }
-            let _ = ports.commands_in.timed_wait(|_| {}, until(limit, now));
+            ports.wait_for_commands(limit);
         }
         if self.clock == ClockMode::Lockstep && !stop_requested() {
             let silent: Vec<String> = got.iter().enumerate().filter(|(_, c)| c.is_none()).map(|(j, _)| format!("joint {}", j + 1)).collect();

@@ -3,7 +3,7 @@
 use anyhow::Context;
 use ipc_types::iceoryx2::port::{listener::Listener, notifier::Notifier, publisher::Publisher, subscriber::Subscriber};
 use ipc_types::mesh::Ipc;
-use ipc_types::{JointCommand, JointState, Mesh, ReferenceWindow};
+use ipc_types::{JointCommand, JointState, Mesh, MeshEvent, ReferenceWindow};
 
 use crate::step::ReferenceRing;
 
@@ -14,6 +14,7 @@ pub struct Ports {
     command: Publisher<Ipc, JointCommand, ()>,
     wake: Listener<Ipc>,
     gateway: Notifier<Ipc>,
+    events: Publisher<Ipc, MeshEvent, ()>,
 }
 
 impl Ports {
@@ -26,7 +27,13 @@ impl Ports {
             command: mesh.joint_command(joint)?.publisher_builder().create().with_context(ctx)?,
             wake: mesh.joint_wake(joint)?.listener_builder().create().with_context(ctx)?,
             gateway: mesh.gateway_wake()?.notifier_builder().create().with_context(ctx)?,
+            events: mesh.events()?.publisher_builder().create().with_context(ctx)?,
         })
+    }
+
+    /// Publish an event about this joint on mesh/events.
+    pub fn event(&self, kind: u32, value: f64) {
+        let _ = self.events.send_copy(MeshEvent { tick: 0, kind, joint: self.joint, value });
     }
 
     /// Sleep until woken (state or reference published) or `timeout`.

@@ -1,15 +1,21 @@
 //! A joint controller process: one per joint. It opens only its own joint's
-//! services (`joint/<i>/…`) and the gateway's wake-up event, so it physically
-//! cannot see another joint's state.
+//! services (`joint/<i>/…`), the gateway's wake-up event and the mesh's event
+//! log, so it physically cannot see another joint's state.
 
 mod ipc;
+pub mod snapshot;
 pub mod step;
 
+use std::path::PathBuf;
+
 use anyhow::{bail, Context};
-use ipc_types::{process_kind, state_flags, Mesh};
+use ipc_types::{event_kind, process_kind, state_flags, Mesh};
+use nm_config::Launch;
+use nm_control::JointController;
 use nm_runtime::{stop_requested, MeshArgs};
 
 use crate::ipc::Ports;
+use crate::snapshot::Identity;
 use crate::step::{build_controller, ReferenceRing, Stepper};
 
 /// Arguments of `neuromesh joint` (started by `neuromesh run`).
@@ -20,6 +26,9 @@ pub struct Args {
     /// The joint this process controls, 1-based.
     #[arg(long)]
     pub joint: u32,
+    /// Directory of the learned-state snapshots (warm restart); none: no snapshots.
+    #[arg(long)]
+    pub snapshots: Option<PathBuf>,
 }
 
 /// Run the controller of one joint until the last tick or a stop signal.
@@ -31,14 +40,50 @@ pub fn run(args: &Args) -> anyhow::Result<()> {
     if j == 0 || j > launch.joint.len() {
         bail!("{}: there is no joint {j} (the file has {})", args.mesh.launch.display(), launch.joint.len());
     }
-    let controller = build_controller(&launch, j - 1)
+    let mut controller = build_controller(&launch, j - 1)
         .with_context(|| format!("{}: joint {j}", args.mesh.launch.display()))?;
+    let who = Identity {
+        mesh: args.mesh.mesh.clone(),
+        robot: launch.robot().name.clone(),
+        joint: args.joint,
+        scheme: launch.joint[j - 1].scheme.name().to_string(),
+    };
+    let start = warm_start(args, &launch, &who, controller.as_mut());
+    nm_runtime::realtime_priority_for(&launch, &format!("joint {j}"));
     let mesh = Mesh::join(&args.mesh.mesh, &format!("joint-{j}"))?;
     let ports = Ports::open(&mesh, args.joint)?;
+    ports.event(start.0, start.1);
     let mut refs = ReferenceRing::new();
     await_references(&ports, &mut refs, args.joint)?;
     let _announcement = mesh.announce(process_kind::JOINT, args.joint)?;
-    serve(&ports, refs, Stepper::new(controller, args.joint))
+    let writer = match &args.snapshots {
+        Some(dir) => Some(snapshot::Writer::start(dir.clone(), who).with_context(|| format!("joint {j}: snapshots in {}", dir.display()))?),
+        None => None,
+    };
+    let every = ((launch.run.snapshot_period / launch.run.period).round() as u64).max(1);
+    serve(&ports, refs, Stepper::new(controller, args.joint), writer.map(|w| (w, every)))
+}
+
+/// Resume from this joint's snapshot if the run allows it and one is valid;
+/// say which, or why not. Returns the event to publish (kind, value).
+fn warm_start(args: &Args, launch: &Launch, who: &Identity, controller: &mut dyn JointController) -> (u32, f64) {
+    let Some(dir) = args.snapshots.as_ref().filter(|_| launch.run.warm_restart) else {
+        return (event_kind::COLD_START, 0.0);
+    };
+    let path = snapshot::path(dir, who.joint);
+    if !path.exists() {
+        return (event_kind::COLD_START, 0.0);
+    }
+    match snapshot::load(&path, who, &who.scheme).and_then(|(s, tick, time)| controller.restore(&s).map(|_| (tick, time))) {
+        Ok((tick, time)) => {
+            eprintln!("joint {}: warm start from the snapshot of tick {tick} (t = {time:.3} s): {}", who.joint, path.display());
+            (event_kind::WARM_START, tick as f64)
+        }
+        Err(e) => {
+            eprintln!("joint {}: snapshot refused, starting cold: {e}", who.joint);
+            (event_kind::COLD_START, 1.0)
+        }
+    }
 }
 
 /// Announce only once the reference windows are flowing, so the first tick
@@ -57,13 +102,15 @@ fn await_references(ports: &Ports, refs: &mut ReferenceRing, joint: u32) -> anyh
         if nm_runtime::monotonic_ns() > give_up {
             bail!("joint {joint}: no reference windows from the reference generator within 30 s");
         }
-        ports.wait(std::time::Duration::from_millis(100));
+        // Start-up only: poll briskly, the generator does not wake us for history.
+        ports.wait(std::time::Duration::from_millis(5));
     }
 }
 
 /// The loop: sleep until woken; when the state of a new tick and its reference
-/// are both in, compute and publish the command.
-fn serve(ports: &Ports, mut refs: ReferenceRing, mut stepper: Stepper) -> anyhow::Result<()> {
+/// are both in, compute and publish the command; now and then, hand a
+/// snapshot to the writer thread (after the command is out).
+fn serve(ports: &Ports, mut refs: ReferenceRing, mut stepper: Stepper, snapshots: Option<(snapshot::Writer, u64)>) -> anyhow::Result<()> {
     let mut pending = None;
     loop {
         if stop_requested() {
@@ -81,6 +128,11 @@ fn serve(ports: &Ports, mut refs: ReferenceRing, mut stepper: Stepper) -> anyhow
         let command = stepper.step(&state, window);
         ports.send_command(command)?;
         pending = None;
+        if let Some((writer, every)) = &snapshots {
+            if state.tick % every == every - 1 {
+                writer.offer(state.tick, state.time, stepper.controller().snapshot());
+            }
+        }
         if state.flags & state_flags::LAST_TICK != 0 {
             return Ok(());
         }

@@ -68,6 +68,11 @@ impl Stepper {
         Self { controller, joint, last_tick: None, gaps: 0 }
     }
 
+    /// The controller (for snapshots).
+    pub fn controller(&self) -> &dyn JointController {
+        self.controller.as_ref()
+    }
+
     /// Whether `tick` is one this controller has not answered yet.
     pub fn is_new(&self, tick: u64) -> bool {
         self.last_tick.is_none_or(|t| tick > t)
@@ -79,9 +84,14 @@ impl Stepper {
     /// too late and the gateway moved on), the controller is resynchronized
     /// first: it must not learn across the gap.
     pub fn step(&mut self, state: &JointState, x1d: [f64; 3]) -> JointCommand {
-        if self.last_tick.is_some_and(|t| state.tick != t + 1) {
-            self.controller.resync();
-            self.gaps += 1;
+        match self.last_tick {
+            Some(t) if state.tick != t + 1 => {
+                self.controller.resync();
+                self.gaps += 1;
+            }
+            // A (re)started controller joining a running mesh: nothing pending to learn from.
+            None if state.tick > 0 => self.controller.resync(),
+            _ => {}
         }
         let m = Measurement { q: state.q, dq: state.dq, applied: state.u_applied };
         let out = self.controller.step(m, Reference(x1d), state.period);

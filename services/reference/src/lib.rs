@@ -17,6 +17,9 @@ use nm_trajectory::Trajectory;
 pub struct Args {
     #[command(flatten)]
     pub mesh: MeshArgs,
+    /// Joining a running mesh (a restart): start from the plant's current tick, not 0.
+    #[arg(long)]
+    pub resume: bool,
 }
 
 /// The trajectory a launch file names.
@@ -54,8 +57,9 @@ pub fn run(args: &Args) -> anyhow::Result<()> {
         .collect::<anyhow::Result<Vec<_>>>()?;
     let plant = mesh.plant_state()?.subscriber_builder().buffer_size(1).create().context("reference: plant/state")?;
     let tick_in = mesh.plant_tick()?.listener_builder().create().context("reference: plant/tick")?;
-    let mut gen = Generator { tr, period: launch.run.period, end: launch.ticks() + 2, next: 0 };
-    gen.top_up(0, &outs)?;
+    let start = if args.resume { current_tick(&plant)? } else { 0 };
+    let mut gen = Generator { tr, period: launch.run.period, end: launch.ticks() + 2, next: start };
+    gen.top_up(start, &outs)?;
     let _announcement = mesh.announce(process_kind::REFERENCE, 0)?;
     while !stop_requested() {
         let _ = tick_in.timed_wait(|_| {}, std::time::Duration::from_millis(100));
@@ -64,11 +68,37 @@ pub fn run(args: &Args) -> anyhow::Result<()> {
             latest = Some(s.tick);
         }
         match latest {
-            Some(k) => gen.top_up(k, &outs)?,
+            Some(k) => {
+                gen.top_up(k, &outs)?;
+                // A controller restarted mid-run gets the windows ahead now,
+                // not at the next top-up (cheap when nobody new connected).
+                for out in &outs {
+                    let _ = out.publisher.update_connections();
+                }
+            }
             None => hand_history_to_new_controllers(&outs),
         }
     }
     Ok(())
+}
+
+/// The plant's latest tick, from plant/state's history (a restart joins a
+/// running mesh; the gateway publishes every tick).
+fn current_tick(plant: &ipc_types::iceoryx2::port::subscriber::Subscriber<Ipc, ipc_types::PlantState, ()>) -> anyhow::Result<u64> {
+    let give_up = nm_runtime::monotonic_ns() + 5_000_000_000;
+    loop {
+        let mut latest = None;
+        while let Some(s) = plant.receive().context("reference: plant/state")? {
+            latest = Some(s.tick);
+        }
+        if let Some(k) = latest {
+            return Ok(k);
+        }
+        if stop_requested() || nm_runtime::monotonic_ns() > give_up {
+            anyhow::bail!("reference: --resume, but no plant state within 5 s");
+        }
+        std::thread::sleep(std::time::Duration::from_millis(2));
+    }
 }
 
 /// A publisher hands its history to a new subscriber only when it next sends

@@ -82,6 +82,32 @@ pub fn set_process_identity(name: &str) {
     }
 }
 
+/// Run the calling process under SCHED_FIFO at `priority` (1–99), so an
+/// ordinary process starting on the same cores (a restarted controller, a
+/// build) cannot delay the control loop. Err with the reason where it is not
+/// permitted (no CAP_SYS_NICE / RLIMIT_RTPRIO); the caller decides.
+pub fn set_realtime_priority(priority: i32) -> Result<(), String> {
+    let param = libc::sched_param { sched_priority: priority };
+    // SAFETY: plain syscall on the calling process with a valid parameter.
+    let rc = unsafe { libc::sched_setscheduler(0, libc::SCHED_FIFO, &param) };
+    if rc == 0 {
+        Ok(())
+    } else {
+        Err(std::io::Error::last_os_error().to_string())
+    }
+}
+
+/// In realtime mode, raise the calling control-loop process to the launch
+/// file's `run.rt_priority` (0: leave it alone); warn, once, if not permitted.
+pub fn realtime_priority_for(launch: &Launch, who: &str) {
+    if launch.run.clock != nm_config::ClockMode::Realtime || launch.run.rt_priority == 0 {
+        return;
+    }
+    if let Err(e) = set_realtime_priority(launch.run.rt_priority as i32) {
+        eprintln!("{who}: cannot run at SCHED_FIFO priority {} ({e}); running at normal priority, deadlines may be missed under load", launch.run.rt_priority);
+    }
+}
+
 /// CLOCK_MONOTONIC in nanoseconds.
 pub fn monotonic_ns() -> u64 {
     let mut ts = libc::timespec { tv_sec: 0, tv_nsec: 0 };
@@ -99,6 +125,19 @@ pub fn sleep_until_ns(deadline_ns: u64) {
     };
     // SAFETY: plain syscall with a valid timespec.
     unsafe { libc::clock_nanosleep(libc::CLOCK_MONOTONIC, libc::TIMER_ABSTIME, &ts, std::ptr::null_mut()) };
+}
+
+/// Sleep until `fd` is readable or CLOCK_MONOTONIC passes `deadline_ns`,
+/// with high-resolution timers (`ppoll`). iceoryx2's own listener timeout is a
+/// socket receive timeout, which the kernel rounds to whole jiffies (4–10 ms):
+/// far too coarse for a 1–2 ms command deadline. Returns true if readable.
+pub fn wait_readable_until(fd: std::os::fd::RawFd, deadline_ns: u64) -> bool {
+    let left = deadline_ns.saturating_sub(monotonic_ns());
+    let ts = libc::timespec { tv_sec: (left / 1_000_000_000) as libc::time_t, tv_nsec: (left % 1_000_000_000) as libc::c_long };
+    let mut pfd = libc::pollfd { fd, events: libc::POLLIN, revents: 0 };
+    // SAFETY: one valid pollfd, a valid timespec, no signal mask change.
+    let n = unsafe { libc::ppoll(&mut pfd, 1, &ts, std::ptr::null()) };
+    n > 0 && pfd.revents & libc::POLLIN != 0
 }
 
 /// A Duration from nanoseconds, saturating at zero.

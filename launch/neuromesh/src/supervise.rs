@@ -1,0 +1,230 @@
+//! The launcher as supervisor: every mesh process with its restart policy,
+//! state, restarts and last fault; exits noticed, restarts scheduled with
+//! back-off, kills and restarts on command.
+
+use std::path::PathBuf;
+
+use ipc_types::{process_state, put_str, ProcessStatus, MAX_PROCESSES};
+use nm_config::{Launch, Restart, RestartPolicy};
+use nm_runtime::monotonic_ns;
+
+use crate::children::{describe, spawn, MeshChild};
+
+/// One supervised process.
+pub struct Proc {
+    /// "gateway", "reference", "joint 3".
+    pub name: String,
+    /// Its `neuromesh` subcommand.
+    kind: &'static str,
+    /// 1-based joint of a controller, 0 otherwise.
+    pub joint: u32,
+    extra: Vec<String>,
+    policy: Restart,
+    pub child: Option<MeshChild>,
+    pub state: u32,
+    pub restarts: u32,
+    pub last_fault: String,
+    /// It has announced itself on mesh/ready since its last start.
+    pub ready: bool,
+    restart_at: Option<u64>,
+    backoff: f64,
+}
+
+/// What the supervisor saw happen.
+pub enum Happening {
+    /// The gateway finished its run (Ok) or failed (Err: its exit).
+    GatewayEnded(Result<(), String>),
+    /// A process exited; `restart_in` is Some(seconds) if it will be started again.
+    Exited { name: String, joint: u32, fault: String, restart_in: Option<f64> },
+    /// A process was started again.
+    Restarted { name: String, joint: u32, pid: u32, restarts: u32 },
+    /// A process that must not be lost is gone for good.
+    Fatal(String),
+}
+
+pub struct Supervisor {
+    pub procs: Vec<Proc>,
+    mesh: String,
+    launch: PathBuf,
+}
+
+impl Supervisor {
+    /// The mesh's processes, in start order: gateway, reference, joints.
+    pub fn new(launch: &Launch, mesh: &str, resolved: PathBuf, snapshots: PathBuf) -> Self {
+        let never = Restart { policy: RestartPolicy::Never, ..Restart::default() };
+        let mut procs = vec![
+            Proc::new("gateway", "gateway", 0, vec![], never),
+            Proc::new("reference", "reference", 0, vec![], launch.supervise.reference),
+        ];
+        for j in 1..=launch.joint.len() as u32 {
+            let extra = vec!["--joint".into(), j.to_string(), "--snapshots".into(), snapshots.display().to_string()];
+            procs.push(Proc::new(&format!("joint {j}"), "joint", j, extra, launch.joint_restart(j as usize - 1)));
+        }
+        Self { procs, mesh: mesh.to_string(), launch: resolved }
+    }
+
+    /// Start process `i` (first start or restart).
+    pub fn start(&mut self, i: usize, resume: bool) -> anyhow::Result<u32> {
+        let p = &mut self.procs[i];
+        let mut extra = p.extra.clone();
+        if resume && p.kind == "reference" {
+            extra.push("--resume".into());
+        }
+        let child = spawn(&p.name, p.kind, &self.mesh, &self.launch, &extra)?;
+        let pid = child.pid();
+        (p.child, p.state, p.ready, p.restart_at) = (Some(child), process_state::STARTING, false, None);
+        Ok(pid)
+    }
+
+    /// Mark the process with `pid` as up.
+    pub fn mark_ready(&mut self, pid: u32) {
+        for p in &mut self.procs {
+            if p.child.as_ref().is_some_and(|c| c.pid() == pid) {
+                (p.ready, p.state) = (true, process_state::RUNNING);
+            }
+        }
+    }
+
+    /// The controller process of a joint.
+    pub fn joint(&mut self, joint: u32) -> Option<&mut Proc> {
+        self.procs.iter_mut().find(|p| p.joint == joint && joint > 0)
+    }
+
+    /// Notice exits and carry out due restarts. `t` is the plant time (s).
+    pub fn poll(&mut self, t: f64) -> Vec<Happening> {
+        let mut out = Vec::new();
+        let now = monotonic_ns();
+        for i in 0..self.procs.len() {
+            if let Some(h) = self.notice_exit(i, t, now) {
+                out.push(h);
+            }
+            if self.procs[i].restart_at.is_some_and(|at| now >= at) {
+                self.procs[i].restarts += 1;
+                match self.start(i, true) {
+                    Ok(pid) => {
+                        let p = &self.procs[i];
+                        out.push(Happening::Restarted { name: p.name.clone(), joint: p.joint, pid, restarts: p.restarts });
+                    }
+                    Err(e) => out.push(Happening::Fatal(format!("{}: cannot restart: {e:#}", self.procs[i].name))),
+                }
+            }
+        }
+        out
+    }
+
+    fn notice_exit(&mut self, i: usize, t: f64, now: u64) -> Option<Happening> {
+        let p = &mut self.procs[i];
+        let status = p.child.as_mut()?.poll()?;
+        p.child = None;
+        if p.kind == "gateway" {
+            p.state = process_state::STOPPED;
+            return Some(Happening::GatewayEnded(if status.success() { Ok(()) } else { Err(describe(status)) }));
+        }
+        let failed = !status.success();
+        if failed {
+            p.last_fault = format!("{} at t = {t:.3} s", describe(status));
+        }
+        let wanted = match p.policy.policy {
+            RestartPolicy::Never => false,
+            RestartPolicy::OnFailure => failed,
+            RestartPolicy::Always => true,
+        };
+        if !failed && !wanted {
+            p.state = process_state::STOPPED; // a clean end (after the last tick)
+            return None;
+        }
+        if !wanted || p.restarts >= p.policy.limit {
+            p.state = process_state::STOPPED;
+            let why = if wanted { format!("restart limit {} reached", p.policy.limit) } else { "restart policy never".to_string() };
+            return Some(Happening::Fatal(format!("{} stopped ({}): {why}", p.name, p.last_fault)));
+        }
+        let wait = p.backoff;
+        p.backoff = (p.backoff * 2.0).min(p.policy.max_backoff).max(p.policy.backoff);
+        p.restart_at = Some(now + (wait * 1e9) as u64);
+        p.state = process_state::BACKOFF;
+        Some(Happening::Exited { name: p.name.clone(), joint: p.joint, fault: p.last_fault.clone(), restart_in: Some(wait) })
+    }
+
+    /// SIGKILL a joint's controller (as a crash would); the policy decides what follows.
+    pub fn kill(&mut self, joint: u32) -> Result<String, String> {
+        let p = self.joint(joint).ok_or_else(|| format!("there is no joint {joint}"))?;
+        let Some(child) = p.child.as_ref() else { return Err(format!("{} is not running", p.name)) };
+        if !p.ready {
+            // A process killed while it creates its iceoryx2 node can leave files no cleanup removes.
+            return Err(format!("{} is still starting; try again when it is running", p.name));
+        }
+        child.signal(libc::SIGKILL);
+        Ok(format!("{} (pid {}) killed", p.name, child.pid()))
+    }
+
+    /// Restart a joint's controller now: SIGTERM, then start it again at once.
+    pub fn restart(&mut self, joint: u32) -> Result<String, String> {
+        let p = self.joint(joint).ok_or_else(|| format!("there is no joint {joint}"))?;
+        if p.child.as_ref().is_some_and(|_| !p.ready) {
+            return Err(format!("{} is still starting; try again when it is running", p.name));
+        }
+        if let Some(mut child) = p.child.take() {
+            child.signal(libc::SIGTERM);
+            let _ = child.child.wait();
+        }
+        p.restarts += 1;
+        p.restart_at = None;
+        let i = self.procs.iter().position(|q| q.joint == joint).expect("found above");
+        let pid = self.start(i, true).map_err(|e| format!("{e:#}"))?;
+        Ok(format!("joint {joint} restarted (pid {pid})"))
+    }
+
+    /// Every process's status, for `neuromesh ctl status`.
+    pub fn status(&self, fallback_ticks: &[u64]) -> ([ProcessStatus; MAX_PROCESSES], u32) {
+        let mut out = [ProcessStatus::EMPTY; MAX_PROCESSES];
+        for (o, p) in out.iter_mut().zip(&self.procs) {
+            *o = ProcessStatus {
+                name: put_str(&p.name),
+                state: p.state,
+                pid: p.child.as_ref().map_or(0, |c| c.pid()),
+                restarts: p.restarts,
+                joint: p.joint,
+                fallback_ticks: if p.joint > 0 { fallback_ticks.get(p.joint as usize - 1).copied().unwrap_or(0) } else { 0 },
+                last_fault: put_str(&p.last_fault),
+            };
+        }
+        (out, self.procs.len().min(MAX_PROCESSES) as u32)
+    }
+
+    /// Restarts per joint (0-based), for results.json.
+    pub fn joint_restarts(&self) -> Vec<u32> {
+        self.procs.iter().filter(|p| p.joint > 0).map(|p| p.restarts).collect()
+    }
+
+    /// The children still to be stopped at the end.
+    pub fn children(&mut self) -> Vec<&mut MeshChild> {
+        self.procs.iter_mut().filter_map(|p| p.child.as_mut()).collect()
+    }
+
+    /// No more restarts: the run is ending.
+    pub fn ending(&mut self) {
+        for p in &mut self.procs {
+            p.restart_at = None;
+            p.policy.policy = RestartPolicy::Never;
+        }
+    }
+}
+
+impl Proc {
+    fn new(name: &str, kind: &'static str, joint: u32, extra: Vec<String>, policy: Restart) -> Self {
+        Self {
+            name: name.to_string(),
+            kind,
+            joint,
+            extra,
+            policy,
+            child: None,
+            state: process_state::STOPPED,
+            restarts: 0,
+            last_fault: String::new(),
+            ready: false,
+            restart_at: None,
+            backoff: policy.backoff,
+        }
+    }
+}
