@@ -28,7 +28,11 @@ pub struct Proc {
     pub ready: bool,
     restart_at: Option<u64>,
     backoff: f64,
+    started_ns: u64,
 }
+
+/// A process up this long is stable again: its next restart waits the initial back-off.
+const STABLE_NS: u64 = 10_000_000_000;
 
 /// What the supervisor saw happen.
 pub enum Happening {
@@ -73,6 +77,7 @@ impl Supervisor {
         let child = spawn(&p.name, p.kind, &self.mesh, &self.launch, &extra)?;
         let pid = child.pid();
         (p.child, p.state, p.ready, p.restart_at) = (Some(child), process_state::STARTING, false, None);
+        p.started_ns = monotonic_ns();
         Ok(pid)
     }
 
@@ -137,6 +142,9 @@ impl Supervisor {
             p.state = process_state::STOPPED;
             let why = if wanted { format!("restart limit {} reached", p.policy.limit) } else { "restart policy never".to_string() };
             return Some(Happening::Fatal(format!("{} stopped ({}): {why}", p.name, p.last_fault)));
+        }
+        if now.saturating_sub(p.started_ns) > STABLE_NS {
+            p.backoff = p.policy.backoff;
         }
         let wait = p.backoff;
         p.backoff = (p.backoff * 2.0).min(p.policy.max_backoff).max(p.policy.backoff);
@@ -225,6 +233,7 @@ impl Proc {
             ready: false,
             restart_at: None,
             backoff: policy.backoff,
+            started_ns: 0,
         }
     }
 }

@@ -1,0 +1,239 @@
+//! Kill and restart single joint controllers while the arm moves (realtime):
+//! per-joint fallback, bumpless hand-back, warm restart, supervision, clean ends.
+
+mod support;
+
+use std::time::Duration;
+
+use support::*;
+
+/// One run's time series: t, and per joint (q - qd, mode).
+struct Series {
+    t: Vec<f64>,
+    err: Vec<Vec<f64>>,
+    mode: Vec<Vec<u8>>,
+}
+
+fn series(out: &std::path::Path, joints: usize) -> Series {
+    let text = std::fs::read_to_string(out.join("timeseries.csv")).unwrap();
+    let mut s = Series { t: vec![], err: vec![vec![]; joints], mode: vec![vec![]; joints] };
+    for line in text.lines().skip(1) {
+        let v: Vec<f64> = line.split(',').map(|x| x.parse().unwrap_or(f64::NAN)).collect();
+        s.t.push(v[0]);
+        for j in 0..joints {
+            let c = 1 + 5 * j;
+            s.err[j].push(v[c] - v[c + 1]);
+            s.mode[j].push(v[c + 4] as u8);
+        }
+    }
+    s
+}
+
+/// Plant time of the first events.log line containing `what` after time `after`.
+fn event_time(out: &std::path::Path, what: &str, after: f64) -> Option<f64> {
+    let log = std::fs::read_to_string(out.join("events.log")).unwrap();
+    log.lines().filter(|l| l.contains(what)).filter_map(|l| l.trim_start_matches("t =").trim_start().split(' ').next()?.parse().ok()).find(|&t| t > after)
+}
+
+fn mse(results: &serde_json::Value, j: usize) -> f64 {
+    results[j]["mse"].as_f64().unwrap()
+}
+
+/// A realtime run of the 2-DOF arm for `secs`; with `kill_at`, joint 2's
+/// controller is SIGKILLed at that plant time through `neuromesh ctl`.
+fn realtime_run(launch: &str, tag: &str, secs: f64, kill_at: Option<f64>) -> Ended {
+    let mut run = MeshRun::start(launch, tag, &["--clock", "realtime", "--duration", &secs.to_string()], Duration::from_secs_f64(secs + 30.0));
+    run.wait_line("running:");
+    if let Some(at) = kill_at {
+        std::thread::sleep(Duration::from_secs_f64(at));
+        let o = std::process::Command::new(NEUROMESH).args(["ctl", "--mesh", &run.mesh, "kill", "2"]).output().unwrap();
+        assert!(o.status.success(), "ctl kill: {}", String::from_utf8_lossy(&o.stderr));
+    }
+    let mesh = run.mesh.clone();
+    let e = run.wait();
+    assert!(e.success, "run failed\nstdout:\n{}\nstderr:\n{}", e.stdout, e.stderr);
+    assert_eq!(ipc_types::mesh::count_mesh_files(&mesh), 0, "the run left shared-memory files");
+    e
+}
+
+/// Seconds from `from` until joint j's |error| stays under `bound` for 0.25 s.
+fn recovery(s: &Series, j: usize, from: f64, bound: f64) -> Option<f64> {
+    let start = s.t.iter().position(|&t| t >= from)?;
+    let window = s.t.iter().take_while(|&&t| t < s.t[start] + 0.25).count() - start;
+    (start..s.t.len().saturating_sub(window)).find(|&i| s.err[j][i..i + window].iter().all(|e| e.abs() < bound)).map(|i| s.t[i] - from)
+}
+
+struct Outage {
+    kill: f64,
+    first_fallback: f64,
+    restored: f64,
+    restarted: f64,
+    recovered_after_restart: f64,
+}
+
+fn outage(e: &Ended, bound: f64) -> Outage {
+    let s = series(&e.out, 2);
+    let kill = event_time(&e.out, "ctl: joint 2", 0.0).expect("the kill is logged");
+    let first = s.t.iter().zip(&s.mode[1]).find(|(t, m)| **t >= kill - 0.01 && **m != 0).map(|(t, _)| *t).expect("a fallback tick");
+    let restored = event_time(&e.out, "joint 2: control handed back", kill).expect("control came back");
+    let restarted = event_time(&e.out, "joint 2 restarted", kill).expect("a restart");
+    let rec = recovery(&s, 1, restarted, bound).expect("joint 2 recovered before the run ended");
+    Outage { kill, first_fallback: first, restored, restarted, recovered_after_restart: rec }
+}
+
+#[test]
+fn killing_a_joint_controller_mid_run_leaves_the_others_tracking_and_it_comes_back_warm_faster_than_cold() {
+    let secs = 10.0;
+    let base = realtime_run("launch/two_dof.toml", "undisturbed", secs, None);
+    let undisturbed = json(&base.out, "results.json");
+    let rms2 = mse(&undisturbed, 1).sqrt();
+    let warm = realtime_run("launch/two_dof.toml", "warm", secs, Some(5.0));
+    let cold_launch = launch_variant("launch/two_dof.toml", "cold", "");
+    let text = std::fs::read_to_string(&cold_launch).unwrap().replace("[run]\n", "[run]\nwarm_restart = false\n");
+    std::fs::write(&cold_launch, text).unwrap();
+    let cold = realtime_run(cold_launch.to_str().unwrap(), "cold", secs, Some(5.0));
+    let mut recovered = vec![];
+    for (name, e) in [("warm", &warm), ("cold", &cold)] {
+        let r = json(&e.out, "results.json");
+        let o = outage(e, 2.0 * rms2);
+        let period = 0.0025;
+        eprintln!(
+            "{name}: kill at {:.4} s, fallback from {:.4} s, restarted {:.4} s, control back {:.4} s ({:.0} ms after the kill), joint 2 under 2x RMS {:.3} s after the restart; joint 1 MSE {:e} vs undisturbed {:e}; joint 2 restarts {}, fallback ticks {}",
+            o.kill, o.first_fallback, o.restarted, o.restored, 1000.0 * (o.restored - o.kill), o.recovered_after_restart,
+            mse(&r, 0), mse(&undisturbed, 0), r[1]["restarts"], r[1]["fallback_ticks"]
+        );
+        assert!(o.first_fallback - o.kill <= 2.0 * period + 1e-9, "{name}: fallback engaged {} s after the kill", o.first_fallback - o.kill);
+        assert!(o.restored - o.kill <= 0.5, "{name}: control back {} s after the kill", o.restored - o.kill);
+        assert!(o.recovered_after_restart <= 1.0, "{name}: joint 2 recovered {} s after the restart", o.recovered_after_restart);
+        let ratio = mse(&r, 0) / mse(&undisturbed, 0);
+        assert!((ratio - 1.0).abs() <= 0.10, "{name}: joint 1 MSE changed by {:.1} %", 100.0 * (ratio - 1.0));
+        assert_eq!(r[1]["restarts"].as_u64(), Some(1));
+        assert!(r[1]["fallback_ticks"].as_u64().unwrap() > 0);
+        recovered.push(o.recovered_after_restart);
+    }
+    assert!(recovered[0] < recovered[1], "warm restart recovered in {} s, cold in {} s", recovered[0], recovered[1]);
+    for e in [base, warm, cold] {
+        let _ = std::fs::remove_dir_all(&e.out);
+    }
+}
+
+/// The pids of the launcher's "processes:" line.
+fn process_pids(e: &Ended) -> std::collections::BTreeSet<u32> {
+    let line = e.stdout.lines().find(|l| l.starts_with("processes:")).expect("a processes: line");
+    line.split(',').filter_map(|p| p.trim().rsplit_once(' ')?.1.parse().ok()).collect()
+}
+
+fn ctl(mesh: &str, args: &[&str]) -> (bool, String) {
+    let o = std::process::Command::new(NEUROMESH).args(["ctl", "--mesh", mesh]).args(args).output().unwrap();
+    (o.status.success(), format!("{}{}", String::from_utf8_lossy(&o.stdout), String::from_utf8_lossy(&o.stderr)))
+}
+
+/// The pids of every process in a `ctl status` table.
+fn status_pids(status: &str) -> Vec<u32> {
+    let states = ["starting", "running", "back-off", "stopped"];
+    status
+        .lines()
+        .skip(2)
+        .filter_map(|l| {
+            let cols: Vec<&str> = l.split_whitespace().collect();
+            let i = cols.iter().position(|c| states.contains(c))?;
+            cols.get(i + 1)?.parse().ok()
+        })
+        .collect()
+}
+
+#[test]
+fn fifty_kill_restart_cycles_leak_nothing_and_every_joint_still_tracks() {
+    let launch = launch_variant("launch/two_dof.toml", "cycles", "[supervise]\njoints = { policy = \"on-failure\", backoff = 0.05, max_backoff = 0.2, limit = 100 }");
+    let mut run = MeshRun::start(launch.to_str().unwrap(), "cycles", &["--clock", "realtime", "--duration", "120"], Duration::from_secs(150));
+    run.wait_line("running:");
+    let mesh = run.mesh.clone();
+    let mut seed = std::time::SystemTime::now().duration_since(std::time::UNIX_EPOCH).unwrap().as_nanos() as u64 | 1;
+    eprintln!("random seed {seed}");
+    let mut next = move || {
+        seed ^= seed << 13;
+        seed ^= seed >> 7;
+        seed ^= seed << 17;
+        seed
+    };
+    let mut seen_pids = std::collections::BTreeSet::new();
+    let mut kills = [0u32; 2];
+    while kills.iter().sum::<u32>() < 50 {
+        std::thread::sleep(Duration::from_millis(50 + next() % 250));
+        let joint = 1 + (next() % 2) as usize;
+        let (ok, out) = ctl(&mesh, &["kill", &joint.to_string()]);
+        if ok {
+            kills[joint - 1] += 1;
+        } else {
+            assert!(out.contains("starting") || out.contains("not running"), "ctl kill refused oddly: {out}");
+        }
+        let (_, status) = ctl(&mesh, &["status"]);
+        seen_pids.extend(status_pids(&status));
+    }
+    // Let the last restart settle, then check the status and the tracking.
+    std::thread::sleep(Duration::from_secs(2));
+    let (ok, status) = ctl(&mesh, &["status"]);
+    assert!(ok, "{status}");
+    eprintln!("{status}");
+    seen_pids.extend(status_pids(&status));
+    for j in 1..=2usize {
+        let line = status.lines().find(|l| l.starts_with(&format!("joint {j}"))).expect("a joint line");
+        let cols: Vec<&str> = line.split_whitespace().collect();
+        assert_eq!(cols[2], "running", "{line}");
+        assert_eq!(cols[4].parse::<u32>().unwrap(), kills[j - 1], "restarts of joint {j}: {line}");
+        if kills[j - 1] > 0 {
+            assert!(line.contains("killed by signal 9"), "last fault of joint {j}: {line}");
+        }
+    }
+    let (ok, out) = ctl(&mesh, &["stop"]);
+    assert!(ok, "{out}");
+    let e = run.wait();
+    assert!(e.success, "stdout:\n{}\nstderr:\n{}", e.stdout, e.stderr);
+    assert!(e.stdout.contains("stopped by `neuromesh ctl stop`"));
+    // Every process the mesh ever had: the first four and one per restart.
+    let mut all: std::collections::BTreeSet<u32> = process_pids(&e);
+    for l in e.stdout.lines().filter(|l| l.contains(" restarted (pid ")) {
+        let pid = l.split("(pid ").nth(1).and_then(|r| r.split(',').next()).and_then(|p| p.parse().ok()).expect("a pid");
+        all.insert(pid);
+    }
+    assert_eq!(all.len(), 4 + 50, "distinct processes over the run");
+    assert!(seen_pids.is_subset(&all), "ctl status showed a pid the launcher never reported");
+    for pid in &all {
+        assert!(!alive(*pid), "pid {pid} outlived the mesh");
+    }
+    assert_eq!(ipc_types::mesh::count_mesh_files(&mesh), 0, "the run left shared-memory files");
+    // Every joint still tracking: the last second before the stop (the stop
+    // itself, its final ticks, left out).
+    let s = series(&e.out, 2);
+    let end = s.t.len().saturating_sub(40);
+    let last = end.saturating_sub(400)..end;
+    for j in 0..2 {
+        let controlled = s.mode[j][last.clone()].iter().filter(|&&m| m == 0).count();
+        let mse_last: f64 = s.err[j][last.clone()].iter().map(|e| e * e).sum::<f64>() / 400.0;
+        eprintln!("joint {}: MSE over the last second {mse_last:e}, under its controller {controlled} of 400 ticks", j + 1);
+        assert!(controlled >= 396, "joint {} not under its controller at the end", j + 1);
+        assert!(mse_last < [8.3325e-6, 1.5e-3][j], "joint {} not tracking at the end: {mse_last:e}", j + 1);
+    }
+    let r = json(&e.out, "results.json");
+    assert_eq!(r[0]["restarts"].as_u64().unwrap() + r[1]["restarts"].as_u64().unwrap(), 50);
+    let _ = std::fs::remove_dir_all(&e.out);
+}
+
+#[test]
+fn ctl_names_a_missing_mesh_and_refuses_to_kill_a_joint_that_does_not_exist() {
+    let (ok, out) = ctl("no-such-mesh-here", &["status"]);
+    assert!(!ok && out.contains("no mesh named"), "{out}");
+    let mut run = MeshRun::start("launch/two_dof.toml", "ctlerr", &["--clock", "realtime", "--duration", "30"], Duration::from_secs(60));
+    run.wait_line("running:");
+    let mesh = run.mesh.clone();
+    let (ok, out) = ctl(&mesh, &["kill", "7"]);
+    assert!(!ok && out.contains("no joint 7"), "{out}");
+    let (ok, out) = ctl(&mesh, &["restart", "1"]);
+    assert!(ok && out.contains("joint 1 restarted"), "{out}");
+    let (ok, _) = ctl(&mesh, &["stop"]);
+    assert!(ok);
+    let e = run.wait();
+    assert!(e.success, "{}", e.stderr);
+    assert_eq!(json(&e.out, "results.json")[0]["restarts"].as_u64(), Some(1));
+    let _ = std::fs::remove_dir_all(&e.out);
+}
