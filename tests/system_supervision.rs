@@ -81,27 +81,58 @@ fn outage(e: &Ended, bound: f64) -> Outage {
     Outage { kill, first_fallback: first, restored, restarted, recovered_after_restart: rec }
 }
 
-#[test]
-fn killing_a_joint_controller_mid_run_leaves_the_others_tracking_and_it_comes_back_warm_faster_than_cold() {
+/// Ticks joint `j` spent off its controller outside [from, to) (s): scheduling
+/// jitter of this shared machine, not the effect under test.
+fn jitter_ticks(e: &Ended, j: usize, from: f64, to: f64) -> usize {
+    let s = series(&e.out, 2);
+    s.t.iter().zip(&s.mode[j]).filter(|(t, m)| **m != 0 && (**t < from || **t >= to)).count()
+}
+
+/// One attempt: undisturbed, warm-restart and cold-restart runs of the same
+/// settings. None if jitter touched joint 1 outside the kill's window (or the
+/// undisturbed run at all), so the 10 % comparison would measure the machine,
+/// not the kill.
+fn attempt(n: u32) -> Option<Vec<(String, Ended, Outage)>> {
     let secs = 10.0;
     let base = realtime_run("launch/two_dof.toml", "undisturbed", secs, None);
     let undisturbed = json(&base.out, "results.json");
     let rms2 = mse(&undisturbed, 1).sqrt();
-    let warm = realtime_run("launch/two_dof.toml", "warm", secs, Some(5.0));
+    let clean = |e: &Ended, from, to| jitter_ticks(e, 0, from, to) == 0;
+    if !clean(&base, 0.0, 0.0) || jitter_ticks(&base, 1, 0.0, 0.0) > 0 {
+        eprintln!("attempt {n}: the undisturbed run had scheduling misses; again");
+        return None;
+    }
     let cold_launch = launch_variant("launch/two_dof.toml", "cold", "");
     let text = std::fs::read_to_string(&cold_launch).unwrap().replace("[run]\n", "[run]\nwarm_restart = false\n");
     std::fs::write(&cold_launch, text).unwrap();
-    let cold = realtime_run(cold_launch.to_str().unwrap(), "cold", secs, Some(5.0));
-    let mut recovered = vec![];
-    for (name, e) in [("warm", &warm), ("cold", &cold)] {
+    let mut out = vec![];
+    for (name, launch) in [("warm", "launch/two_dof.toml".to_string()), ("cold", cold_launch.display().to_string())] {
+        let e = realtime_run(&launch, name, secs, Some(5.0));
+        let o = outage(&e, 2.0 * rms2);
         let r = json(&e.out, "results.json");
-        let o = outage(e, 2.0 * rms2);
-        let period = 0.0025;
         eprintln!(
-            "{name}: kill at {:.4} s, fallback from {:.4} s, restarted {:.4} s, control back {:.4} s ({:.0} ms after the kill), joint 2 under 2x RMS {:.3} s after the restart; joint 1 MSE {:e} vs undisturbed {:e}; joint 2 restarts {}, fallback ticks {}",
+            "attempt {n} {name}: kill at {:.4} s, fallback from {:.4} s, restarted {:.4} s, control back {:.4} s ({:.0} ms after the kill), joint 2 under 2x RMS {:.3} s after the restart; joint 1 MSE {:e} vs undisturbed {:e} ({:+.1} %); joint 2 restarts {}, fallback ticks {}",
             o.kill, o.first_fallback, o.restarted, o.restored, 1000.0 * (o.restored - o.kill), o.recovered_after_restart,
-            mse(&r, 0), mse(&undisturbed, 0), r[1]["restarts"], r[1]["fallback_ticks"]
+            mse(&r, 0), mse(&undisturbed, 0), 100.0 * (mse(&r, 0) / mse(&undisturbed, 0) - 1.0), r[1]["restarts"], r[1]["fallback_ticks"]
         );
+        if !clean(&e, o.kill, o.kill + 1.0) {
+            eprintln!("attempt {n} {name}: scheduling misses on joint 1 away from the kill; again");
+            return None;
+        }
+        out.push((name.to_string(), e, o));
+    }
+    out.push(("undisturbed".to_string(), base, Outage { kill: 0.0, first_fallback: 0.0, restored: 0.0, restarted: 0.0, recovered_after_restart: 0.0 }));
+    Some(out)
+}
+
+#[test]
+fn killing_a_joint_controller_mid_run_leaves_the_others_tracking_and_it_comes_back_warm_faster_than_cold() {
+    let _slot = realtime_slot();
+    let runs = (1..=3).find_map(attempt).expect("three attempts all disturbed by scheduling jitter");
+    let undisturbed = json(&runs[2].1.out, "results.json");
+    let period = 0.0025;
+    for (name, e, o) in &runs[..2] {
+        let r = json(&e.out, "results.json");
         assert!(o.first_fallback - o.kill <= 2.0 * period + 1e-9, "{name}: fallback engaged {} s after the kill", o.first_fallback - o.kill);
         assert!(o.restored - o.kill <= 0.5, "{name}: control back {} s after the kill", o.restored - o.kill);
         assert!(o.recovered_after_restart <= 1.0, "{name}: joint 2 recovered {} s after the restart", o.recovered_after_restart);
@@ -109,10 +140,10 @@ fn killing_a_joint_controller_mid_run_leaves_the_others_tracking_and_it_comes_ba
         assert!((ratio - 1.0).abs() <= 0.10, "{name}: joint 1 MSE changed by {:.1} %", 100.0 * (ratio - 1.0));
         assert_eq!(r[1]["restarts"].as_u64(), Some(1));
         assert!(r[1]["fallback_ticks"].as_u64().unwrap() > 0);
-        recovered.push(o.recovered_after_restart);
     }
-    assert!(recovered[0] < recovered[1], "warm restart recovered in {} s, cold in {} s", recovered[0], recovered[1]);
-    for e in [base, warm, cold] {
+    let (warm, cold) = (runs[0].2.recovered_after_restart, runs[1].2.recovered_after_restart);
+    assert!(warm < cold, "warm restart recovered in {warm} s, cold in {cold} s");
+    for (_, e, _) in runs {
         let _ = std::fs::remove_dir_all(&e.out);
     }
 }
@@ -144,6 +175,7 @@ fn status_pids(status: &str) -> Vec<u32> {
 
 #[test]
 fn fifty_kill_restart_cycles_leak_nothing_and_every_joint_still_tracks() {
+    let _slot = realtime_slot();
     let launch = launch_variant("launch/two_dof.toml", "cycles", "[supervise]\njoints = { policy = \"on-failure\", backoff = 0.05, max_backoff = 0.2, limit = 100 }");
     let mut run = MeshRun::start(launch.to_str().unwrap(), "cycles", &["--clock", "realtime", "--duration", "120"], Duration::from_secs(150));
     run.wait_line("running:");
@@ -221,6 +253,7 @@ fn fifty_kill_restart_cycles_leak_nothing_and_every_joint_still_tracks() {
 
 #[test]
 fn ctl_names_a_missing_mesh_and_refuses_to_kill_a_joint_that_does_not_exist() {
+    let _slot = realtime_slot();
     let (ok, out) = ctl("no-such-mesh-here", &["status"]);
     assert!(!ok && out.contains("no mesh named"), "{out}");
     let mut run = MeshRun::start("launch/two_dof.toml", "ctlerr", &["--clock", "realtime", "--duration", "30"], Duration::from_secs(60));

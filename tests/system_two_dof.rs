@@ -52,6 +52,7 @@ fn a_mixed_mesh_runs_one_scheme_per_joint_and_tracks() {
 
 #[test]
 fn every_process_is_separate_and_a_dead_joint_without_restart_policy_stops_the_mesh_naming_it() {
+    let _slot = realtime_slot();
     let launch = launch_variant("launch/two_dof.toml", "never", "[supervise]\njoints = { policy = \"never\" }");
     let launch = launch.to_str().unwrap();
     let mut run = MeshRun::start(launch, "kill", &["--clock", "realtime", "--duration", "60"], Duration::from_secs(60));

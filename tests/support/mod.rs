@@ -228,3 +228,12 @@ pub fn launch_variant(launch: &str, tag: &str, extra: &str) -> PathBuf {
     std::fs::write(&path, format!("{text}\n{extra}\n")).unwrap();
     path
 }
+
+static REALTIME: std::sync::Mutex<()> = std::sync::Mutex::new(());
+
+/// Realtime meshes measure timing on a 2-core machine: one at a time per test
+/// binary (cargo runs test binaries one after another). Hold the guard for
+/// the test's whole realtime part.
+pub fn realtime_slot() -> std::sync::MutexGuard<'static, ()> {
+    REALTIME.lock().unwrap_or_else(|p| p.into_inner())
+}
