@@ -270,3 +270,27 @@ fn ctl_names_a_missing_mesh_and_refuses_to_kill_a_joint_that_does_not_exist() {
     assert_eq!(json(&e.out, "results.json")[0]["restarts"].as_u64(), Some(1));
     let _ = std::fs::remove_dir_all(&e.out);
 }
+
+#[test]
+fn sigint_or_sigterm_to_the_launcher_ends_every_process_and_leaves_nothing() {
+    let _slot = realtime_slot();
+    for sig in [libc::SIGINT, libc::SIGTERM] {
+        let mut run = MeshRun::start("launch/pa10_dnbc.toml", "signal", &["--clock", "realtime", "--duration", "60"], Duration::from_secs(60));
+        let procs = run.processes();
+        run.wait_line("running:");
+        std::thread::sleep(Duration::from_millis(500));
+        let mesh = run.mesh.clone();
+        // SAFETY: signalling the launcher this test started.
+        unsafe { libc::kill(run.pid() as libc::pid_t, sig) };
+        let e = run.wait();
+        assert!(!e.success && e.stderr.contains("interrupted"), "signal {sig}: {}", e.stderr);
+        for (name, pid) in &procs {
+            assert!(!alive(*pid), "signal {sig}: {name} (pid {pid}) outlived the launcher");
+        }
+        assert_eq!(ipc_types::mesh::count_mesh_files(&mesh), 0, "signal {sig}: files left");
+        assert!(!ipc_types::mesh::config_path(&mesh).exists(), "signal {sig}: config file left");
+        let r = json(&e.out, "results.json");
+        assert_eq!(r.as_array().unwrap().len(), 7, "partial results are written");
+        let _ = std::fs::remove_dir_all(&e.out);
+    }
+}

@@ -95,6 +95,11 @@ impl MeshRun {
         }
     }
 
+    /// The launcher's pid.
+    pub fn pid(&self) -> u32 {
+        self.child.id()
+    }
+
     /// The pids of the mesh's processes by name, from the launcher's "processes:" line.
     pub fn processes(&mut self) -> Vec<(String, u32)> {
         let line = self.wait_line("processes:");
