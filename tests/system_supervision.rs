@@ -81,27 +81,12 @@ fn outage(e: &Ended, bound: f64) -> Outage {
     Outage { kill, first_fallback: first, restored, restarted, recovered_after_restart: rec }
 }
 
-/// Ticks joint `j` spent off its controller outside [from, to) (s): scheduling
-/// jitter of this shared machine, not the effect under test.
-fn jitter_ticks(e: &Ended, j: usize, from: f64, to: f64) -> usize {
-    let s = series(&e.out, 2);
-    s.t.iter().zip(&s.mode[j]).filter(|(t, m)| **m != 0 && (**t < from || **t >= to)).count()
-}
-
-/// One attempt: undisturbed, warm-restart and cold-restart runs of the same
-/// settings. None if jitter touched joint 1 outside the kill's window (or the
-/// undisturbed run at all), so the 10 % comparison would measure the machine,
-/// not the kill.
-fn attempt(n: u32) -> Option<Vec<(String, Ended, Outage)>> {
+/// Undisturbed, warm-restart and cold-restart realtime runs of the same settings.
+fn three_runs() -> Vec<(String, Ended, Outage)> {
     let secs = 10.0;
     let base = realtime_run("launch/two_dof.toml", "undisturbed", secs, None);
     let undisturbed = json(&base.out, "results.json");
     let rms2 = mse(&undisturbed, 1).sqrt();
-    let clean = |e: &Ended, from, to| jitter_ticks(e, 0, from, to) == 0;
-    if !clean(&base, 0.0, 0.0) || jitter_ticks(&base, 1, 0.0, 0.0) > 0 {
-        eprintln!("attempt {n}: the undisturbed run had scheduling misses; again");
-        return None;
-    }
     let cold_launch = launch_variant("launch/two_dof.toml", "cold", "");
     let text = std::fs::read_to_string(&cold_launch).unwrap().replace("[run]\n", "[run]\nwarm_restart = false\n");
     std::fs::write(&cold_launch, text).unwrap();
@@ -111,24 +96,21 @@ fn attempt(n: u32) -> Option<Vec<(String, Ended, Outage)>> {
         let o = outage(&e, 2.0 * rms2);
         let r = json(&e.out, "results.json");
         eprintln!(
-            "attempt {n} {name}: kill at {:.4} s, fallback from {:.4} s, restarted {:.4} s, control back {:.4} s ({:.0} ms after the kill), joint 2 under 2x RMS {:.3} s after the restart; joint 1 MSE {:e} vs undisturbed {:e} ({:+.1} %); joint 2 restarts {}, fallback ticks {}",
+            "{name}: kill at {:.4} s, fallback from {:.4} s, restarted {:.4} s, control back {:.4} s ({:.0} ms after the kill), joint 2 under 2x RMS {:.3} s after the restart; joint 1 MSE {:e} vs undisturbed {:e} ({:+.1} %); misses joint 1 {} / undisturbed {}; joint 2 restarts {}, fallback ticks {}",
             o.kill, o.first_fallback, o.restarted, o.restored, 1000.0 * (o.restored - o.kill), o.recovered_after_restart,
-            mse(&r, 0), mse(&undisturbed, 0), 100.0 * (mse(&r, 0) / mse(&undisturbed, 0) - 1.0), r[1]["restarts"], r[1]["fallback_ticks"]
+            mse(&r, 0), mse(&undisturbed, 0), 100.0 * (mse(&r, 0) / mse(&undisturbed, 0) - 1.0),
+            r[0]["deadline_misses"], undisturbed[0]["deadline_misses"], r[1]["restarts"], r[1]["fallback_ticks"]
         );
-        if !clean(&e, o.kill, o.kill + 1.0) {
-            eprintln!("attempt {n} {name}: scheduling misses on joint 1 away from the kill; again");
-            return None;
-        }
         out.push((name.to_string(), e, o));
     }
     out.push(("undisturbed".to_string(), base, Outage { kill: 0.0, first_fallback: 0.0, restored: 0.0, restarted: 0.0, recovered_after_restart: 0.0 }));
-    Some(out)
+    out
 }
 
 #[test]
 fn killing_a_joint_controller_mid_run_leaves_the_others_tracking_and_it_comes_back_warm_faster_than_cold() {
     let _slot = realtime_slot();
-    let runs = (1..=3).find_map(attempt).expect("three attempts all disturbed by scheduling jitter");
+    let runs = three_runs();
     let undisturbed = json(&runs[2].1.out, "results.json");
     let period = 0.0025;
     for (name, e, o) in &runs[..2] {
