@@ -76,7 +76,12 @@ impl Ports {
     }
 
     /// Sleep until a command is signalled or `deadline_ns` (precise: see
-    /// [`nm_runtime::wait_readable_until`]).
+    /// [`nm_runtime::wait_readable_until`]). Call only right after a drain
+    /// that found no notification: iceoryx2 sends a notifier's wake-up
+    /// datagram only when the listener's state was idle, and a drain can
+    /// leave the state "notified" with the datagram consumed — sleeping then
+    /// would lose the next notification (seen: a 2 s lockstep stall, the
+    /// watchdog).
     pub fn wait_for_commands(&self, deadline_ns: u64) {
         use ipc_types::iceoryx2::prelude::FileDescriptorBased;
         // SAFETY: the listener owns the descriptor for its whole life; we only poll it.
@@ -84,9 +89,9 @@ impl Ports {
         nm_runtime::wait_readable_until(fd, deadline_ns);
     }
 
-    /// Drain the "command waiting" event.
-    pub fn drain_commands_event(&self) {
-        let _ = self.commands_in.try_wait(|_| {});
+    /// Drain the "command waiting" event; how many notifications it held.
+    pub fn drain_commands_event(&self) -> u64 {
+        self.commands_in.try_wait(|_| {}).unwrap_or(0)
     }
 
     /// Publish the plant state and wake observers.

@@ -195,7 +195,7 @@ impl Gateway {
             ClockMode::Lockstep => tick_start + self.watchdog_ns,
         };
         loop {
-            ports.drain_commands_event();
+            let signalled = ports.drain_commands_event();
             for (j, slot) in got.iter_mut().enumerate() {
                 if slot.is_none() {
                     *slot = ports.take_command(j, k)?;
@@ -208,7 +208,10 @@ impl Gateway {
             if now >= limit || stop_requested() {
                 break;
             }
-            ports.wait_for_commands(limit);
+            // Sleep only after a drain that found nothing (see wait_for_commands).
+            if signalled == 0 {
+                ports.wait_for_commands(limit);
+            }
         }
         if self.clock == ClockMode::Lockstep && !stop_requested() {
             let silent: Vec<String> = got.iter().enumerate().filter(|(_, c)| c.is_none()).map(|(j, _)| format!("joint {}", j + 1)).collect();
