@@ -211,6 +211,8 @@ impl Mesh {
     }
 }
 
+type ControlBuilder = iceoryx2::service::builder::request_response::Builder<CtlRequest, (), CtlResponse, (), Ipc>;
+
 /// An opened request-response service of the mesh.
 pub type ReqRes<Q, A> = iceoryx2::service::port_factory::request_response::PortFactory<Ipc, Q, (), A, ()>;
 
@@ -220,7 +222,7 @@ impl Mesh {
         self.pubsub(ServiceId::Events, 256, 0)
     }
 
-    fn control_builder(&self) -> Result<(String, iceoryx2::service::builder::request_response::Builder<CtlRequest, (), CtlResponse, (), Ipc>), MeshError> {
+    fn control_builder(&self) -> Result<(String, ControlBuilder), MeshError> {
         let (text, name) = self.name_of(ServiceId::Control)?;
         let b = self
             .node

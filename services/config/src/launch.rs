@@ -305,6 +305,10 @@ pub struct Launch {
     pub robot: Option<RobotFile>,
 }
 
+/// Reads the robot file a launch file names: path as written → (text, name
+/// for errors), or why not.
+pub type RobotLoader<'a> = dyn Fn(&str) -> Result<(String, String), String> + 'a;
+
 /// A launch file with its joints not yet parsed.
 #[derive(Deserialize)]
 #[serde(deny_unknown_fields)]
@@ -357,11 +361,7 @@ impl Launch {
     /// `load_robot(path)` returns the text of the robot file `run.robot` names
     /// (relative to the launch file) and the name to use for it in errors; it
     /// is not called when the description is inline (a resolved launch file).
-    pub fn parse(
-        text: &str,
-        file: &str,
-        load_robot: &dyn Fn(&str) -> Result<(String, String), String>,
-    ) -> Result<Self, LaunchError> {
+    pub fn parse(text: &str, file: &str, load_robot: &RobotLoader<'_>) -> Result<Self, LaunchError> {
         let fail = |joint: Option<usize>, key: &str, message: String| LaunchError {
             file: file.to_string(),
             joint,

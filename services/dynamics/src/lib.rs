@@ -18,6 +18,9 @@
 //! No clock, no files, no environment: time and the sample period are
 //! arguments.
 
+// `!(x > 0.0)` is deliberate throughout: it is true for NaN, so a NaN is refused.
+#![allow(clippy::neg_cmp_op_on_partial_ord)]
+
 mod chain;
 mod encoder;
 mod integrate;
