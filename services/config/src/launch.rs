@@ -430,97 +430,6 @@ impl Launch {
         self.joint[j].u0.unwrap_or(limit)
     }
 
-    /// Check every range; the first problem found is returned.
-    pub fn validate(&self, file: &str) -> Result<(), LaunchError> {
-        let fail = |joint: Option<usize>, key: &str, message: String| LaunchError {
-            file: file.to_string(),
-            joint,
-            key: key.to_string(),
-            message,
-        };
-        let r = &self.run;
-        let positive = [("run.period", r.period), ("run.duration", r.duration), ("run.watchdog", r.watchdog)];
-        for (key, v) in positive {
-            if !(v > 0.0 && v.is_finite()) {
-                return Err(fail(None, key, format!("must be positive and finite, got {v}")));
-            }
-        }
-        if !(r.deadline > 0.0 && r.deadline <= 1.0) {
-            return Err(fail(None, "run.deadline", format!("must be in (0, 1] of the period, got {}", r.deadline)));
-        }
-        if r.substeps == 0 {
-            return Err(fail(None, "run.substeps", "must be at least 1".into()));
-        }
-        if !(r.handback_step > 0.0 && r.handback_step <= 1.0) {
-            return Err(fail(None, "run.handback_step", format!("must be in (0, 1] of the limit, got {}", r.handback_step)));
-        }
-        if r.rt_priority > 99 {
-            return Err(fail(None, "run.rt_priority", format!("must be 0 (off) to 99, got {}", r.rt_priority)));
-        }
-        if !(r.snapshot_period > 0.0 && r.snapshot_period.is_finite()) {
-            return Err(fail(None, "run.snapshot_period", format!("must be positive, got {}", r.snapshot_period)));
-        }
-        let restarts = [("supervise.joints", Some(self.supervise.joints)), ("supervise.reference", Some(self.supervise.reference))];
-        let joint_restarts = self.joint.iter().enumerate().map(|(j, s)| (j, s.restart));
-        for (key, r) in restarts.into_iter().chain(joint_restarts.map(|(_, r)| ("restart", r))) {
-            if let Some(r) = r {
-                if !(r.backoff >= 0.0 && r.max_backoff >= r.backoff && r.max_backoff.is_finite()) {
-                    return Err(fail(None, key, format!("need 0 <= backoff <= max_backoff, got {} and {}", r.backoff, r.max_backoff)));
-                }
-            }
-        }
-        let n = self.robot().joints();
-        if self.joint.len() != n {
-            let msg = format!("robot {} has {n} joints, the file lists {}", self.robot().name, self.joint.len());
-            return Err(fail(None, "joint", msg));
-        }
-        if n > 8 {
-            return Err(fail(None, "run.robot", format!("{n} joints: a mesh carries at most 8")));
-        }
-        for (key, v) in [("plant.q0", &self.plant.q0), ("reference.offsets", &self.reference.offsets)] {
-            if v.len() > n || v.iter().any(|x| !x.is_finite()) {
-                return Err(fail(None, key, format!("at most {n} finite values, got {v:?}")));
-            }
-        }
-        let wanted = match self.reference.trajectory {
-            Trajectory::TwoDof => 2,
-            Trajectory::Anat => 5,
-            Trajectory::Pa10 => 7,
-        };
-        if wanted != n {
-            let msg = format!("the {:?} trajectory has {wanted} joints, the robot {n}", self.reference.trajectory);
-            return Err(fail(None, "reference.trajectory", msg));
-        }
-        for j in 0..n {
-            self.validate_joint(j).map_err(|(key, msg)| fail(Some(j + 1), &key, msg))?;
-        }
-        Ok(())
-    }
-
-    fn validate_joint(&self, j: usize) -> Result<(), (String, String)> {
-        let limit = self.robot().link[j].effort_limit;
-        let u0 = self.u0(j);
-        if !(u0 > 0.0 && u0 <= limit) {
-            return Err(("u0".into(), format!("must be in (0, {limit}] (the actuator limit), got {u0}")));
-        }
-        let js = &self.joint[j];
-        if matches!(js.fallback, Fallback::Brake | Fallback::Gravity) {
-            for (key, v) in [("brake_kp", js.brake_kp), ("brake_kd", js.brake_kd)] {
-                match v {
-                    None => return Err((key.into(), format!("missing: the {:?} fallback needs brake_kp and brake_kd", js.fallback).to_lowercase())),
-                    Some(v) if !(v >= 0.0 && v.is_finite()) => return Err((key.into(), format!("must be >= 0 and finite, got {v}"))),
-                    _ => {}
-                }
-            }
-        }
-        let missing = |k: String| (k.clone(), format!("missing: a {0} joint needs its [joint.{0}] section", k));
-        let checked = match self.joint[j].scheme {
-            Scheme::Dnbc => self.dnbc_config(j).map_err(missing)?.validate(),
-            Scheme::Dnbs => self.dnbs_config(j).map_err(missing)?.validate(),
-        };
-        let scheme = self.joint[j].scheme.name();
-        checked.map_err(|e| (format!("{scheme}.{}", error_key(&e)), error_message(&e)))
-    }
 
     /// The DNBS configuration of joint `j` (0-based); Err(key) if the section is missing.
     pub fn dnbs_config(&self, j: usize) -> Result<DnbsConfig, String> {
@@ -568,20 +477,7 @@ impl From<EkfSection> for EkfSettings {
     }
 }
 
-fn error_message(e: &nm_control::dnbc::DnbcConfigError) -> String {
-    match e {
-        nm_control::dnbc::DnbcConfigError::Ekf(_, inner) => inner.to_string(),
-        other => other.to_string(),
-    }
-}
-
-fn error_key(e: &nm_control::dnbc::DnbcConfigError) -> String {
-    use nm_control::dnbc::DnbcConfigError as E;
-    match e {
-        E::GainOutOfRange(k) | E::NotPositive(k) => (*k).to_string(),
-        E::Ekf(b, _) => (*b).to_string(),
-    }
-}
+mod validate;
 
 #[cfg(test)]
 mod tests;
