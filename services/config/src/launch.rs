@@ -73,7 +73,7 @@ pub struct RunSection {
 }
 
 fn default_grace_ticks() -> u32 {
-    2
+    4
 }
 fn default_handback_ticks() -> u32 {
     3

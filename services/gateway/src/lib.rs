@@ -44,12 +44,12 @@ pub fn run(args: &Args) -> anyhow::Result<()> {
     if n > MAX_JOINTS {
         bail!("{}: {n} joints, the wire carries at most {MAX_JOINTS}", args.mesh.launch.display());
     }
-    nm_runtime::realtime_priority_for(&launch, "gateway");
     let mesh = Mesh::join(&args.mesh.mesh, "gateway")?;
     let ports = Ports::open(&mesh, n)?;
     let _announcement = mesh.announce(process_kind::GATEWAY, 0)?;
     wait_for_mesh(&ports, n, args.startup_timeout)?;
     let mut gw = Gateway::new(&launch, build_plant(&launch)?);
+    nm_runtime::realtime_priority_for(&launch, "gateway");
     gw.run(&ports)
 }
 

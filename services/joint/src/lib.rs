@@ -49,7 +49,6 @@ pub fn run(args: &Args) -> anyhow::Result<()> {
         scheme: launch.joint[j - 1].scheme.name().to_string(),
     };
     let start = warm_start(args, &launch, &who, controller.as_mut());
-    nm_runtime::realtime_priority_for(&launch, &format!("joint {j}"));
     let mesh = Mesh::join(&args.mesh.mesh, &format!("joint-{j}"))?;
     let ports = Ports::open(&mesh, args.joint)?;
     ports.event(start.0, start.1);
@@ -61,6 +60,10 @@ pub fn run(args: &Args) -> anyhow::Result<()> {
         None => None,
     };
     let every = ((launch.run.snapshot_period / launch.run.period).round() as u64).max(1);
+    // Only now, with node and ports set up: a (re)starting controller's set-up
+    // (which also cleans up dead nodes) must not compete at real-time
+    // priority with the controllers that are running.
+    nm_runtime::realtime_priority_for(&launch, &format!("joint {j}"));
     serve(&ports, refs, Stepper::new(controller, args.joint), writer.map(|w| (w, every)))
 }
 
