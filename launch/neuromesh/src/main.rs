@@ -3,6 +3,7 @@
 //! `cargo build` gives every process, and a launcher can never start a child
 //! built from another version of the wire types.
 
+mod bench;
 mod children;
 mod ctl;
 mod record;
@@ -27,6 +28,11 @@ enum Command {
     Sim(sim::SimArgs),
     /// Control a running mesh: status, kill or restart a joint's controller, stop.
     Ctl(ctl::CtlArgs),
+    /// Measure the mesh beside the OS wake-up floor and the in-process bound (performance.json).
+    Bench(bench::BenchArgs),
+    /// A ping-pong peer or CPU hog of `bench` (started by it).
+    #[command(hide = true)]
+    BenchPeer(bench::PeerArgs),
     /// The gateway process: plant and clock (started by `run`).
     Gateway(nm_gateway::Args),
     /// One joint's controller process (started by `run`).
@@ -41,6 +47,8 @@ fn main() -> std::process::ExitCode {
         Command::Run(a) => ("neuromesh", run::run(a)),
         Command::Sim(a) => ("neuromesh sim", sim::sim(a)),
         Command::Ctl(a) => ("neuromesh ctl", ctl::ctl(a)),
+        Command::Bench(a) => ("neuromesh bench", bench::bench(a)),
+        Command::BenchPeer(a) => ("neuromesh bench-peer", bench::peer(a)),
         Command::Gateway(a) => ("gateway", nm_gateway::run(a)),
         Command::Joint(a) => ("joint", nm_joint::run(a)),
         Command::Reference(a) => ("reference", nm_reference::run(a)),

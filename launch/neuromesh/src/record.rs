@@ -32,6 +32,11 @@ impl Histogram {
         self.max_ns = self.max_ns.max(ns);
     }
 
+    /// The largest sample, µs.
+    pub fn max_us(&self) -> f64 {
+        self.max_ns as f64 / 1000.0
+    }
+
     /// The q-quantile in µs (upper edge of its 1 µs bucket); None if empty.
     pub fn quantile_us(&self, q: f64) -> Option<f64> {
         if self.count == 0 {
@@ -100,6 +105,7 @@ pub struct RunResult {
 pub struct Latency {
     pub p50: f64,
     pub p99: f64,
+    pub p999: f64,
     pub max: f64,
     pub samples: u64,
 }
@@ -232,6 +238,7 @@ impl Recorder {
         let latency = self.latency.quantile_us(0.5).map(|p50| Latency {
             p50,
             p99: self.latency.quantile_us(0.99).unwrap_or(f64::NAN),
+            p999: self.latency.quantile_us(0.999).unwrap_or(f64::NAN),
             max: self.latency.max_ns as f64 / 1000.0,
             samples: self.latency.count,
         });

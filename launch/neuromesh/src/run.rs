@@ -29,6 +29,9 @@ pub struct RunArgs {
     /// Override the launch file's duration, s.
     #[arg(long)]
     pub duration: Option<f64>,
+    /// Override the launch file's control period, s (benchmarks: e.g. 0.0001 for 10 kHz).
+    #[arg(long)]
+    pub period: Option<f64>,
     /// Mesh name (default: the launch file's name plus a random suffix). Selects the
     /// iceoryx2 prefix, so meshes with different names never see each other.
     #[arg(long)]
@@ -46,6 +49,9 @@ fn resolve(args: &RunArgs) -> anyhow::Result<Launch> {
     }
     if let Some(d) = args.duration {
         launch.run.duration = d;
+    }
+    if let Some(p) = args.period {
+        launch.run.period = p;
     }
     launch.validate(&format!("{} (with command-line overrides)", args.launch.display()))?;
     Ok(launch)
