@@ -67,11 +67,13 @@ pub fn bench(args: &BenchArgs) -> anyhow::Result<()> {
             for p in [period, 1e-4] {
                 cases.push(os_floor(n, p, (secs / p) as u64, load)?);
                 cases.push(mesh(&args.out, launch, n, p, secs, load, "realtime")?);
+                cases.push(uds_mesh(&args.out, launch, n, p, secs, load, "realtime")?);
             }
         }
     }
     for (launch, n, period) in ROBOTS {
         cases.push(mesh(&args.out, launch, n, period, secs.min(20.0), "idle", "lockstep")?);
+        cases.push(uds_mesh(&args.out, launch, n, period, secs.min(20.0), "idle", "lockstep")?);
         cases.push(in_process(&args.out, launch, n, period)?);
     }
     let path = args.out.join("performance.json");
@@ -237,6 +239,32 @@ fn mesh(out: &Path, launch: &str, n: usize, period: f64, secs: f64, load: &'stat
         max_us: rt["max"].as_f64(),
         ticks_per_s: run["ticks_per_second"].as_f64(),
         deadline_misses: Some(misses_of(&dir)?),
+    })
+}
+
+/// The same launch file over plain Unix-domain sockets (`crate::uds`).
+fn uds_mesh(out: &Path, launch: &str, n: usize, period: f64, secs: f64, load: &'static str, mode: &'static str) -> anyhow::Result<Case> {
+    let mut l = nm_runtime::load_launch(Path::new(launch))?;
+    l.run.clock = if mode == "lockstep" { nm_config::ClockMode::Lockstep } else { nm_config::ClockMode::Realtime };
+    (l.run.duration, l.run.period) = (secs, period);
+    let dir = out.join(format!("uds-{n}-{:.0}us-{mode}-{load}", period * 1e6));
+    std::fs::create_dir_all(&dir)?;
+    let resolved = dir.join("launch.resolved.toml");
+    std::fs::write(&resolved, l.to_toml())?;
+    let (h, tps, misses) = crate::uds::run(&l, &resolved, &dir.join("sockets"))?;
+    Ok(Case {
+        case: format!("{} {n} joints", if mode == "lockstep" { "throughput" } else { "round trip" }),
+        transport: "uds",
+        joints: n,
+        mode,
+        period_us: period * 1e6,
+        load,
+        p50_us: h.quantile_us(0.5),
+        p99_us: h.quantile_us(0.99),
+        p999_us: h.quantile_us(0.999),
+        max_us: h.quantile_us(0.5).map(|_| h.max_us()),
+        ticks_per_s: Some(tps),
+        deadline_misses: Some(misses),
     })
 }
 

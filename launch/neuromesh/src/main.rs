@@ -10,6 +10,7 @@ mod record;
 mod run;
 mod sim;
 mod supervise;
+mod uds;
 
 use clap::{Parser, Subcommand};
 
@@ -33,6 +34,9 @@ enum Command {
     /// A ping-pong peer or CPU hog of `bench` (started by it).
     #[command(hide = true)]
     BenchPeer(bench::PeerArgs),
+    /// A joint controller of the Unix-socket baseline of `bench` (started by it).
+    #[command(hide = true)]
+    BenchUdsJoint(uds::UdsJointArgs),
     /// The gateway process: plant and clock (started by `run`).
     Gateway(nm_gateway::Args),
     /// One joint's controller process (started by `run`).
@@ -49,6 +53,7 @@ fn main() -> std::process::ExitCode {
         Command::Ctl(a) => ("neuromesh ctl", ctl::ctl(a)),
         Command::Bench(a) => ("neuromesh bench", bench::bench(a)),
         Command::BenchPeer(a) => ("neuromesh bench-peer", bench::peer(a)),
+        Command::BenchUdsJoint(a) => ("neuromesh bench-uds-joint", uds::joint(a)),
         Command::Gateway(a) => ("gateway", nm_gateway::run(a)),
         Command::Joint(a) => ("joint", nm_joint::run(a)),
         Command::Reference(a) => ("reference", nm_reference::run(a)),
