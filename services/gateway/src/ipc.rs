@@ -5,6 +5,10 @@ use ipc_types::iceoryx2::port::{listener::Listener, notifier::Notifier, publishe
 use ipc_types::mesh::Ipc;
 use ipc_types::{event_kind, process_kind, JointCommand, JointState, Mesh, MeshEvent, PlantState, Ready};
 
+/// Ticks between wake-ups of the plant/state observers (well inside both the
+/// launcher's 8192-sample buffer and the reference generator's 128-tick margin).
+pub const PLANT_TICK_EVERY: u64 = 16;
+
 pub struct JointPorts {
     pub state: Publisher<Ipc, JointState, ()>,
     pub wake: Notifier<Ipc>,
@@ -95,9 +99,15 @@ impl Ports {
     }
 
     /// Publish the plant state and wake observers.
+    /// Observers (launcher, reference generator) are woken every
+    /// [`PLANT_TICK_EVERY`] ticks and on the last, not every tick: each wake-up
+    /// is a process competing with the critical path for the cores, and both
+    /// read everything buffered when they wake.
     pub fn publish_plant(&self, state: PlantState) -> anyhow::Result<()> {
         self.plant.send_copy(state).context("gateway: send plant state")?;
-        self.plant_tick.notify().context("gateway: notify plant tick")?;
+        if state.tick % PLANT_TICK_EVERY == 0 || state.flags & ipc_types::state_flags::LAST_TICK != 0 {
+            self.plant_tick.notify().context("gateway: notify plant tick")?;
+        }
         Ok(())
     }
 
