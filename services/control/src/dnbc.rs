@@ -198,11 +198,16 @@ impl Dnbc {
         z
     }
 
-    /// Pseudo-control x2d at position x1 with errors measured against x1d_now,
-    /// aiming at x1d_next: `( x1d_next + k1 (chi1 - x1d_now) - [x1 + w1^T z1(x1)] ) / T`.
-    fn pseudo_control(&self, x1: f64, chi1: f64, x1d_now: f64, x1d_next: f64, period: f64) -> f64 {
-        let drift = x1 + self.ekf1.predict(&self.z1(x1));
-        (x1d_next + self.cfg.k1 * (chi1 - x1d_now) - drift) / period
+    /// The position block's drift at x1, `x1 + w1^T z1(x1)`, with its regressor.
+    fn drift1(&self, x1: f64) -> (f64, [f64; Z1_LEN]) {
+        let z1 = self.z1(x1);
+        (x1 + self.ekf1.predict(&z1), z1)
+    }
+
+    /// Pseudo-control x2d with errors measured against x1d_now, aiming at
+    /// x1d_next: `( x1d_next + k1 (chi1 - x1d_now) - drift1 ) / T`.
+    fn pseudo_control(&self, drift1: f64, chi1: f64, x1d_now: f64, x1d_next: f64, period: f64) -> f64 {
+        (x1d_next + self.cfg.k1 * (chi1 - x1d_now) - drift1) / period
     }
 
     /// Train both networks on the errors of the predictions made last step.
@@ -210,7 +215,7 @@ impl Dnbc {
     /// If the plant reports that another control than ours was applied (a
     /// fallback), the velocity prediction is corrected to the applied one
     /// first, so the network does not learn the difference as plant behaviour.
-    fn learn(&mut self, m: &Measurement, period: f64) -> (f64, f64, f64, f64) {
+    fn learn(&mut self, m: &Measurement, period: f64) -> (f64, f64, f64) {
         let (chi1, mut chi2) = match self.chi {
             Some(c) => c,
             None if self.started => (m.q, m.dq),
@@ -224,7 +229,7 @@ impl Dnbc {
             self.ekf1.update(&self.z1_prev, e1);
             self.ekf2.update(&self.z2_prev, e2);
         }
-        (chi1, chi2, e1, e2)
+        (chi1, chi2, e1)
     }
 
     /// Reject a sample: hold the last output, and forget the pending prediction
@@ -249,14 +254,14 @@ impl JointController for Dnbc {
         if !plausible(&m, self.cfg.max_abs_q, self.cfg.max_abs_dq) || !reference_ok || !(period > 0.0) {
             return self.hold(&m, &r);
         }
-        let (chi1, chi2, e1, _e2) = self.learn(&m, period);
+        let (chi1, chi2, e1) = self.learn(&m, period);
         let [x1d0, x1d1, x1d2] = r.0;
         let (x1, x2) = (m.q, m.dq);
         // Block 1 now, and one step ahead at the identifier's prediction of x1.
-        let x2d = self.pseudo_control(x1, chi1, x1d0, x1d1, period);
-        let z1 = self.z1(x1);
+        let (drift1, z1) = self.drift1(x1);
+        let x2d = self.pseudo_control(drift1, chi1, x1d0, x1d1, period);
         let chi1_next = x1 + period * x2 + self.ekf1.predict(&z1);
-        let x2d_next = self.pseudo_control(chi1_next, chi1_next, x1d1, x1d2, period);
+        let x2d_next = self.pseudo_control(self.drift1(chi1_next).0, chi1_next, x1d1, x1d2, period);
         // Block 2: drive the sliding surface S_D = chi2 - x2d.
         let surface = chi2 - x2d;
         let z2 = self.z2(x1, x2);

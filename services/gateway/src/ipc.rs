@@ -18,6 +18,8 @@ pub struct JointPorts {
 pub struct Ports {
     pub joints: Vec<JointPorts>,
     pub commands_in: Listener<Ipc>,
+    /// `commands_in`'s descriptor, for precise waits.
+    commands_fd: std::os::fd::RawFd,
     pub plant: Publisher<Ipc, PlantState, ()>,
     pub plant_tick: Notifier<Ipc>,
     pub ready: Subscriber<Ipc, Ready, ()>,
@@ -38,9 +40,16 @@ impl Ports {
     pub fn open(mesh: &Mesh, joints: usize) -> anyhow::Result<Self> {
         let joints = (1..=joints as u32).map(|j| joint_ports(mesh, j)).collect::<anyhow::Result<_>>()?;
         let ctx = "gateway: mesh services";
+        let commands_in: Listener<Ipc> = mesh.gateway_wake()?.listener_builder().create().context(ctx)?;
+        // SAFETY: the listener owns the descriptor for its whole life (as long as Ports); we only poll it.
+        let commands_fd = unsafe {
+            use ipc_types::iceoryx2::prelude::FileDescriptorBased;
+            commands_in.file_descriptor().native_handle()
+        };
         Ok(Self {
             joints,
-            commands_in: mesh.gateway_wake()?.listener_builder().create().context(ctx)?,
+            commands_in,
+            commands_fd,
             plant: mesh.plant_state()?.publisher_builder().create().context(ctx)?,
             plant_tick: mesh.plant_tick()?.notifier_builder().create().context(ctx)?,
             ready: mesh.ready()?.subscriber_builder().create().context(ctx)?,
@@ -87,10 +96,7 @@ impl Ports {
     /// would lose the next notification (seen: a 2 s lockstep stall, the
     /// watchdog).
     pub fn wait_for_commands(&self, deadline_ns: u64) {
-        use ipc_types::iceoryx2::prelude::FileDescriptorBased;
-        // SAFETY: the listener owns the descriptor for its whole life; we only poll it.
-        let fd = unsafe { self.commands_in.file_descriptor().native_handle() };
-        nm_runtime::wait_readable_until(fd, deadline_ns);
+        nm_runtime::wait_readable_until(self.commands_fd, deadline_ns);
     }
 
     /// Drain the "command waiting" event; how many notifications it held.

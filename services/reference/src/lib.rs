@@ -63,21 +63,12 @@ pub fn run(args: &Args) -> anyhow::Result<()> {
     let _announcement = mesh.announce(process_kind::REFERENCE, 0)?;
     while !stop_requested() {
         let _ = tick_in.timed_wait(|_| {}, std::time::Duration::from_millis(100));
-        let mut latest = None;
-        while let Some(s) = plant.receive().context("reference: plant/state")? {
-            latest = Some(s.tick);
+        let latest = latest_tick(&plant)?;
+        if let Some(k) = latest {
+            gen.top_up(k, &outs)?;
         }
-        match latest {
-            Some(k) => {
-                gen.top_up(k, &outs)?;
-                // A controller restarted mid-run gets the windows ahead now,
-                // not at the next top-up (cheap when nobody new connected).
-                for out in &outs {
-                    let _ = out.publisher.update_connections();
-                }
-            }
-            None => hand_history_to_new_controllers(&outs),
-        }
+        // While the plant is idle nobody else wakes the controllers: do it.
+        hand_history_to_new_controllers(&outs, latest.is_none());
     }
     Ok(())
 }
@@ -87,11 +78,7 @@ pub fn run(args: &Args) -> anyhow::Result<()> {
 fn current_tick(plant: &ipc_types::iceoryx2::port::subscriber::Subscriber<Ipc, ipc_types::PlantState, ()>) -> anyhow::Result<u64> {
     let give_up = nm_runtime::monotonic_ns() + 5_000_000_000;
     loop {
-        let mut latest = None;
-        while let Some(s) = plant.receive().context("reference: plant/state")? {
-            latest = Some(s.tick);
-        }
-        if let Some(k) = latest {
+        if let Some(k) = latest_tick(plant)? {
             return Ok(k);
         }
         if stop_requested() || nm_runtime::monotonic_ns() > give_up {
@@ -101,13 +88,25 @@ fn current_tick(plant: &ipc_types::iceoryx2::port::subscriber::Subscriber<Ipc, i
     }
 }
 
+/// The newest tick on plant/state, if any arrived since the last look.
+fn latest_tick(plant: &ipc_types::iceoryx2::port::subscriber::Subscriber<Ipc, ipc_types::PlantState, ()>) -> anyhow::Result<Option<u64>> {
+    let mut latest = None;
+    while let Some(s) = plant.receive().context("reference: plant/state")? {
+        latest = Some(s.tick);
+    }
+    Ok(latest)
+}
+
 /// A publisher hands its history to a new subscriber only when it next sends
-/// or updates its connections: while the plant is idle (start-up, or a
-/// controller restarted), do it now and wake the controllers so they look.
-fn hand_history_to_new_controllers(outs: &[JointOut]) {
+/// or updates its connections: do it on every wake, so a controller started or
+/// restarted mid-run gets the windows ahead now, not at the next top-up (cheap
+/// when nobody new connected); `wake` the controllers so they look.
+fn hand_history_to_new_controllers(outs: &[JointOut], wake: bool) {
     for out in outs {
         let _ = out.publisher.update_connections();
-        let _ = out.wake.notify();
+        if wake {
+            let _ = out.wake.notify();
+        }
     }
 }
 
