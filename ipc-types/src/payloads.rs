@@ -116,7 +116,7 @@ pub mod joint_mode {
 /// computed off the critical path by whoever subscribes.
 #[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
 #[repr(C)]
-#[type_name("neuromesh.PlantState.v1")]
+#[type_name("neuromesh.PlantState.v2")]
 pub struct PlantState {
     /// Tick k; the state is the one at t = k T, before `u` was applied.
     pub tick: u64,
@@ -124,6 +124,10 @@ pub struct PlantState {
     pub time: f64,
     /// Time from publishing the joint states to the last command in, ns (0 if a joint missed).
     pub round_trip_ns: u64,
+    /// Realtime: how long after the tick's due time the gateway published the
+    /// joint states, ns (its own wake-up and read; 0 in lockstep). A miss
+    /// with a large value was the gateway's, not the controller's.
+    pub publish_late_ns: u64,
     /// True positions (simulation) or measured ones (hardware).
     pub q: [f64; MAX_JOINTS],
     /// True velocities (simulation) or measured ones (hardware).
@@ -137,6 +141,9 @@ pub struct PlantState {
     pub chi1: [f64; MAX_JOINTS],
     /// Cumulative deadline misses per joint up to and including this tick.
     pub misses: [u32; MAX_JOINTS],
+    /// Hardware link: cumulative replies per joint that were bad (short,
+    /// late, wrong length, implausible) and not used; 0 for a simulated plant.
+    pub bad_replies: [u32; MAX_JOINTS],
     /// [`joint_mode`] per joint for this tick.
     pub mode: [u8; MAX_JOINTS],
     /// Number of joints in use.
@@ -173,6 +180,7 @@ impl PlantState {
             tick: 0,
             time: 0.0,
             round_trip_ns: 0,
+            publish_late_ns: 0,
             q: [0.0; MAX_JOINTS],
             dq: [0.0; MAX_JOINTS],
             q_meas: [0.0; MAX_JOINTS],
@@ -180,6 +188,7 @@ impl PlantState {
             u: [0.0; MAX_JOINTS],
             chi1: [f64::NAN; MAX_JOINTS],
             misses: [0; MAX_JOINTS],
+            bad_replies: [0; MAX_JOINTS],
             mode: [joint_mode::CONTROLLER; MAX_JOINTS],
             joints: joints as u32,
             flags: 0,

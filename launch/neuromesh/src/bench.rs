@@ -1,20 +1,25 @@
 //! `neuromesh bench`: the mesh measured beside what it must be compared with,
-//! in one run, written to `<out>/performance.json`.
+//! in one run, written to `<out>/performance.json` (docs/performance.md).
 //!
-//! Cases so far (issue 8 is not complete: the Unix-socket mesh baseline and
-//! the knob measurements are still to come):
+//! Cases:
 //! * `os-floor` — a bare one-byte pipe ping-pong between this process and N
 //!   sleeping peer processes, paced like a realtime tick: the least any
 //!   sleeping multi-process design can cost here;
 //! * `iceoryx2` — the real mesh (`neuromesh run`) in realtime at the robot's
 //!   period and at 10 kHz, and in lockstep;
-//! * `inprocess` — the same launch file in one process (`neuromesh sim`);
-//! each realtime case idle and with a CPU hog process beside it.
+//! * `uds` — the same plant, controllers and mixing over Unix-domain sockets
+//!   (`crate::uds`);
+//! * `inprocess` — the same launch file in one process (`neuromesh sim`),
+//!   the throughput bound, and the per-step compute of each scheme;
 //!
-//! The ping-pong processes run under SCHED_FIFO where permitted, like the
-//! mesh's gateway and controllers in realtime mode, so both stand on the same
-//! footing. A tick counts as missed when its round trip ends later than 0.8 T
-//! after the tick's due time (the mesh's default deadline).
+//! each realtime case idle and with a CPU hog process beside it, the 7-joint
+//! 1 kHz case under each scheduling knob, and a long 7-joint run.
+//!
+//! Every case runs under the same knobs on every transport (the ping-pong
+//! peers under SCHED_FIFO when the mesh is). A tick counts as missed when its
+//! round trip ends later than 0.8 T after the tick's due time (the mesh's
+//! default deadline). Context switches per tick come from getrusage over the
+//! case's whole process tree.
 
 use std::io::{Read, Write};
 use std::path::{Path, PathBuf};
@@ -51,6 +56,107 @@ pub struct Case {
     pub max_us: Option<f64>,
     pub ticks_per_s: Option<f64>,
     pub deadline_misses: Option<u64>,
+    /// The scheduling knobs of the case (`Knobs::name`).
+    pub knobs: &'static str,
+    /// Voluntary context switches (a process going to sleep to be woken
+    /// again) per tick, over every process of the case.
+    pub wakeups_per_tick: Option<f64>,
+    /// Involuntary context switches (preemptions) per tick, over every process.
+    pub preemptions_per_tick: Option<f64>,
+}
+
+/// The scheduling knobs a case runs with (`[run]` keys of the launch file).
+#[derive(Debug, Clone, Copy)]
+pub struct Knobs {
+    pub name: &'static str,
+    /// SCHED_FIFO priority in realtime mode (0: normal scheduling).
+    pub rt_priority: u32,
+    /// CPUs every process is pinned to (empty: none).
+    pub affinity: &'static [usize],
+    pub mlockall: bool,
+    /// The gateway busy-polls this long for commands before sleeping.
+    pub spin_us: f64,
+}
+
+/// What the shipped launch files run with.
+pub const DEFAULT_KNOBS: Knobs = Knobs { name: "default", rt_priority: 20, affinity: &[], mlockall: false, spin_us: 0.0 };
+
+/// Each knob alone against the default, and the two that change the most together.
+const KNOB_SETS: [Knobs; 6] = [
+    DEFAULT_KNOBS,
+    Knobs { name: "normal-sched", rt_priority: 0, ..DEFAULT_KNOBS },
+    Knobs { name: "one-cpu", affinity: &[1], ..DEFAULT_KNOBS },
+    Knobs { name: "one-cpu+normal-sched", rt_priority: 0, affinity: &[1], ..DEFAULT_KNOBS },
+    Knobs { name: "mlockall", mlockall: true, ..DEFAULT_KNOBS },
+    Knobs { name: "spin-100us", spin_us: 100.0, ..DEFAULT_KNOBS },
+];
+
+impl Knobs {
+    fn apply_to(&self, l: &mut nm_config::Launch) {
+        l.run.rt_priority = self.rt_priority;
+        l.run.affinity = self.affinity.to_vec();
+        l.run.mlockall = self.mlockall;
+        l.run.spin_us = self.spin_us;
+    }
+}
+
+/// Context switches of this process and its waited-for descendants so far:
+/// (voluntary, involuntary).
+fn context_switches() -> (u64, u64) {
+    let mut total = (0, 0);
+    for who in [libc::RUSAGE_SELF, libc::RUSAGE_CHILDREN] {
+        // SAFETY: getrusage fills the struct we own.
+        let mut u: libc::rusage = unsafe { std::mem::zeroed() };
+        unsafe { libc::getrusage(who, &mut u) };
+        total.0 += u.ru_nvcsw as u64;
+        total.1 += u.ru_nivcsw as u64;
+    }
+    total
+}
+
+/// Measure one case: the case's own figures, plus its context switches per tick.
+fn counted(ticks: impl FnOnce(&Case) -> f64, f: impl FnOnce() -> anyhow::Result<Case>) -> anyhow::Result<Case> {
+    let before = context_switches();
+    let mut c = f()?;
+    let after = context_switches();
+    let t = ticks(&c);
+    if t > 0.0 {
+        c.wakeups_per_tick = Some((after.0 - before.0) as f64 / t);
+        c.preemptions_per_tick = Some((after.1 - before.1) as f64 / t);
+    }
+    Ok(c)
+}
+
+/// This process's scheduling class, CPUs and memory locking, restored on drop
+/// (a case that changes them for itself must not leak them into the next).
+struct SchedGuard {
+    policy: i32,
+    param: libc::sched_param,
+    cpus: libc::cpu_set_t,
+}
+
+impl SchedGuard {
+    fn save() -> Self {
+        // SAFETY: plain queries on this process into structs we own.
+        unsafe {
+            let mut param: libc::sched_param = std::mem::zeroed();
+            libc::sched_getparam(0, &mut param);
+            let mut cpus: libc::cpu_set_t = std::mem::zeroed();
+            libc::sched_getaffinity(0, std::mem::size_of::<libc::cpu_set_t>(), &mut cpus);
+            Self { policy: libc::sched_getscheduler(0), param, cpus }
+        }
+    }
+}
+
+impl Drop for SchedGuard {
+    fn drop(&mut self) {
+        // SAFETY: restoring what `save` read, on this process.
+        unsafe {
+            libc::sched_setscheduler(0, self.policy, &self.param);
+            libc::sched_setaffinity(0, std::mem::size_of::<libc::cpu_set_t>(), &self.cpus);
+            libc::munlockall();
+        }
+    }
 }
 
 /// The robots measured: launch file, joints, period.
@@ -61,21 +167,42 @@ pub fn bench(args: &BenchArgs) -> anyhow::Result<()> {
     std::fs::create_dir_all(&args.out).with_context(|| format!("cannot create {}", args.out.display()))?;
     let secs = if args.quick { 1.0 } else { 10.0 };
     let mut cases = Vec::new();
+    let d = DEFAULT_KNOBS;
+    // Round trip: every robot at its period and at 10 kHz, idle and beside a hog.
     for load in ["idle", "hog"] {
         let _hog = (load == "hog").then(Hog::start).transpose()?;
         for (launch, n, period) in ROBOTS {
             for p in [period, 1e-4] {
-                cases.push(os_floor(n, p, (secs / p) as u64, load)?);
-                cases.push(mesh(&args.out, launch, n, p, secs, load, "realtime")?);
-                cases.push(uds_mesh(&args.out, launch, n, p, secs, load, "realtime")?);
+                cases.push(os_floor(n, p, secs, load, d)?);
+                cases.push(mesh(&args.out, launch, n, p, secs, load, "realtime", d)?);
+                cases.push(uds_mesh(&args.out, launch, n, p, secs, load, "realtime", d)?);
             }
         }
     }
+    // The knobs, one at a time: 7 joints at 1 kHz, idle.
+    let (pa10, n7, p7) = ROBOTS[2];
+    for k in KNOB_SETS.iter().skip(1) {
+        cases.push(os_floor(n7, p7, secs, "idle", *k)?);
+        cases.push(mesh(&args.out, pa10, n7, p7, secs, "idle", "realtime", *k)?);
+        cases.push(uds_mesh(&args.out, pa10, n7, p7, secs, "idle", "realtime", *k)?);
+    }
+    // Lockstep throughput against the one-process bound.
     for (launch, n, period) in ROBOTS {
-        cases.push(mesh(&args.out, launch, n, period, secs.min(20.0), "idle", "lockstep")?);
-        cases.push(uds_mesh(&args.out, launch, n, period, secs.min(20.0), "idle", "lockstep")?);
+        for k in [d, KNOB_SETS[2]] {
+            cases.push(mesh(&args.out, launch, n, period, secs.min(20.0), "idle", "lockstep", k)?);
+            cases.push(uds_mesh(&args.out, launch, n, period, secs.min(20.0), "idle", "lockstep", k)?);
+        }
         cases.push(in_process(&args.out, launch, n, period)?);
     }
+    // Per-step compute of each scheme on each robot.
+    for (launch, n, period) in ROBOTS {
+        for scheme_launch in [launch.to_string(), launch.replace("dnbc", "dnbs").replace("two_dof.toml", "two_dof_dnbs.toml")] {
+            cases.extend(step_compute(&args.out, &scheme_launch, n, period, if args.quick { 1.0 } else { 5.0 })?);
+        }
+    }
+    // The long run: 7 joints at 1 kHz, 60 s (misses and their causes in its run.json).
+    let long = if args.quick { 5.0 } else { 60.0 };
+    cases.push(mesh(&args.out, pa10, n7, p7, long, "idle", "realtime", Knobs { name: "default, long run", ..d })?);
     let path = args.out.join("performance.json");
     std::fs::write(&path, serde_json::to_string_pretty(&cases)? + "\n").with_context(|| format!("cannot write {}", path.display()))?;
     print_table(&cases);
@@ -84,17 +211,22 @@ pub fn bench(args: &BenchArgs) -> anyhow::Result<()> {
 }
 
 fn opt(v: Option<f64>) -> String {
-    v.map_or("-".into(), |v| format!("{v:.0}"))
+    match v {
+        None => "-".into(),
+        Some(v) if v.abs() < 10.0 => format!("{v:.2}"),
+        Some(v) => format!("{v:.0}"),
+    }
 }
 
 fn print_table(cases: &[Case]) {
-    println!("| case | transport | joints | mode | period µs | load | p50 µs | p99 µs | p99.9 µs | max µs | ticks/s | misses |");
-    println!("|---|---|---|---|---|---|---|---|---|---|---|---|");
+    println!("| case | transport | knobs | joints | mode | period µs | load | p50 µs | p99 µs | p99.9 µs | max µs | ticks/s | misses | wake-ups/tick | preempt./tick |");
+    println!("|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|");
     for c in cases {
         println!(
-            "| {} | {} | {} | {} | {:.0} | {} | {} | {} | {} | {} | {} | {} |",
-            c.case, c.transport, c.joints, c.mode, c.period_us, c.load, opt(c.p50_us), opt(c.p99_us), opt(c.p999_us),
-            opt(c.max_us), opt(c.ticks_per_s), c.deadline_misses.map_or("-".into(), |m| m.to_string())
+            "| {} | {} | {} | {} | {} | {:.0} | {} | {} | {} | {} | {} | {} | {} | {} | {} |",
+            c.case, c.transport, c.knobs, c.joints, c.mode, c.period_us, c.load, opt(c.p50_us), opt(c.p99_us), opt(c.p999_us),
+            opt(c.max_us), opt(c.ticks_per_s), c.deadline_misses.map_or("-".into(), |m| m.to_string()),
+            opt(c.wakeups_per_tick), opt(c.preemptions_per_tick)
         );
     }
 }
@@ -122,18 +254,27 @@ pub struct PeerArgs {
     /// Spin forever instead of answering pings.
     #[arg(long)]
     pub hog: bool,
+    /// SCHED_FIFO priority of a ping-pong peer (0: normal scheduling).
+    #[arg(long, default_value_t = 20)]
+    pub priority: i32,
 }
 
 /// Answer every byte on stdin with one byte on stdout, sleeping in read().
 pub fn peer(args: &PeerArgs) -> anyhow::Result<()> {
     if args.hog {
+        // An ordinary process, whatever its parent was running as.
+        let param = libc::sched_param { sched_priority: 0 };
+        // SAFETY: plain syscall on this process.
+        unsafe { libc::sched_setscheduler(0, libc::SCHED_OTHER, &param) };
         let mut x = 0u64;
         loop {
             x = std::hint::black_box(x.wrapping_mul(6364136223846793005).wrapping_add(1));
         }
     }
     // Like the mesh's controllers in realtime mode (where permitted).
-    let _ = nm_runtime::set_realtime_priority(20);
+    if args.priority > 0 {
+        let _ = nm_runtime::set_realtime_priority(args.priority);
+    }
     let (mut input, mut output) = (std::io::stdin().lock(), std::io::stdout().lock());
     let mut b = [0u8; 1];
     while input.read_exact(&mut b).is_ok() {
@@ -143,61 +284,84 @@ pub fn peer(args: &PeerArgs) -> anyhow::Result<()> {
     Ok(())
 }
 
-/// The OS wake-up floor: `ticks` rounds of one byte out to each of `n`
-/// sleeping peers and back, paced at `period` on an absolute clock.
-fn os_floor(n: usize, period: f64, ticks: u64, load: &'static str) -> anyhow::Result<Case> {
-    let exe = std::env::current_exe()?;
-    let mut peers: Vec<Child> = (0..n)
-        .map(|_| Command::new(&exe).arg("bench-peer").stdin(Stdio::piped()).stdout(Stdio::piped()).spawn())
-        .collect::<Result<_, _>>()
-        .context("cannot start the ping-pong peers")?;
-    let mut ins: Vec<_> = peers.iter_mut().map(|p| p.stdin.take().unwrap()).collect();
-    let mut outs: Vec<_> = peers.iter_mut().map(|p| p.stdout.take().unwrap()).collect();
-    // The same footing as the mesh's gateway: SCHED_FIFO where permitted.
-    let rt = nm_runtime::set_realtime_priority(20).is_ok();
-    let mut h = Histogram::new();
-    let period_ns = (period * 1e9) as u64;
-    let mut misses = 0;
-    let start = nm_runtime::monotonic_ns();
-    for k in 0..ticks {
-        let due = start + k * period_ns;
-        nm_runtime::sleep_until_ns(due);
-        let t0 = nm_runtime::monotonic_ns();
-        for i in ins.iter_mut() {
-            i.write_all(&[1])?;
+/// The OS wake-up floor: one round of one byte out to each of `n` sleeping
+/// peers and back per tick, paced at `period` on an absolute clock for
+/// `secs`, under the case's knobs (priority, CPUs) like the mesh.
+fn os_floor(n: usize, period: f64, secs: f64, load: &'static str, knobs: Knobs) -> anyhow::Result<Case> {
+    let ticks = (secs / period) as u64;
+    counted(|_| ticks as f64, || {
+        let _restore = SchedGuard::save();
+        nm_runtime::set_affinity(knobs.affinity).map_err(anyhow::Error::msg)?;
+        let exe = std::env::current_exe()?;
+        let mut peers: Vec<Child> = (0..n)
+            .map(|_| {
+                Command::new(&exe).args(["bench-peer", "--priority", &knobs.rt_priority.to_string()]).stdin(Stdio::piped()).stdout(Stdio::piped()).spawn()
+            })
+            .collect::<Result<_, _>>()
+            .context("cannot start the ping-pong peers")?;
+        let mut ins: Vec<_> = peers.iter_mut().map(|p| p.stdin.take().unwrap()).collect();
+        let mut outs: Vec<_> = peers.iter_mut().map(|p| p.stdout.take().unwrap()).collect();
+        if knobs.rt_priority > 0 {
+            let _ = nm_runtime::set_realtime_priority(knobs.rt_priority as i32);
         }
-        let mut b = [0u8; 1];
-        for o in outs.iter_mut() {
-            o.read_exact(&mut b)?;
+        let mut h = Histogram::new();
+        let period_ns = (period * 1e9) as u64;
+        let mut misses = 0;
+        let start = nm_runtime::monotonic_ns();
+        for k in 0..ticks {
+            let due = start + k * period_ns;
+            nm_runtime::sleep_until_ns(due);
+            let t0 = nm_runtime::monotonic_ns();
+            for i in ins.iter_mut() {
+                i.write_all(&[1])?;
+            }
+            let mut b = [0u8; 1];
+            for o in outs.iter_mut() {
+                o.read_exact(&mut b)?;
+            }
+            let rtt = nm_runtime::monotonic_ns() - t0;
+            misses += u64::from(nm_runtime::monotonic_ns() > due + period_ns * 8 / 10);
+            h.add(rtt);
         }
-        let rtt = nm_runtime::monotonic_ns() - t0;
-        misses += u64::from(nm_runtime::monotonic_ns() > due + period_ns * 8 / 10);
-        h.add(rtt);
-    }
-    drop(ins);
-    for mut p in peers {
-        let _ = p.wait();
-    }
-    if rt {
-        // Back to normal scheduling for the rest of the bench.
-        let param = libc::sched_param { sched_priority: 0 };
-        // SAFETY: plain syscall on this process.
-        unsafe { libc::sched_setscheduler(0, libc::SCHED_OTHER, &param) };
-    }
-    Ok(Case {
-        case: format!("round trip, {n} peers"),
-        transport: "os-floor",
-        joints: n,
-        mode: "realtime",
-        period_us: period * 1e6,
-        load,
-        p50_us: h.quantile_us(0.5),
-        p99_us: h.quantile_us(0.99),
-        p999_us: h.quantile_us(0.999),
-        max_us: Some(h.max_us()),
-        ticks_per_s: None,
-        deadline_misses: Some(misses),
+        drop(ins);
+        for mut p in peers {
+            let _ = p.wait();
+        }
+        Ok(Case {
+            case: format!("round trip, {n} peers"),
+            transport: "os-floor",
+            joints: n,
+            mode: "realtime",
+            period_us: period * 1e6,
+            load,
+            p50_us: h.quantile_us(0.5),
+            p99_us: h.quantile_us(0.99),
+            p999_us: h.quantile_us(0.999),
+            max_us: Some(h.max_us()),
+            ticks_per_s: None,
+            deadline_misses: Some(misses),
+            knobs: knobs.name,
+            wakeups_per_tick: None,
+            preemptions_per_tick: None,
+        })
     })
+}
+
+/// A launch file with the case's settings, written into `dir` (robot inline).
+fn variant(launch: &str, dir: &Path, mode: &str, period: f64, secs: f64, knobs: Knobs) -> anyhow::Result<(nm_config::Launch, PathBuf)> {
+    let mut l = nm_runtime::load_launch(Path::new(launch))?;
+    l.run.clock = if mode == "lockstep" { nm_config::ClockMode::Lockstep } else { nm_config::ClockMode::Realtime };
+    (l.run.duration, l.run.period) = (secs, period);
+    knobs.apply_to(&mut l);
+    l.validate(launch)?;
+    std::fs::create_dir_all(dir)?;
+    let path = dir.join("launch.variant.toml");
+    std::fs::write(&path, l.to_toml())?;
+    Ok((l, path))
+}
+
+fn ticks_of(c: &Case, secs: f64) -> f64 {
+    (secs / (c.period_us * 1e-6)).round()
 }
 
 fn run_json(dir: &Path) -> anyhow::Result<serde_json::Value> {
@@ -211,61 +375,110 @@ fn misses_of(dir: &Path) -> anyhow::Result<u64> {
     Ok(r.as_array().map_or(0, |a| a.iter().map(|j| j["deadline_misses"].as_u64().unwrap_or(0)).max().unwrap_or(0)))
 }
 
+fn case_dir(out: &Path, what: &str, n: usize, period: f64, mode: &str, load: &str, knobs: Knobs) -> PathBuf {
+    let k: String = knobs.name.chars().map(|c| if c.is_ascii_alphanumeric() { c } else { '-' }).collect();
+    out.join(format!("{what}-{n}-{:.0}us-{mode}-{load}-{k}", period * 1e6))
+}
+
 /// The real mesh on a launch file, its own process tree, parsed from run.json.
-fn mesh(out: &Path, launch: &str, n: usize, period: f64, secs: f64, load: &'static str, mode: &'static str) -> anyhow::Result<Case> {
-    let dir = out.join(format!("mesh-{n}-{:.0}us-{mode}-{load}", period * 1e6));
-    let exe = std::env::current_exe()?;
-    let o = Command::new(exe)
-        .args(["run", launch, "--quiet", "--clock", mode, "--duration", &secs.to_string(), "--period", &period.to_string(), "--out"])
-        .arg(&dir)
-        .output()
-        .context("cannot run the mesh")?;
-    // A 10 kHz run of gains tuned for 1 ms may track badly; only its timing is read here.
-    let run = run_json(&dir)?;
-    if run["ticks_received"].as_u64().unwrap_or(0) == 0 {
-        bail!("mesh {launch} ({mode}, {period} s) ran no tick: {}", String::from_utf8_lossy(&o.stderr));
-    }
-    let rt = &run["round_trip_us"];
-    Ok(Case {
-        case: format!("{} {n} joints", if mode == "lockstep" { "throughput" } else { "round trip" }),
-        transport: "iceoryx2",
-        joints: n,
-        mode,
-        period_us: period * 1e6,
-        load,
-        p50_us: rt["p50"].as_f64(),
-        p99_us: rt["p99"].as_f64(),
-        p999_us: rt["p999"].as_f64(),
-        max_us: rt["max"].as_f64(),
-        ticks_per_s: run["ticks_per_second"].as_f64(),
-        deadline_misses: Some(misses_of(&dir)?),
+#[allow(clippy::too_many_arguments)]
+fn mesh(out: &Path, launch: &str, n: usize, period: f64, secs: f64, load: &'static str, mode: &'static str, knobs: Knobs) -> anyhow::Result<Case> {
+    let dir = case_dir(out, "mesh", n, period, mode, load, knobs);
+    let (_, file) = variant(launch, &dir, mode, period, secs, knobs)?;
+    counted(|c| ticks_of(c, secs), || {
+        let exe = std::env::current_exe()?;
+        let o = Command::new(exe).args(["run", "--quiet", "--out"]).arg(dir.join("run")).arg(&file).output().context("cannot run the mesh")?;
+        // A 10 kHz run of gains tuned for 1 ms may track badly; only its timing is read here.
+        let run = run_json(&dir.join("run"))?;
+        if run["ticks_received"].as_u64().unwrap_or(0) == 0 {
+            bail!("mesh {launch} ({mode}, {period} s) ran no tick: {}", String::from_utf8_lossy(&o.stderr));
+        }
+        let rt = &run["round_trip_us"];
+        Ok(Case {
+            case: format!("{} {n} joints", if mode == "lockstep" { "throughput" } else { "round trip" }),
+            transport: "iceoryx2",
+            joints: n,
+            mode,
+            period_us: period * 1e6,
+            load,
+            p50_us: rt["p50"].as_f64(),
+            p99_us: rt["p99"].as_f64(),
+            p999_us: rt["p999"].as_f64(),
+            max_us: rt["max"].as_f64(),
+            ticks_per_s: run["ticks_per_second"].as_f64(),
+            deadline_misses: Some(misses_of(&dir.join("run"))?),
+            knobs: knobs.name,
+            wakeups_per_tick: None,
+            preemptions_per_tick: None,
+        })
     })
 }
 
 /// The same launch file over plain Unix-domain sockets (`crate::uds`).
-fn uds_mesh(out: &Path, launch: &str, n: usize, period: f64, secs: f64, load: &'static str, mode: &'static str) -> anyhow::Result<Case> {
-    let mut l = nm_runtime::load_launch(Path::new(launch))?;
-    l.run.clock = if mode == "lockstep" { nm_config::ClockMode::Lockstep } else { nm_config::ClockMode::Realtime };
-    (l.run.duration, l.run.period) = (secs, period);
-    let dir = out.join(format!("uds-{n}-{:.0}us-{mode}-{load}", period * 1e6));
-    std::fs::create_dir_all(&dir)?;
-    let resolved = dir.join("launch.resolved.toml");
-    std::fs::write(&resolved, l.to_toml())?;
-    let (h, tps, misses) = crate::uds::run(&l, &resolved, &dir.join("sockets"))?;
-    Ok(Case {
-        case: format!("{} {n} joints", if mode == "lockstep" { "throughput" } else { "round trip" }),
-        transport: "uds",
-        joints: n,
-        mode,
-        period_us: period * 1e6,
-        load,
-        p50_us: h.quantile_us(0.5),
-        p99_us: h.quantile_us(0.99),
-        p999_us: h.quantile_us(0.999),
-        max_us: h.quantile_us(0.5).map(|_| h.max_us()),
-        ticks_per_s: Some(tps),
-        deadline_misses: Some(misses),
+#[allow(clippy::too_many_arguments)]
+fn uds_mesh(out: &Path, launch: &str, n: usize, period: f64, secs: f64, load: &'static str, mode: &'static str, knobs: Knobs) -> anyhow::Result<Case> {
+    let dir = case_dir(out, "uds", n, period, mode, load, knobs);
+    let (l, file) = variant(launch, &dir, mode, period, secs, knobs)?;
+    counted(|c| ticks_of(c, secs), || {
+        // The UDS gateway is this process: it takes the knobs for the case only.
+        let _restore = SchedGuard::save();
+        nm_runtime::set_affinity(knobs.affinity).map_err(anyhow::Error::msg)?;
+        let (h, tps, misses) = crate::uds::run(&l, &file, &dir.join("sockets"))?;
+        Ok(Case {
+            case: format!("{} {n} joints", if mode == "lockstep" { "throughput" } else { "round trip" }),
+            transport: "uds",
+            joints: n,
+            mode,
+            period_us: period * 1e6,
+            load,
+            p50_us: h.quantile_us(0.5),
+            p99_us: h.quantile_us(0.99),
+            p999_us: h.quantile_us(0.999),
+            max_us: h.quantile_us(0.5).map(|_| h.max_us()),
+            ticks_per_s: Some(tps),
+            deadline_misses: Some(misses),
+            knobs: knobs.name,
+            wakeups_per_tick: None,
+            preemptions_per_tick: None,
+        })
     })
+}
+
+/// Per-step compute of one launch file's plant and controllers, ns
+/// (`neuromesh sim --time-steps`), as cases with the figures in µs.
+fn step_compute(out: &Path, launch: &str, n: usize, period: f64, secs: f64) -> anyhow::Result<Vec<Case>> {
+    let stem = Path::new(launch).file_stem().map_or("x".into(), |s| s.to_string_lossy().to_string());
+    let dir = out.join(format!("steps-{stem}"));
+    let exe = std::env::current_exe()?;
+    let o = Command::new(exe).args(["sim", launch, "--time-steps", "--duration", &secs.to_string(), "--out"]).arg(&dir).output().context("cannot run sim")?;
+    if !o.status.success() {
+        bail!("sim {launch}: {}", String::from_utf8_lossy(&o.stderr));
+    }
+    let text = std::fs::read_to_string(dir.join("step_ns.json")).with_context(|| format!("no step_ns.json in {}", dir.display()))?;
+    let t: serde_json::Value = serde_json::from_str(&text)?;
+    let case = |what: String, q: &serde_json::Value| Case {
+        case: what,
+        transport: "inprocess",
+        joints: n,
+        mode: "lockstep",
+        period_us: period * 1e6,
+        load: "idle",
+        p50_us: q["p50"].as_f64().map(|v| v / 1e3),
+        p99_us: q["p99"].as_f64().map(|v| v / 1e3),
+        p999_us: None,
+        max_us: None,
+        ticks_per_s: None,
+        deadline_misses: None,
+        knobs: "-",
+        wakeups_per_tick: None,
+        preemptions_per_tick: None,
+    };
+    let mut cases = vec![case(format!("plant step ({stem})"), &t["plant"])];
+    // Joints of one scheme are pooled by their median: one line per scheme and robot.
+    for c in t["controllers"].as_array().into_iter().flatten() {
+        cases.push(case(format!("{} step, joint {} ({stem})", c["scheme"].as_str().unwrap_or("?"), c["joint"]), c));
+    }
+    Ok(cases)
 }
 
 /// The same launch file in one process and one thread: the compute lower bound.
@@ -290,5 +503,8 @@ fn in_process(out: &Path, launch: &str, n: usize, period: f64) -> anyhow::Result
         max_us: None,
         ticks_per_s: run["ticks_per_second"].as_f64(),
         deadline_misses: None,
+        knobs: "-",
+        wakeups_per_tick: None,
+        preemptions_per_tick: None,
     })
 }

@@ -64,6 +64,8 @@ pub struct JointResult {
     pub max_abs_torque: f64,
     pub torque_limit: f64,
     pub deadline_misses: u32,
+    /// Hardware link: replies from this joint's card that were bad and not used.
+    pub bad_replies: u32,
     /// Ticks the joint was under its fallback or in the hand-over back to its controller.
     pub fallback_ticks: u64,
     /// Times the supervisor started this joint's controller again.
@@ -98,7 +100,29 @@ pub struct RunResult {
     /// deadline, though the gateway still found every command when it looked
     /// (it was late itself); not deadline misses, but overruns.
     pub round_trips_over_deadline: u64,
+    /// Realtime: the ticks on which some joint missed its deadline, by cause.
+    pub miss_causes: MissCauses,
     pub mse_of: &'static str,
+}
+
+/// Deadline misses by cause. A tick is the gateway's when it published the
+/// states later than half the deadline after the tick's due time (its own
+/// timer wake-up or read was late, leaving the controllers too little time);
+/// otherwise a controller was late: woken late, preempted or slow.
+#[derive(Debug, Default, Serialize)]
+pub struct MissCauses {
+    pub ticks_with_misses: u64,
+    pub gateway_published_late: u64,
+    pub controller_late: u64,
+    /// The first ticks with misses (at most 50): which joints, how late the gateway published.
+    pub first: Vec<MissRecord>,
+}
+
+#[derive(Debug, Serialize)]
+pub struct MissRecord {
+    pub tick: u64,
+    pub joints: Vec<usize>,
+    pub gateway_published_late_us: f64,
 }
 
 #[derive(Debug, Serialize)]
@@ -126,6 +150,8 @@ pub struct Recorder {
     latency: Histogram,
     deadline_ns: u64,
     over_deadline: u64,
+    causes: MissCauses,
+    bad_replies: Vec<u32>,
     first_ns: Option<u64>,
     last_ns: u64,
 }
@@ -156,6 +182,8 @@ impl Recorder {
             latency: Histogram::new(),
             deadline_ns: (launch.run.deadline * launch.run.period * 1e9) as u64,
             over_deadline: 0,
+            causes: MissCauses::default(),
+            bad_replies: vec![0; n],
             first_ns: None,
             last_ns: 0,
         })
@@ -174,6 +202,20 @@ impl Recorder {
             self.latency.add(s.round_trip_ns);
             self.over_deadline += u64::from(s.round_trip_ns > self.deadline_ns);
         }
+        let missed: Vec<usize> = (0..self.n).filter(|&j| s.misses[j] > self.misses[j]).map(|j| j + 1).collect();
+        if !missed.is_empty() {
+            let c = &mut self.causes;
+            c.ticks_with_misses += 1;
+            if s.publish_late_ns > self.deadline_ns / 2 {
+                c.gateway_published_late += 1;
+            } else {
+                c.controller_late += 1;
+            }
+            if c.first.len() < 50 {
+                c.first.push(MissRecord { tick: s.tick, joints: missed, gateway_published_late_us: s.publish_late_ns as f64 / 1e3 });
+            }
+        }
+        self.bad_replies.copy_from_slice(&s.bad_replies[..self.n]);
         write!(self.csv, "{}", s.time)?;
         for j in 0..self.n {
             let qd = self.trajectory.position(j, s.time).unwrap_or(f64::NAN);
@@ -221,6 +263,7 @@ impl Recorder {
                     max_abs_torque: f.max_abs_torque,
                     torque_limit: robot.link[j].effort_limit,
                     deadline_misses: self.misses[j],
+                    bad_replies: self.bad_replies[j],
                     fallback_ticks: self.fallback_ticks[j],
                     restarts: restarts.get(j).copied().unwrap_or(0),
                     saturated_fraction: f.saturated_fraction,
@@ -256,6 +299,7 @@ impl Recorder {
             ticks_per_second: if wall > 0.0 { (self.received.saturating_sub(1)) as f64 / wall } else { f64::NAN },
             round_trip_us: latency,
             round_trips_over_deadline: if launch.run.clock == nm_config::ClockMode::Realtime { self.over_deadline } else { 0 },
+            miss_causes: std::mem::take(&mut self.causes),
             mse_of: "true joint positions of the simulated plant against the reference trajectory",
         };
         Ok((joints, run))

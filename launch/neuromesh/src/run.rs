@@ -90,6 +90,8 @@ enum End {
 pub fn run(args: &RunArgs) -> anyhow::Result<()> {
     nm_runtime::install_stop_handler();
     let launch = resolve(args)?;
+    // Every mesh process inherits the launcher's CPUs (and re-applies them once set up).
+    nm_runtime::set_affinity(&launch.run.affinity).map_err(|e| anyhow::anyhow!("{}: run.affinity: {e}", args.launch.display()))?;
     std::fs::create_dir_all(&args.out).with_context(|| format!("cannot create {}", args.out.display()))?;
     let resolved = args.out.join("launch.resolved.toml");
     std::fs::write(&resolved, launch.to_toml()).with_context(|| format!("cannot write {}", resolved.display()))?;

@@ -51,7 +51,7 @@ pub fn joint(args: &UdsJointArgs) -> anyhow::Result<()> {
     let sock = UnixDatagram::bind(&me).with_context(|| format!("bind {}", me.display()))?;
     sock.connect(args.dir.join("gw")).context("connect to the gateway socket")?;
     sock.send(&[0u8; 1]).context("hello")?; // "ready"
-    nm_runtime::realtime_priority_for(&launch, &format!("uds joint {j}"));
+    nm_runtime::apply_run_knobs(&launch, &format!("uds joint {j}"));
     let mut buf = [0u8; STATE_LEN];
     let mut newer = [0u8; STATE_LEN];
     loop {
@@ -124,7 +124,7 @@ fn drive(launch: &Launch, gw: &UnixDatagram, dir: &Path) -> anyhow::Result<(Hist
     let period_ns = (period * 1e9) as u64;
     let deadline_ns = (launch.run.deadline * period * 1e9) as u64;
     let realtime = launch.run.clock == ClockMode::Realtime;
-    nm_runtime::realtime_priority_for(launch, "uds gateway");
+    nm_runtime::apply_run_knobs(launch, "uds gateway");
     let (mut q, mut dq, mut u) = (vec![0.0; n], vec![0.0; n], vec![0.0; n]);
     let mut got: Vec<Option<f64>> = vec![None; n];
     let (mut h, mut misses) = (Histogram::new(), vec![0u64; n]);

@@ -70,6 +70,19 @@ pub struct RunSection {
     /// A restarted controller resumes from its latest snapshot (false: starts cold).
     #[serde(default = "default_true")]
     pub warm_restart: bool,
+    /// CPUs every mesh process is pinned to (empty: the scheduler chooses).
+    /// One CPU for all turns each wake-up into a local context switch
+    /// instead of a cross-CPU interrupt (docs/performance.md, "Knobs").
+    #[serde(default)]
+    pub affinity: Vec<usize>,
+    /// Lock each control process's memory (mlockall) once it is set up, so a
+    /// page fault can never stall a tick.
+    #[serde(default)]
+    pub mlockall: bool,
+    /// The gateway busy-polls for commands this long (µs) after publishing
+    /// the states before it sleeps (0: sleep at once).
+    #[serde(default)]
+    pub spin_us: f64,
 }
 
 fn default_grace_ticks() -> u32 {

@@ -49,7 +49,7 @@ pub fn run(args: &Args) -> anyhow::Result<()> {
     let _announcement = mesh.announce(process_kind::GATEWAY, 0)?;
     wait_for_mesh(&ports, n, args.startup_timeout)?;
     let mut gw = Gateway::new(&launch, build_plant(&launch)?);
-    nm_runtime::realtime_priority_for(&launch, "gateway");
+    nm_runtime::apply_run_knobs(&launch, "gateway");
     gw.run(&ports)
 }
 
@@ -90,6 +90,7 @@ struct Gateway {
     deadline_ns: u64,
     watchdog_ns: u64,
     period_ns: u64,
+    spin_ns: u64,
 }
 
 /// Per-tick buffers, allocated once.
@@ -116,6 +117,7 @@ impl Gateway {
             deadline_ns: (launch.run.deadline * period_ns as f64) as u64,
             watchdog_ns: (launch.run.watchdog * 1e9) as u64,
             period_ns,
+            spin_ns: (launch.run.spin_us * 1e3) as u64,
         }
     }
 
@@ -177,6 +179,7 @@ impl Gateway {
             ports.report(k, j, a.transition, self.mixer.fallback_ticks(j));
         }
         (o.tick, o.time, o.round_trip_ns, o.flags) = (k, time, rtt, flags);
+        o.publish_late_ns = if self.clock == ClockMode::Realtime { sent.saturating_sub(tick_start) } else { 0 };
         self.plant.apply(&d.u[..n], self.period).map_err(|e| anyhow::anyhow!("gateway: tick {k}: {e}"))?;
         ports.publish_plant(*o)
     }
@@ -194,6 +197,7 @@ impl Gateway {
             ClockMode::Realtime => (tick_start + self.deadline_ns).max(monotonic_ns() + self.deadline_ns / 2),
             ClockMode::Lockstep => tick_start + self.watchdog_ns,
         };
+        let spin_until = monotonic_ns() + self.spin_ns;
         loop {
             let signalled = ports.drain_commands_event();
             for (j, slot) in got.iter_mut().enumerate() {
@@ -207,6 +211,10 @@ impl Gateway {
             let now = monotonic_ns();
             if now >= limit || stop_requested() {
                 break;
+            }
+            if now < spin_until {
+                std::hint::spin_loop();
+                continue;
             }
             // Sleep only after a drain that found nothing (see wait_for_commands).
             if signalled == 0 {

@@ -63,7 +63,7 @@ pub fn run(args: &Args) -> anyhow::Result<()> {
     // Only now, with node and ports set up: a (re)starting controller's set-up
     // (which also cleans up dead nodes) must not compete at real-time
     // priority with the controllers that are running.
-    nm_runtime::realtime_priority_for(&launch, &format!("joint {j}"));
+    nm_runtime::apply_run_knobs(&launch, &format!("joint {j}"));
     serve(&ports, refs, Stepper::new(controller, args.joint), writer.map(|w| (w, every)))
 }
 

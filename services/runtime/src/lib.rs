@@ -97,9 +97,42 @@ pub fn set_realtime_priority(priority: i32) -> Result<(), String> {
     }
 }
 
-/// In realtime mode, raise the calling control-loop process to the launch
-/// file's `run.rt_priority` (0: leave it alone); warn, once, if not permitted.
-pub fn realtime_priority_for(launch: &Launch, who: &str) {
+/// Pin the calling process to `cpus` (empty: leave it alone). Err names the
+/// CPUs and the reason (e.g. a CPU this machine does not have).
+pub fn set_affinity(cpus: &[usize]) -> Result<(), String> {
+    if cpus.is_empty() {
+        return Ok(());
+    }
+    // SAFETY: cpu_set_t is plain data; CPU_SET bounds-checks against its size
+    // (the launch file's CPUs are validated < 1024 = CPU_SETSIZE).
+    let rc = unsafe {
+        let mut set: libc::cpu_set_t = std::mem::zeroed();
+        for &c in cpus {
+            libc::CPU_SET(c, &mut set);
+        }
+        libc::sched_setaffinity(0, std::mem::size_of::<libc::cpu_set_t>(), &set)
+    };
+    if rc == 0 {
+        Ok(())
+    } else {
+        Err(format!("cannot pin to CPUs {cpus:?}: {}", std::io::Error::last_os_error()))
+    }
+}
+
+/// Once a control-loop process is set up, apply the launch file's run knobs:
+/// the CPU affinity, mlockall, and in realtime mode SCHED_FIFO at
+/// `run.rt_priority` (0: leave it alone). Warns, once, for each knob that is
+/// not permitted and goes on without it.
+pub fn apply_run_knobs(launch: &Launch, who: &str) {
+    if let Err(e) = set_affinity(&launch.run.affinity) {
+        eprintln!("{who}: {e}; running unpinned");
+    }
+    if launch.run.mlockall {
+        // SAFETY: plain syscall; locks this process's current and future pages.
+        if unsafe { libc::mlockall(libc::MCL_CURRENT | libc::MCL_FUTURE) } != 0 {
+            eprintln!("{who}: mlockall failed ({}); memory stays pageable", std::io::Error::last_os_error());
+        }
+    }
     if launch.run.clock != nm_config::ClockMode::Realtime || launch.run.rt_priority == 0 {
         return;
     }

@@ -31,6 +31,12 @@ impl Launch {
         if r.rt_priority > 99 {
             return Err(fail(None, "run.rt_priority", format!("must be 0 (off) to 99, got {}", r.rt_priority)));
         }
+        if !(r.spin_us >= 0.0 && r.spin_us < r.period * 1e6) {
+            return Err(fail(None, "run.spin_us", format!("must be 0 or more and less than the period ({} µs), got {}", r.period * 1e6, r.spin_us)));
+        }
+        if let Some(c) = r.affinity.iter().find(|&&c| c >= 1024) {
+            return Err(fail(None, "run.affinity", format!("CPU {c} is out of range (0–1023)")));
+        }
         if !(r.snapshot_period > 0.0 && r.snapshot_period.is_finite()) {
             return Err(fail(None, "run.snapshot_period", format!("must be positive, got {}", r.snapshot_period)));
         }
