@@ -210,6 +210,41 @@ pub mod event_kind {
     pub const WARM_START: u32 = 5;
     /// A controller started with nothing learned (value: 1 if a snapshot was refused).
     pub const COLD_START: u32 = 6;
+    /// The gateway stopped the motors and latched a plant fault (joint: the
+    /// joint concerned, 0 for the link; value: a [`plant_fault`] code).
+    pub const PLANT_FAULT: u32 = 7;
+}
+
+/// Codes of [`event_kind::PLANT_FAULT`] events.
+pub mod plant_fault {
+    /// The simulated plant's integration failed.
+    pub const INTEGRATION: u32 = 1;
+    /// The serial device is gone (hang-up, I/O error).
+    pub const LINK_LOST: u32 = 2;
+    /// Too many consecutive bad periods on the link.
+    pub const BAD_PERIODS: u32 = 3;
+    /// A joint left its workspace limits.
+    pub const WORKSPACE: u32 = 4;
+    /// A joint's limit switch tripped.
+    pub const LIMIT_SWITCH: u32 = 5;
+    /// A joint's encoder stopped counting under a large command.
+    pub const ENCODER_STUCK: u32 = 6;
+    /// A command that was not finite reached the link (never sent).
+    pub const NON_FINITE_COMMAND: u32 = 7;
+
+    /// What a code means, for logs.
+    pub fn describe(code: u32) -> &'static str {
+        match code {
+            INTEGRATION => "plant integration failed",
+            LINK_LOST => "serial link lost",
+            BAD_PERIODS => "too many consecutive bad periods on the serial link",
+            WORKSPACE => "workspace limit exceeded",
+            LIMIT_SWITCH => "limit switch tripped",
+            ENCODER_STUCK => "encoder stuck",
+            NON_FINITE_COMMAND => "non-finite command refused",
+            _ => "unknown plant fault",
+        }
+    }
 }
 
 /// Anyone → launcher and observers: something happened in the mesh.

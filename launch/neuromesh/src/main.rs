@@ -6,6 +6,7 @@
 mod bench;
 mod children;
 mod ctl;
+mod device;
 mod record;
 mod run;
 mod sim;
@@ -29,6 +30,8 @@ enum Command {
     Sim(sim::SimArgs),
     /// Control a running mesh: status, kill or restart a joint's controller, stop.
     Ctl(ctl::CtlArgs),
+    /// A virtual ANAT robot on a pseudo-terminal, answering the RS-485 protocol (prints its tty).
+    AnatDevice(device::DeviceArgs),
     /// Measure the mesh beside the OS wake-up floor and the in-process bound (performance.json).
     Bench(bench::BenchArgs),
     /// A ping-pong peer or CPU hog of `bench` (started by it).
@@ -52,6 +55,7 @@ fn main() -> std::process::ExitCode {
         Command::Sim(a) => ("neuromesh sim", sim::sim(a)),
         Command::Ctl(a) => ("neuromesh ctl", ctl::ctl(a)),
         Command::Bench(a) => ("neuromesh bench", bench::bench(a)),
+        Command::AnatDevice(a) => ("anat device", device::device(a)),
         Command::BenchPeer(a) => ("neuromesh bench-peer", bench::peer(a)),
         Command::BenchUdsJoint(a) => ("neuromesh bench-uds-joint", uds::joint(a)),
         Command::Gateway(a) => ("gateway", nm_gateway::run(a)),

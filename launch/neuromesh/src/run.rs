@@ -11,7 +11,7 @@ use ipc_types::{ctl_command, event_kind, process_kind, CtlRequest, CtlResponse, 
 use nm_config::Launch;
 use nm_runtime::{monotonic_ns, stop_requested};
 
-use crate::children::{describe, stop_all};
+use crate::children::{describe, stop_all, MeshChild};
 use crate::supervise::{Happening, Supervisor};
 use crate::record::{table, write_results, Recorder};
 
@@ -138,15 +138,27 @@ fn run_mesh(args: &RunArgs, launch: &Launch, mesh_name: &str, resolved: &Path, s
     let mut rec = Recorder::new(launch, nm_reference::trajectory(launch), &args.out)?;
     let mut log = EventLog::create(&args.out.join("events.log"))?;
     let mut sup = Supervisor::new(launch, mesh_name, resolved.to_path_buf(), snapshots);
-    let outcome = start_and_watch(args, launch, &mesh, &watch, &mut sup, &mut rec, &mut log);
+    let mut device = None;
+    let outcome = start_device(args, launch, mesh_name, resolved, &mut sup, &mut device)
+        .and_then(|()| start_and_watch(args, launch, &mesh, &watch, &mut sup, &mut rec, &mut log));
     sup.ending();
     stop_all(sup.children(), Duration::from_secs(3));
+    // The device last: the gateway's final zero-PWM frame must reach it.
+    let device_status = device.as_mut().map(|d: &mut MeshChild| {
+        stop_all(vec![&mut *d], Duration::from_secs(2));
+        d.exited
+    });
     drain(&watch, &mut rec)?;
     drain_events(&watch, &rec, &mut log);
     let (joints, run) = rec.finish(launch, mesh_name, &sup.joint_restarts())?;
     write_results(&args.out, &joints, &run)?;
     println!("{}", table(&joints, &run));
     println!("results: {}", args.out.join("results.json").display());
+    let outcome = outcome.map_err(|e| match device_status {
+        // A device that died on its own (not stopped by us) is part of the story.
+        Some(Some(st)) if !st.success() => e.context(format!("the virtual ANAT device ended with {}", describe(st))),
+        _ => e,
+    });
     match outcome? {
         End::StoppedByCtl => println!("stopped by `neuromesh ctl stop` at tick {}", run.ticks_received),
         End::Completed if !run.complete => {
@@ -155,6 +167,38 @@ fn run_mesh(args: &RunArgs, launch: &Launch, mesh_name: &str, resolved: &Path, s
         End::Completed => {}
     }
     Ok(())
+}
+
+/// With `plant.serial.port = "virtual"`: start the virtual ANAT device, wait
+/// for its tty, and point the gateway at it.
+fn start_device(args: &RunArgs, launch: &Launch, mesh: &str, resolved: &Path, sup: &mut Supervisor, device: &mut Option<MeshChild>) -> anyhow::Result<()> {
+    if launch.plant.backend != nm_config::Backend::Anat || launch.plant.serial.as_ref().is_none_or(|s| s.port != nm_config::VIRTUAL_PORT) {
+        return Ok(());
+    }
+    let path_file = args.out.join("device.tty");
+    let _ = std::fs::remove_file(&path_file);
+    let extra = vec![
+        "--path-file".to_string(),
+        path_file.display().to_string(),
+        "--report".to_string(),
+        args.out.join("device.json").display().to_string(),
+    ];
+    let d = device.insert(crate::children::spawn("anat device", "anat-device", mesh, resolved, &extra)?);
+    let give_up = monotonic_ns() + 10_000_000_000;
+    loop {
+        if let Ok(tty) = std::fs::read_to_string(&path_file) {
+            println!("virtual ANAT device: pid {} on {tty}", d.pid());
+            sup.gateway_args(vec!["--port".into(), tty]);
+            return Ok(());
+        }
+        if let Some(st) = d.poll() {
+            bail!("the virtual ANAT device stopped during start-up: {}", describe(st));
+        }
+        if stop_requested() || monotonic_ns() > give_up {
+            bail!("the virtual ANAT device did not open its tty within 10 s");
+        }
+        std::thread::sleep(Duration::from_millis(5));
+    }
 }
 
 /// Start the gateway, wait until it is up, then the reference and the joints
@@ -203,7 +247,13 @@ fn start_and_watch(
                     progress.done();
                     return Ok(End::Completed);
                 }
-                Happening::GatewayEnded(Err(e)) => bail!("gateway stopped unexpectedly: {e}"),
+                Happening::GatewayEnded(Err(e)) => {
+                    drain_events(watch, rec, log);
+                    match &log.plant_fault {
+                        Some(f) => bail!("gateway stopped the motors: {f} (gateway {e})"),
+                        None => bail!("gateway stopped unexpectedly: {e}"),
+                    }
+                }
                 Happening::Fatal(msg) => bail!("{msg}"),
                 Happening::Exited { name, joint, fault, restart_in } => {
                     exited = true;
@@ -274,6 +324,14 @@ fn drain_events(watch: &Watch, rec: &Recorder, log: &mut EventLog) {
             event_kind::WARM_START => format!("controller warm-started from its snapshot of tick {}", e.value),
             event_kind::COLD_START if e.value > 0.0 => "controller started cold (its snapshot was refused)".to_string(),
             event_kind::COLD_START => "controller started cold".to_string(),
+            event_kind::PLANT_FAULT => {
+                let what = ipc_types::plant_fault::describe(e.value as u32);
+                let f = if e.joint > 0 { format!("joint {}: {what}", e.joint) } else { what.to_string() };
+                let t = e.tick as f64 * rec.period();
+                log.line(t, &format!("plant fault at tick {}: {f}; motors stopped", e.tick));
+                log.plant_fault = Some(f);
+                continue;
+            }
             _ => continue, // the launcher's own events are logged where they happen
         };
         let t = if e.tick > 0 { e.tick as f64 * rec.period() } else { rec.time() };
@@ -322,12 +380,14 @@ fn flat(r: Result<String, String>) -> (bool, String) {
 /// events.log in the run directory, echoed on standard output.
 struct EventLog {
     file: std::io::BufWriter<std::fs::File>,
+    /// The plant fault the gateway reported, if any.
+    plant_fault: Option<String>,
 }
 
 impl EventLog {
     fn create(path: &Path) -> anyhow::Result<Self> {
         let file = std::fs::File::create(path).with_context(|| format!("cannot create {}", path.display()))?;
-        Ok(Self { file: std::io::BufWriter::new(file) })
+        Ok(Self { file: std::io::BufWriter::new(file), plant_fault: None })
     }
 
     fn line(&mut self, t: f64, what: &str) {

@@ -81,6 +81,11 @@ impl Supervisor {
         Ok(pid)
     }
 
+    /// Extra command-line arguments of the gateway (the virtual device's tty).
+    pub fn gateway_args(&mut self, extra: Vec<String>) {
+        self.procs[0].extra.extend(extra);
+    }
+
     /// Mark the process with `pid` as up.
     pub fn mark_ready(&mut self, pid: u32) {
         for p in &mut self.procs {

@@ -187,13 +187,91 @@ pub enum Trajectory {
     Pa10,
 }
 
-/// `[plant]`: the simulated plant's initial state (default: at rest at q = 0).
+/// `[plant]`: what the gateway drives — the simulated plant (its initial
+/// state; default: at rest at q = 0) or the ANAT over its serial link.
 #[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct PlantSection {
-    /// Initial joint positions, one per joint (empty: all zero).
+    /// Initial joint positions, one per joint (empty: all zero). With the
+    /// ANAT: the home position the encoders count from (`zero` per joint).
     #[serde(default)]
     pub q0: Vec<f64>,
+    #[serde(default)]
+    pub backend: Backend,
+    /// `backend = "anat"`: the RS-485 link (docs/anat-protocol.md).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub serial: Option<SerialSection>,
+    /// `serial.port = "virtual"`: the virtual ANAT device the launcher starts.
+    #[serde(default, rename = "virtual", skip_serializing_if = "Option::is_none")]
+    pub virtual_device: Option<VirtualDeviceSection>,
+}
+
+/// Which plant the gateway drives.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Backend {
+    /// The robot file's model, integrated by the gateway.
+    #[default]
+    Sim,
+    /// The ANAT modular robot over RS-485 (real, or the virtual device on a pty).
+    Anat,
+}
+
+/// The port name that makes the launcher start the virtual ANAT device.
+pub const VIRTUAL_PORT: &str = "virtual";
+
+/// `[plant.serial]`: the ANAT's RS-485 link.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct SerialSection {
+    /// The serial device (e.g. "/dev/ttyUSB0"), or "virtual".
+    pub port: String,
+    /// Bits per second (8N1).
+    #[serde(default = "default_baud")]
+    pub baud: u32,
+    /// How long after sending a frame the whole reply must be in, s
+    /// (default: the frame's and the reply's line time + 1 ms, at most 0.9 T).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub reply_timeout: Option<f64>,
+    /// Consecutive bad periods after which the gateway stops the motors and exits.
+    #[serde(default = "default_max_bad_periods")]
+    pub max_bad_periods: u32,
+    /// Velocity filter and stuck-encoder detector.
+    #[serde(default)]
+    pub decoder: nm_anat::DecoderConfig,
+    /// Per-joint wire overrides, in joint order (fewer than the joints: the rest keep the defaults).
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub joint: Vec<nm_anat::JointWireOverrides>,
+}
+
+fn default_baud() -> u32 {
+    115_200
+}
+fn default_max_bad_periods() -> u32 {
+    5
+}
+
+/// `[plant.virtual]`: the virtual ANAT device.
+#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct VirtualDeviceSection {
+    /// Answer no sooner than the bytes would take on a real line at `baud` (default true).
+    #[serde(default = "default_true")]
+    pub line_rate: bool,
+    /// Faults at a rate (`rate`, `kinds`, `seed`, `late_by`).
+    #[serde(default)]
+    pub faults: nm_anat::FaultConfig,
+    /// Faults at given plant times.
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub inject: Vec<Injection>,
+}
+
+/// One fault injected at plant time `at` (s).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Injection {
+    pub at: f64,
+    pub fault: nm_anat::Fault,
 }
 
 /// Which controller a joint runs.
@@ -430,6 +508,34 @@ impl Launch {
     /// The launch file as TOML (what the launcher hands its children).
     pub fn to_toml(&self) -> String {
         toml::to_string(self).expect("a Launch always serializes")
+    }
+
+    /// The wire configuration of each ANAT card (docs/anat-protocol.md): the
+    /// robot file's joint type, encoder resolution, effort, position and
+    /// velocity limits, counting from the `[plant]` start position, then the
+    /// `[plant.serial]` per-joint overrides. The gateway and the virtual
+    /// device both take it from here, so they always agree.
+    pub fn anat_wires(&self) -> Vec<nm_anat::JointWire> {
+        let robot = self.robot();
+        let q0 = self.q0();
+        let resolutions = robot.encoder_resolutions();
+        let overrides = self.plant.serial.as_ref().map_or(&[][..], |s| &s.joint[..]);
+        robot
+            .link
+            .iter()
+            .enumerate()
+            .map(|(j, l)| {
+                let prismatic = l.joint == crate::robot::JointKind::Prismatic;
+                // Robot files without an encoder: 10 µm, or 409,600 counts per turn.
+                let fallback = if prismatic { 1e-5 } else { std::f64::consts::TAU / 409_600.0 };
+                let [lo, hi] = l.position_limits;
+                let mut w = nm_anat::JointWire::for_joint(prismatic, resolutions[j].unwrap_or(fallback), l.effort_limit, (lo, hi), l.velocity_limit, q0[j]);
+                if let Some(o) = overrides.get(j) {
+                    o.apply(&mut w);
+                }
+                w
+            })
+            .collect()
     }
 
     /// Number of ticks of the run: round(duration / period).

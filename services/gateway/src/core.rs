@@ -12,10 +12,29 @@ pub trait Plant {
     fn read(&mut self, period: f64, q: &mut [f64], dq: &mut [f64]);
     /// The true state where known (simulation), else the last measurement.
     fn truth(&self, q: &mut [f64], dq: &mut [f64]);
-    /// Apply `u` (zero-order hold) for one period. Err on integration failure.
-    fn apply(&mut self, u: &[f64], period: f64) -> Result<(), String>;
+    /// Apply `u` (zero-order hold) for one period. Err when the plant can
+    /// no longer be driven: the motors are already stopped then, and the
+    /// fault is latched (the gateway reports it and exits).
+    fn apply(&mut self, u: &[f64], period: f64) -> Result<(), PlantFault>;
     /// The model's gravity torque at `q`, if the plant has a model (false: unknown).
     fn gravity(&self, q: &[f64], g: &mut [f64]) -> bool;
+    /// Hardware link: cumulative bad replies per joint (a simulation has none).
+    fn bad_replies(&self, _out: &mut [u32]) {}
+}
+
+/// Why a plant stopped: the joint (1-based; 0: the plant or link as a
+/// whole), an [`ipc_types::plant_fault`] code and the full message.
+#[derive(Debug, Clone, PartialEq)]
+pub struct PlantFault {
+    pub joint: u32,
+    pub code: u32,
+    pub message: String,
+}
+
+impl std::fmt::Display for PlantFault {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(&self.message)
+    }
 }
 
 impl<D: Dynamics> Plant for ArmSimulator<D> {
@@ -33,11 +52,12 @@ impl<D: Dynamics> Plant for ArmSimulator<D> {
         self.model.gravity(q, g);
         true
     }
-    fn apply(&mut self, u: &[f64], period: f64) -> Result<(), String> {
+    fn apply(&mut self, u: &[f64], period: f64) -> Result<(), PlantFault> {
         if self.step(u, period) {
             Ok(())
         } else {
-            Err(format!("plant integration failed (u = {u:?}, q = {:?})", self.q()))
+            let message = format!("plant integration failed (u = {u:?}, q = {:?})", self.q());
+            Err(PlantFault { joint: 0, code: ipc_types::plant_fault::INTEGRATION, message })
         }
     }
 }

@@ -88,6 +88,12 @@ impl Ports {
         let _ = self.events.send_copy(e);
     }
 
+    /// Tell the mesh the plant stopped (the launcher names it when the gateway exits).
+    pub fn plant_fault(&self, tick: u64, f: &crate::core::PlantFault) {
+        let e = MeshEvent { tick, kind: event_kind::PLANT_FAULT, joint: f.joint, value: f.code as f64 };
+        let _ = self.events.send_copy(e);
+    }
+
     /// Sleep until a command is signalled or `deadline_ns` (precise: see
     /// [`nm_runtime::wait_readable_until`]). Call only right after a drain
     /// that found no notification: iceoryx2 sends a notifier's wake-up
@@ -111,7 +117,7 @@ impl Ports {
     /// read everything buffered when they wake.
     pub fn publish_plant(&self, state: PlantState) -> anyhow::Result<()> {
         self.plant.send_copy(state).context("gateway: send plant state")?;
-        if state.tick % PLANT_TICK_EVERY == 0 || state.flags & ipc_types::state_flags::LAST_TICK != 0 {
+        if state.tick.is_multiple_of(PLANT_TICK_EVERY) || state.flags & ipc_types::state_flags::LAST_TICK != 0 {
             self.plant_tick.notify().context("gateway: notify plant tick")?;
         }
         Ok(())

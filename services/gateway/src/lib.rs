@@ -2,6 +2,7 @@
 //! joint's measured state, waits for every joint's command (or the deadline),
 //! applies them and steps the plant (docs/ARCHITECTURE.md, "The tick").
 
+pub mod anat;
 pub mod core;
 mod ipc;
 
@@ -23,6 +24,25 @@ pub struct Args {
     /// How long to wait for every process to announce itself, s.
     #[arg(long, default_value_t = 30.0)]
     pub startup_timeout: f64,
+    /// The ANAT's serial port, instead of the launch file's `plant.serial.port`
+    /// (the launcher passes the virtual device's tty here).
+    #[arg(long)]
+    pub port: Option<String>,
+}
+
+/// What this gateway drives: the ANAT over its serial port for `backend =
+/// "anat"`, else the simulated plant.
+pub fn gateway_plant(launch: &Launch, port: Option<&str>) -> anyhow::Result<Box<dyn Plant>> {
+    match (&launch.plant.backend, &launch.plant.serial) {
+        (nm_config::Backend::Anat, Some(serial)) => {
+            let port = port.unwrap_or(&serial.port);
+            if port == nm_config::VIRTUAL_PORT {
+                bail!("plant.serial.port = \"virtual\": the launcher starts the virtual device and passes its tty with --port");
+            }
+            Ok(Box::new(anat::AnatPlant::open(launch, port)?))
+        }
+        _ => build_plant(launch),
+    }
 }
 
 /// The simulated plant a launch file names: the robot's serial chain, its
@@ -48,7 +68,7 @@ pub fn run(args: &Args) -> anyhow::Result<()> {
     let ports = Ports::open(&mesh, n)?;
     let _announcement = mesh.announce(process_kind::GATEWAY, 0)?;
     wait_for_mesh(&ports, n, args.startup_timeout)?;
-    let mut gw = Gateway::new(&launch, build_plant(&launch)?);
+    let mut gw = Gateway::new(&launch, gateway_plant(&launch, args.port.as_deref())?);
     nm_runtime::apply_run_knobs(&launch, "gateway");
     gw.run(&ports)
 }
@@ -180,7 +200,11 @@ impl Gateway {
         }
         (o.tick, o.time, o.round_trip_ns, o.flags) = (k, time, rtt, flags);
         o.publish_late_ns = if self.clock == ClockMode::Realtime { sent.saturating_sub(tick_start) } else { 0 };
-        self.plant.apply(&d.u[..n], self.period).map_err(|e| anyhow::anyhow!("gateway: tick {k}: {e}"))?;
+        self.plant.bad_replies(&mut o.bad_replies[..n]);
+        if let Err(fault) = self.plant.apply(&d.u[..n], self.period) {
+            ports.plant_fault(k, &fault);
+            bail!("gateway: tick {k}: {fault}");
+        }
         ports.publish_plant(*o)
     }
 

@@ -74,6 +74,52 @@ impl Launch {
         for j in 0..n {
             self.validate_joint(j).map_err(|(key, msg)| fail(Some(j + 1), &key, msg))?;
         }
+        self.validate_plant(n).map_err(|(key, msg)| fail(None, &key, msg))
+    }
+
+    fn validate_plant(&self, n: usize) -> Result<(), (String, String)> {
+        let p = &self.plant;
+        let Some(serial) = &p.serial else {
+            if p.backend == super::Backend::Anat {
+                return Err(("plant.serial".into(), "backend \"anat\" needs a [plant.serial] section with its port".into()));
+            }
+            if p.virtual_device.is_some() {
+                return Err(("plant.virtual".into(), "a virtual device needs backend = \"anat\" and serial.port = \"virtual\"".into()));
+            }
+            return Ok(());
+        };
+        if p.backend != super::Backend::Anat {
+            return Err(("plant.serial".into(), "a serial link needs backend = \"anat\"".into()));
+        }
+        if serial.port.is_empty() {
+            return Err(("plant.serial.port".into(), "name the serial device (e.g. \"/dev/ttyUSB0\") or \"virtual\"".into()));
+        }
+        if p.virtual_device.is_some() && serial.port != super::VIRTUAL_PORT {
+            return Err(("plant.virtual".into(), format!("the virtual device is only started with serial.port = \"virtual\", not {:?}", serial.port)));
+        }
+        if serial.baud == 0 {
+            return Err(("plant.serial.baud".into(), "must be positive".into()));
+        }
+        if let Some(t) = serial.reply_timeout {
+            if !(t > 0.0 && t < self.run.period) {
+                return Err(("plant.serial.reply_timeout".into(), format!("must be in (0, T = {} s), got {t}", self.run.period)));
+            }
+        }
+        if serial.max_bad_periods == 0 {
+            return Err(("plant.serial.max_bad_periods".into(), "must be at least 1".into()));
+        }
+        if serial.joint.len() > n {
+            return Err(("plant.serial.joint".into(), format!("{} entries for {n} joints", serial.joint.len())));
+        }
+        if let Some(v) = &p.virtual_device {
+            let f = &v.faults;
+            if !(0.0..=1.0).contains(&f.rate) {
+                return Err(("plant.virtual.faults.rate".into(), format!("must be in [0, 1], got {}", f.rate)));
+            }
+            if let Some(i) = v.inject.iter().find(|i| !(i.at >= 0.0 && i.at.is_finite())) {
+                return Err(("plant.virtual.inject".into(), format!("`at` must be a time >= 0 s, got {}", i.at)));
+            }
+        }
         Ok(())
     }
 

@@ -1,0 +1,146 @@
+//! Host transport: one command/reply transaction per period over a [`Port`]
+//! (a serial port, or the slave of a [`Pty`](crate::Pty) in tests).
+
+use crate::device::line_time;
+use serialport::{ClearBuffer, DataBits, FlowControl, Parity, SerialPort, StopBits, TTYPort};
+use std::io::{self, Read, Write};
+use std::time::{Duration, Instant};
+
+/// A byte port the link can drive.
+pub trait Port {
+    /// Writes all of `b`.
+    fn write_all(&mut self, b: &[u8]) -> io::Result<()>;
+    /// Reads up to `buf.len()` bytes, returning what arrived by `deadline`
+    /// (a timeout is a short count, not an error; a hang-up is an error).
+    fn read_until(&mut self, buf: &mut [u8], deadline: Instant) -> io::Result<usize>;
+    /// Discards input received but not read.
+    fn discard_input(&mut self) -> io::Result<()>;
+}
+
+/// Opens `path` as 8N1 without flow control at `baud` (exclusive access,
+/// as serialport does by default); errors name the path.
+pub fn open_serial(path: &str, baud: u32, timeout: Duration) -> io::Result<TTYPort> {
+    serialport::new(path, baud)
+        .data_bits(DataBits::Eight)
+        .parity(Parity::None)
+        .stop_bits(StopBits::One)
+        .flow_control(FlowControl::None)
+        .timeout(timeout)
+        .open_native()
+        .map_err(|e| {
+            io::Error::new(
+                io::Error::from(e.clone()).kind(),
+                format!("serial port {path}: {e}"),
+            )
+        })
+}
+
+impl Port for TTYPort {
+    fn write_all(&mut self, b: &[u8]) -> io::Result<()> {
+        Write::write_all(self, b)
+    }
+
+    fn read_until(&mut self, buf: &mut [u8], deadline: Instant) -> io::Result<usize> {
+        let mut got = 0;
+        while got < buf.len() {
+            let now = Instant::now();
+            if now >= deadline {
+                break;
+            }
+            self.set_timeout(deadline - now).map_err(io::Error::from)?;
+            match self.read(&mut buf[got..]) {
+                Ok(0) => {
+                    return Err(io::Error::new(
+                        io::ErrorKind::UnexpectedEof,
+                        "serial port hung up (read 0)",
+                    ))
+                }
+                Ok(k) => got += k,
+                Err(e) if e.kind() == io::ErrorKind::TimedOut => break,
+                Err(e) if e.kind() == io::ErrorKind::Interrupted => {}
+                Err(e) => return Err(e),
+            }
+        }
+        Ok(got)
+    }
+
+    fn discard_input(&mut self) -> io::Result<()> {
+        self.clear(ClearBuffer::Input).map_err(io::Error::from)
+    }
+}
+
+/// Result of one transaction.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct TransactOutcome {
+    /// Reply bytes received by the reply timeout (≤ the reply buffer length).
+    pub got: usize,
+    /// More bytes arrived within the quiet gap after a full reply: the reply
+    /// had the wrong length (e.g. a stray byte) and must not be decoded.
+    pub extra: bool,
+}
+
+impl TransactOutcome {
+    /// A complete reply of exactly the expected length.
+    pub fn complete(&self, expected: usize) -> bool {
+        self.got == expected && !self.extra
+    }
+}
+
+/// The host end of the link over port `P`.
+#[derive(Debug)]
+pub struct Link<P: Port> {
+    port: P,
+}
+
+impl<P: Port> Link<P> {
+    /// A link over `port`.
+    pub fn new(port: P) -> Self {
+        Self { port }
+    }
+
+    /// Default quiet gap: 2 byte times at `baud` (8N1), seconds.
+    pub fn default_quiet_gap(baud: u32) -> f64 {
+        line_time(2, baud)
+    }
+
+    /// The port.
+    pub fn port_mut(&mut self) -> &mut P {
+        &mut self.port
+    }
+
+    /// One transaction: discards stale input, writes `cmd`, reads up to
+    /// `reply.len()` bytes within `reply_timeout` (s) of the write, then, if
+    /// the reply is complete, waits `quiet_gap` (s) for extra bytes. A
+    /// timeout is a short `got`, not an error; an error from the port (EIO,
+    /// hang-up: the device is gone) is returned as `Err`, its message naming
+    /// the step (discard input, write frame, read reply, quiet gap). Negative
+    /// or NaN times count as 0.
+    pub fn transact(
+        &mut self,
+        cmd: &[u8],
+        reply: &mut [u8],
+        reply_timeout: f64,
+        quiet_gap: f64,
+    ) -> io::Result<TransactOutcome> {
+        let secs = |s: f64| Duration::from_secs_f64(if s > 0.0 { s.min(1e6) } else { 0.0 });
+        let ctx = |what: &'static str| {
+            move |e: io::Error| io::Error::new(e.kind(), format!("ANAT link: {what}: {e}"))
+        };
+        self.port.discard_input().map_err(ctx("discard input"))?;
+        self.port.write_all(cmd).map_err(ctx("write frame"))?;
+        let got = self
+            .port
+            .read_until(reply, Instant::now() + secs(reply_timeout))
+            .map_err(ctx("read reply"))?;
+        let mut extra = false;
+        if got == reply.len() {
+            let mut scratch = [0u8; 1];
+            extra = self
+                .port
+                .read_until(&mut scratch, Instant::now() + secs(quiet_gap))
+                .map_err(ctx("quiet gap"))?
+                > 0;
+        }
+        Ok(TransactOutcome { got, extra })
+    }
+}

@@ -1,0 +1,196 @@
+//! The ANAT over its RS-485 link (docs/anat-protocol.md): each period one
+//! frame out (`'='` + one PWM byte per card), one 5-byte reply per card back.
+//!
+//! Safety first: a torque that is not finite is never encoded; a tripped
+//! limit switch, a position outside the workspace, a stuck encoder, a lost
+//! device or too many bad periods in a row stop the motors (a zero-PWM
+//! frame), latch the fault and return it — the gateway reports it to the
+//! mesh and exits. Dropping the plant (any exit) sends a last zero frame.
+
+use std::time::Duration;
+
+use ipc_types::plant_fault;
+use nm_anat::link::{open_serial, Link};
+use nm_anat::{JointWire, LinkFault, ReplyDecoder};
+use nm_config::Launch;
+use nm_dynamics::{Dynamics, SerialChain};
+use serialport::TTYPort;
+
+use crate::core::{Plant, PlantFault};
+
+/// The ANAT robot driven through a serial port.
+pub struct AnatPlant {
+    port: String,
+    link: Link<TTYPort>,
+    decoder: ReplyDecoder,
+    wires: Vec<JointWire>,
+    /// The robot file's model, for the gravity fallback.
+    model: SerialChain,
+    names: Vec<String>,
+    frame: Vec<u8>,
+    reply: Vec<u8>,
+    zero_frame: Vec<u8>,
+    reply_timeout: f64,
+    quiet_gap: f64,
+    max_bad: u64,
+    /// The latched fault: from then on only zero frames go out.
+    fault: Option<PlantFault>,
+    bad: Vec<u32>,
+}
+
+/// The reply deadline when the launch file gives none: the frame's and the
+/// reply's time on the line plus 1 ms for the cards, at most 0.9 T.
+pub fn default_reply_timeout(n: usize, baud: u32, period: f64) -> f64 {
+    (nm_anat::device::line_time(1 + n + 5 * n, baud) + 1e-3).min(0.9 * period)
+}
+
+impl AnatPlant {
+    /// Open `port` (the launch file's, or the virtual device's tty), and read
+    /// the arm's start position with one zero-PWM frame.
+    pub fn open(launch: &Launch, port: &str) -> anyhow::Result<Self> {
+        let serial = launch.plant.serial.as_ref().ok_or_else(|| anyhow::anyhow!("backend \"anat\" needs [plant.serial]"))?;
+        let robot = launch.robot();
+        let wires = launch.anat_wires();
+        let n = wires.len();
+        let period = launch.run.period;
+        let decoder = ReplyDecoder::new(wires.clone(), serial.decoder, period).map_err(|e| anyhow::anyhow!("[plant.serial]: {e}"))?;
+        let tty = open_serial(port, serial.baud, Duration::from_millis(10))?;
+        let model = robot.chain().map_err(|e| anyhow::anyhow!("robot {}: {e}", robot.name))?;
+        let mut zero_frame = vec![0u8; 1 + n];
+        nm_anat::encode_command(&wires, &vec![0.0; n], &mut zero_frame).map_err(|e| anyhow::anyhow!("{e}"))?;
+        let mut plant = Self {
+            port: port.to_string(),
+            link: Link::new(tty),
+            decoder,
+            names: robot.link.iter().map(|l| l.name.clone()).collect(),
+            wires,
+            model,
+            frame: vec![0u8; 1 + n],
+            reply: vec![0u8; 5 * n],
+            zero_frame,
+            reply_timeout: serial.reply_timeout.unwrap_or_else(|| default_reply_timeout(n, serial.baud, period)),
+            quiet_gap: Link::<TTYPort>::default_quiet_gap(serial.baud),
+            max_bad: serial.max_bad_periods as u64,
+            fault: None,
+            bad: vec![0; n],
+        };
+        // The start-up frame: motors off, read where the arm is.
+        let mut tries = 0;
+        loop {
+            let zero = vec![0.0; n];
+            match plant.exchange(&zero, period) {
+                Ok(true) => break,
+                Ok(false) if tries < 10 => tries += 1,
+                Ok(false) => anyhow::bail!("ANAT on {port}: no good reply to 10 start-up frames (is the robot powered and on this port?)"),
+                Err(f) => anyhow::bail!("ANAT on {port}: {f}"),
+            }
+        }
+        plant.bad.fill(0);
+        Ok(plant)
+    }
+
+    fn joint_name(&self, joint: usize) -> String {
+        format!("joint {joint} ({})", self.names.get(joint - 1).map_or("?", |s| s.as_str()))
+    }
+
+    /// Latch `fault`, stop the motors, return the fault.
+    fn trip(&mut self, joint: u32, code: u32, what: String) -> PlantFault {
+        let stopped = match self.link.transact(&self.zero_frame, &mut self.reply, self.reply_timeout, 0.0) {
+            Ok(_) => "motors stopped (zero PWM sent)".to_string(),
+            Err(e) => format!("zero PWM could not be sent ({e}): the cards hold their last PWM unless their own watchdog stops them"),
+        };
+        let f = PlantFault { joint, code, message: format!("ANAT on {}: {what}; {stopped}", self.port) };
+        self.fault = Some(f.clone());
+        f
+    }
+
+    /// One frame and its reply; Ok(whether the period was good).
+    fn exchange(&mut self, u: &[f64], period: f64) -> Result<bool, PlantFault> {
+        if let Err(e) = nm_anat::encode_command(&self.wires, u, &mut self.frame) {
+            let joint = match e {
+                nm_anat::WireError::NonFiniteTorque { joint, .. } | nm_anat::WireError::Config { joint, .. } => joint as u32,
+                _ => 0,
+            };
+            return Err(self.trip(joint, plant_fault::NON_FINITE_COMMAND, format!("command refused: {e}")));
+        }
+        self.decoder.commanded(u);
+        let outcome = match self.link.transact(&self.frame, &mut self.reply, self.reply_timeout, self.quiet_gap) {
+            Ok(o) => o,
+            Err(e) => return Err(self.trip(0, plant_fault::LINK_LOST, format!("device lost: {e}"))),
+        };
+        let expected = self.reply.len();
+        let period_outcome = if outcome.complete(expected) {
+            self.decoder.decode(&self.reply, period)
+        } else {
+            self.decoder.record_wrong_length(outcome.got + usize::from(outcome.extra), period)
+        };
+        for (b, &total) in self.bad.iter_mut().zip(self.decoder.bad_replies()) {
+            *b = total.min(u32::MAX as u64) as u32;
+        }
+        for f in period_outcome.faults(self.wires.len()) {
+            match f {
+                LinkFault::LimitSwitch { joint, upper } => {
+                    let which = if upper { "upper" } else { "lower" };
+                    let what = format!("{}: {which} limit switch tripped", self.joint_name(joint));
+                    return Err(self.trip(joint as u32, plant_fault::LIMIT_SWITCH, what));
+                }
+                LinkFault::EncoderStuck { joint } => {
+                    let what = format!("{}: encoder stuck (no count change under a large command)", self.joint_name(joint));
+                    return Err(self.trip(joint as u32, plant_fault::ENCODER_STUCK, what));
+                }
+                _ => {}
+            }
+        }
+        if period_outcome.is_good() {
+            let q = self.decoder.q();
+            for (j, w) in self.wires.iter().enumerate() {
+                let (lo, hi) = w.position_limits;
+                if !(lo..=hi).contains(&q[j]) {
+                    let what = format!("{}: position {:.4} outside its workspace [{lo:.4}, {hi:.4}]", self.joint_name(j + 1), q[j]);
+                    return Err(self.trip(j as u32 + 1, plant_fault::WORKSPACE, what));
+                }
+            }
+        }
+        let bad = self.decoder.consecutive_bad_periods();
+        if bad >= self.max_bad {
+            let last = period_outcome.faults(self.wires.len()).next().map_or("bad replies".to_string(), |f| format!("{f:?}"));
+            let what = format!("{bad} consecutive bad periods (last: {last}; got {} of {expected} bytes)", outcome.got);
+            return Err(self.trip(0, plant_fault::BAD_PERIODS, what));
+        }
+        Ok(period_outcome.is_good())
+    }
+}
+
+impl Plant for AnatPlant {
+    fn joints(&self) -> usize {
+        self.wires.len()
+    }
+    fn read(&mut self, _period: f64, q: &mut [f64], dq: &mut [f64]) {
+        q.copy_from_slice(self.decoder.q());
+        dq.copy_from_slice(self.decoder.dq());
+    }
+    fn truth(&self, q: &mut [f64], dq: &mut [f64]) {
+        q.copy_from_slice(self.decoder.q());
+        dq.copy_from_slice(self.decoder.dq());
+    }
+    fn apply(&mut self, u: &[f64], period: f64) -> Result<(), PlantFault> {
+        if let Some(f) = &self.fault {
+            return Err(f.clone());
+        }
+        self.exchange(u, period).map(|_| ())
+    }
+    fn gravity(&self, q: &[f64], g: &mut [f64]) -> bool {
+        self.model.gravity(q, g);
+        true
+    }
+    fn bad_replies(&self, out: &mut [u32]) {
+        out.copy_from_slice(&self.bad);
+    }
+}
+
+impl Drop for AnatPlant {
+    /// Whatever ends the gateway, the motors are left at zero PWM.
+    fn drop(&mut self) {
+        let _ = self.link.transact(&self.zero_frame, &mut self.reply, self.reply_timeout, 0.0);
+    }
+}
