@@ -222,7 +222,17 @@ pub fn process_names(ended: &Ended) -> Vec<String> {
 /// A copy of a repository launch file with `extra` TOML appended (and the
 /// robot named by its absolute path), in a fresh temporary folder.
 pub fn launch_variant(launch: &str, tag: &str, extra: &str) -> PathBuf {
-    let text = std::fs::read_to_string(repo().join(launch)).unwrap();
+    launch_edit(launch, tag, &[], extra)
+}
+
+/// [`launch_variant`], after replacing each `(from, to)` of `edits` (each
+/// `from` must occur in the file).
+pub fn launch_edit(launch: &str, tag: &str, edits: &[(&str, &str)], extra: &str) -> PathBuf {
+    let mut text = std::fs::read_to_string(repo().join(launch)).unwrap();
+    for (from, to) in edits {
+        assert!(text.contains(from), "{launch} has no {from:?}");
+        text = text.replace(from, to);
+    }
     let dir = repo().join(launch).parent().unwrap().canonicalize().unwrap();
     let robot_line = text.lines().find(|l| l.starts_with("robot = ")).expect("a robot line");
     let rel = robot_line.trim_start_matches("robot = ").trim_matches('"');

@@ -95,6 +95,9 @@ pub fn device(args: &DeviceArgs) -> anyhow::Result<()> {
     }
     eprintln!("anat device: {} cards on {} ({} baud{}), T = {period} s", n, pty.path.display(), serial.baud, if args.no_line_rate || !virt.line_rate { ", no line pacing" } else { "" });
     let commands = stdin_commands();
+    // The device stands for hardware that is always on time: it runs at the
+    // mesh's real-time priority when the mesh does.
+    nm_runtime::apply_run_knobs(&launch, "anat device");
     let pace = !args.no_line_rate && virt.line_rate;
     let reply_pace = line_time(1 + n + 5 * n, serial.baud);
     let (mut buf, mut reply, mut frames) = ([0u8; 256], Vec::with_capacity(5 * n + 1), Vec::<Vec<u8>>::new());

@@ -86,6 +86,8 @@ pub struct JointResult {
 pub struct RunResult {
     pub mesh: String,
     pub robot: String,
+    /// "sim" (the simulated plant) or "anat" (the serial link).
+    pub plant: &'static str,
     pub clock: String,
     pub period: f64,
     pub duration: f64,
@@ -287,6 +289,10 @@ impl Recorder {
         });
         let run = RunResult {
             mesh: mesh.to_string(),
+            plant: match launch.plant.backend {
+                nm_config::Backend::Sim => "sim",
+                nm_config::Backend::Anat => "anat",
+            },
             robot: robot.name.clone(),
             clock: format!("{:?}", launch.run.clock).to_lowercase(),
             period: self.period,
@@ -320,16 +326,19 @@ pub fn write_results(out: &Path, joints: &[JointResult], run: &RunResult) -> any
 
 /// The table printed at the end of a run.
 pub fn table(joints: &[JointResult], run: &RunResult) -> String {
-    let mut s = String::from("joint  scheme  MSE          published     ratio    max|tau| / limit    saturated  mean|du|  misses  in limits\n");
+    let serial = run.plant == "anat";
+    let mut s = String::from("joint  scheme  MSE          published     ratio    max|tau| / limit    saturated  mean|du|  misses  in limits");
+    s += if serial { "  bad replies\n" } else { "\n" };
     for j in joints {
         let published = j.published_mse.map_or("-".to_string(), |p| format!("{p:.4e}"));
         let ratio = j.published_mse.map_or("-".to_string(), |p| format!("{:.1e}", j.mse / p));
         s += &format!(
-            "{:>5}  {:<6}  {:<11.4e}  {:<12}  {:>6}  {:>8.2} / {:<8.1}  {:>8.2}%  {:>7.2}%  {:>6}  {}\n",
+            "{:>5}  {:<6}  {:<11.4e}  {:<12}  {:>6}  {:>8.2} / {:<8.1}  {:>8.2}%  {:>7.2}%  {:>6}  {:<9}",
             j.joint, j.scheme, j.mse, published, ratio, j.max_abs_torque, j.torque_limit,
             100.0 * j.saturated_fraction, 100.0 * j.mean_abs_du, j.deadline_misses,
             if j.within_position_limits { "yes" } else { "NO" }
         );
+        s += &if serial { format!("  {:>11}\n", j.bad_replies) } else { "\n".to_string() };
     }
     s += "(MSE in rad², m² for a prismatic joint; ratio = ours / published; effort figures after the first second)\n";
     s += &format!("{} of {} ticks, {} clock, {:.0} ticks/s", run.ticks_received, run.ticks_expected, run.clock, run.ticks_per_second);

@@ -230,7 +230,7 @@ pub struct SerialSection {
     #[serde(default = "default_baud")]
     pub baud: u32,
     /// How long after sending a frame the whole reply must be in, s
-    /// (default: the frame's and the reply's line time + 1 ms, at most 0.9 T).
+    /// (default: the frame's and the reply's line time + 1.5 ms, at most 0.9 T).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub reply_timeout: Option<f64>,
     /// Consecutive bad periods after which the gateway stops the motors and exits.

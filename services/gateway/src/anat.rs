@@ -35,13 +35,15 @@ pub struct AnatPlant {
     max_bad: u64,
     /// The latched fault: from then on only zero frames go out.
     fault: Option<PlantFault>,
+    /// The last period was bad: wait for a quiet line before the next frame.
+    resync: bool,
     bad: Vec<u32>,
 }
 
 /// The reply deadline when the launch file gives none: the frame's and the
-/// reply's time on the line plus 1 ms for the cards, at most 0.9 T.
+/// reply's time on the line plus 1.5 ms for the cards and the OS, at most 0.9 T.
 pub fn default_reply_timeout(n: usize, baud: u32, period: f64) -> f64 {
-    (nm_anat::device::line_time(1 + n + 5 * n, baud) + 1e-3).min(0.9 * period)
+    (nm_anat::device::line_time(1 + n + 5 * n, baud) + 1.5e-3).min(0.9 * period)
 }
 
 impl AnatPlant {
@@ -72,6 +74,7 @@ impl AnatPlant {
             quiet_gap: Link::<TTYPort>::default_quiet_gap(serial.baud),
             max_bad: serial.max_bad_periods as u64,
             fault: None,
+            resync: false,
             bad: vec![0; n],
         };
         // The start-up frame: motors off, read where the arm is.
@@ -114,9 +117,17 @@ impl AnatPlant {
             return Err(self.trip(joint, plant_fault::NON_FINITE_COMMAND, format!("command refused: {e}")));
         }
         self.decoder.commanded(u);
+        if self.resync {
+            // Stale bytes of a late reply may still be on their way: let them
+            // land and drop them, so this period's reply starts aligned.
+            self.drain_until_quiet();
+        }
         let outcome = match self.link.transact(&self.frame, &mut self.reply, self.reply_timeout, self.quiet_gap) {
             Ok(o) => o,
-            Err(e) => return Err(self.trip(0, plant_fault::LINK_LOST, format!("device lost: {e}"))),
+            Err(e) => {
+                let since = self.decoder.consecutive_bad_periods() + 1;
+                return Err(self.trip(0, plant_fault::LINK_LOST, format!("device lost: {e} ({since} periods after the last good reply)")));
+            }
         };
         let expected = self.reply.len();
         let period_outcome = if outcome.complete(expected) {
@@ -151,6 +162,14 @@ impl AnatPlant {
                 }
             }
         }
+        self.resync = !period_outcome.is_good();
+        if !period_outcome.is_good() {
+            let total = self.decoder.bad_periods();
+            if total <= 5 || total.is_multiple_of(100) {
+                let why = period_outcome.faults(self.wires.len()).next().map_or("?".to_string(), |f| format!("{f:?}"));
+                eprintln!("gateway: ANAT bad period #{total}: {why} ({} of {expected} bytes{})", outcome.got, if outcome.extra { " and more" } else { "" });
+            }
+        }
         let bad = self.decoder.consecutive_bad_periods();
         if bad >= self.max_bad {
             let last = period_outcome.faults(self.wires.len()).next().map_or("bad replies".to_string(), |f| format!("{f:?}"));
@@ -158,6 +177,23 @@ impl AnatPlant {
             return Err(self.trip(0, plant_fault::BAD_PERIODS, what));
         }
         Ok(period_outcome.is_good())
+    }
+}
+
+impl AnatPlant {
+    /// Read and drop input until the line has been quiet for the quiet gap
+    /// (at most the reply timeout). I/O errors surface on the next transaction.
+    fn drain_until_quiet(&mut self) {
+        use nm_anat::Port;
+        let give_up = std::time::Instant::now() + Duration::from_secs_f64(self.reply_timeout);
+        let mut scratch = [0u8; 64];
+        while std::time::Instant::now() < give_up {
+            let quiet_until = std::time::Instant::now() + Duration::from_secs_f64(self.quiet_gap);
+            match self.link.port_mut().read_until(&mut scratch, quiet_until) {
+                Ok(0) | Err(_) => return,
+                Ok(_) => {}
+            }
+        }
     }
 }
 
