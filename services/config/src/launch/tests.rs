@@ -97,3 +97,40 @@ fn a_missing_gain_or_section_names_the_joint() {
     let e = parse(&text, "m.toml").unwrap_err();
     assert_eq!((e.joint, e.key.as_str()), (Some(1), "dnbs"), "{e}");
 }
+
+const SERIAL: &str = include_str!("../../../../launch/anat_serial.toml");
+
+#[test]
+fn the_serial_launch_file_parses_round_trips_and_gives_the_wires() {
+    let l = parse(SERIAL, "anat_serial.toml").unwrap();
+    assert_eq!(l.plant.backend, Backend::Anat);
+    let serial = l.plant.serial.as_ref().unwrap();
+    assert_eq!((serial.port.as_str(), serial.baud, serial.max_bad_periods), (VIRTUAL_PORT, 115_200, 5));
+    assert_eq!(l, parse(&l.to_toml(), "resolved").unwrap());
+    let w = l.anat_wires();
+    assert_eq!(w.len(), 5);
+    assert_eq!(w[0].kind, nm_anat::JointKind::Prismatic);
+    assert_eq!((w[0].resolution, w[0].zero, w[0].effort_limit), (1e-5, 0.9, 500.0));
+    assert_eq!(w[1].kind, nm_anat::JointKind::Rotative);
+    assert!((w[1].resolution - std::f64::consts::TAU / 409_600.0).abs() < 1e-18);
+    // A per-joint override lands on its joint only.
+    let over = parse(&SERIAL.replace("max_bad_periods = 5", "max_bad_periods = 5\njoint = [{}, { pwm = \"offset\" }]"), "x").unwrap();
+    let w = over.anat_wires();
+    assert_eq!((w[0].pwm, w[1].pwm, w[2].pwm), (nm_anat::PwmMapping::Signed, nm_anat::PwmMapping::Offset, nm_anat::PwmMapping::Signed));
+}
+
+#[test]
+fn serial_settings_are_checked_by_key() {
+    let e = err_of(&SERIAL.replace("max_bad_periods = 5", "max_bad_periods = 0"));
+    assert_eq!(e.key, "plant.serial.max_bad_periods", "{e}");
+    let e = err_of(&SERIAL.replace("port = \"virtual\"", "port = \"/dev/ttyUSB0\""));
+    assert_eq!(e.key, "plant.virtual", "a virtual device section with a real port: {e}");
+    let e = err_of(&SERIAL.replace("backend = \"anat\"", "backend = \"sim\""));
+    assert_eq!(e.key, "plant.serial", "{e}");
+    let e = err_of(&SERIAL.replace("rate = 0.0, seed = 1", "rate = 1.5, seed = 1"));
+    assert_eq!(e.key, "plant.virtual.faults.rate", "{e}");
+    let e = err_of(&SERIAL.replace("max_bad_periods = 5", "max_bad_periods = 5\nreply_timeout = 0.01"));
+    assert_eq!(e.key, "plant.serial.reply_timeout", "{e}");
+    let e = err_of(&SERIAL.replace("max_bad_periods = 5", "max_bad_periods = 5\njoint = [{ pwm = \"analog\" }]"));
+    assert!(e.to_string().contains("analog"), "{e}");
+}
