@@ -17,6 +17,10 @@ pub const MAX_JOINTS: usize = 8;
 pub mod state_flags {
     /// The gateway stops after this tick: controllers may exit after answering it.
     pub const LAST_TICK: u32 = 1 << 0;
+    /// This joint's reading is not new this tick (its serial reply was bad):
+    /// the position is held, the velocity extrapolated. A controller must
+    /// not learn from it, nor from a prediction made from it.
+    pub const STALE: u32 = 1 << 1;
 }
 
 /// Gateway → controller i, once per tick: what the joint's sensors read.

@@ -102,6 +102,7 @@ pub fn device(args: &DeviceArgs) -> anyhow::Result<()> {
     let reply_pace = line_time(1 + n + 5 * n, serial.baud);
     let (mut buf, mut reply, mut frames) = ([0u8; 256], Vec::with_capacity(5 * n + 1), Vec::<Vec<u8>>::new());
     let mut framer = Framer::new(n);
+    let mut superseded = 0u64;
     while !nm_runtime::stop_requested() {
         while let Ok(c) = commands.try_recv() {
             match c {
@@ -119,8 +120,18 @@ pub fn device(args: &DeviceArgs) -> anyhow::Result<()> {
         };
         let arrived = Instant::now();
         framer.push(&buf[..got], |f| frames.push(f.to_vec()));
-        for f in frames.drain(..) {
-            let delay = match dev.on_frame(&f, &mut reply) {
+        // Frames that queued up while this process was not running (the
+        // host timed out and sent the next): each still drives the plant for
+        // its period, but only the newest is answered — a card answers at
+        // once or not at all, and a stale answer would misalign the host.
+        let newest = frames.len().saturating_sub(1);
+        for (i, f) in frames.drain(..).enumerate() {
+            let action = dev.on_frame(&f, &mut reply);
+            if i < newest {
+                superseded += u64::from(action != nm_anat::FrameAction::Ignored);
+                continue;
+            }
+            let delay = match action {
                 nm_anat::FrameAction::Reply => 0.0,
                 nm_anat::FrameAction::ReplyAfter(d) => d,
                 nm_anat::FrameAction::NoReply | nm_anat::FrameAction::Ignored => continue,
@@ -135,6 +146,7 @@ pub fn device(args: &DeviceArgs) -> anyhow::Result<()> {
     let summary = serde_json::json!({
         "frames": dev.frames(),
         "ignored_bytes": framer.discarded(),
+        "superseded_frames": superseded,
         "step_failures": dev.step_failures(),
         "injected": format!("{:?}", dev.injected()),
         "last_torque": dev.applied_torque(),

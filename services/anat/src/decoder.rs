@@ -150,7 +150,10 @@ impl PeriodOutcome {
 pub struct ReplyDecoder {
     wires: Vec<JointWire>,
     cfg: DecoderConfig,
+    /// Published positions: the last good reading, or extrapolated from it.
     q: Vec<f64>,
+    /// The last good reading of each joint.
+    q_good: Vec<f64>,
     dq: Vec<f64>,
     current: Vec<f64>,
     lower: Vec<bool>,
@@ -207,6 +210,7 @@ impl ReplyDecoder {
             .collect();
         Ok(Self {
             q: wires.iter().map(|w| w.zero).collect(),
+            q_good: wires.iter().map(|w| w.zero).collect(),
             dq: vec![0.0; n],
             current: vec![0.0; n],
             lower: vec![false; n],
@@ -264,7 +268,7 @@ impl ReplyDecoder {
                 self.card(j, b, period)
             };
             if !ok {
-                self.hold(j, period_ok);
+                self.hold(j, period_ok.then_some(period));
                 out.bad_cards |= 1 << j;
             }
             out.stuck |= (self.stuck[j] as u8) << j;
@@ -291,7 +295,7 @@ impl ReplyDecoder {
         let period_ok =
             period.is_finite() && period > 0.0 && self.svf.iter_mut().all(|f| f.set_period(period));
         for j in 0..n {
-            self.hold(j, period_ok);
+            self.hold(j, period_ok.then_some(period));
         }
         self.periods += 1;
         self.bad_periods += 1;
@@ -312,13 +316,24 @@ impl ReplyDecoder {
         }
     }
 
-    fn hold(&mut self, j: usize, advance: bool) {
-        if advance {
-            self.svf[j].predict();
-            self.dq[j] = self.svf[j].velocity();
-        }
+    /// A period without a usable reading of joint `j`: the position is
+    /// extrapolated from the last good one at its velocity (within the
+    /// joint's limit), and the filter follows the extrapolation, so a reading
+    /// after a short outage continues smoothly instead of jumping.
+    fn hold(&mut self, j: usize, period: Option<f64>) {
         self.bad[j] += 1;
         self.since_good[j] = self.since_good[j].saturating_add(1);
+        if let Some(t) = period {
+            if self.has_good[j] {
+                let vlim = self.wires[j].velocity_limit;
+                let v = self.v_good[j].clamp(-vlim, vlim);
+                self.q[j] = self.q_good[j] + v * self.since_good[j] as f64 * t;
+                self.svf[j].update(self.q[j]);
+            } else {
+                self.svf[j].predict();
+            }
+            self.dq[j] = self.svf[j].velocity();
+        }
     }
 
     /// Checks and, if plausible, applies joint `j`'s card; true if good.
@@ -349,7 +364,7 @@ impl ReplyDecoder {
                 } else {
                     self.v_good[j].clamp(-w.velocity_limit, w.velocity_limit) * elapsed * period
                 };
-                let pred = self.q[j] + drift;
+                let pred = self.q_good[j] + drift;
                 let t = (((pred - w.zero) / w.resolution - c as f64) / cpt).round();
                 if !(t.abs() < 1e12) {
                     return false;
@@ -361,7 +376,7 @@ impl ReplyDecoder {
         if !(pos >= lo && pos <= hi) {
             return false;
         }
-        if self.has_good[j] && !((pos - self.q[j]).abs() <= w.max_step(period) * elapsed) {
+        if self.has_good[j] && !((pos - self.q_good[j]).abs() <= w.max_step(period) * elapsed) {
             return false;
         }
         let stuck_candidate =
@@ -374,8 +389,14 @@ impl ReplyDecoder {
         if self.cfg.stuck_periods > 0 && self.stuck_run[j] >= self.cfg.stuck_periods {
             self.stuck[j] = true;
         }
-        self.svf[j].update(pos);
-        (self.q[j], self.dq[j], self.turns[j]) = (pos, self.svf[j].velocity(), turns);
+        if self.has_good[j] {
+            self.svf[j].update(pos);
+        } else {
+            // The first reading: start the filter at rest there (no step
+            // from the configured zero).
+            self.svf[j].reset(pos);
+        }
+        (self.q[j], self.q_good[j], self.dq[j], self.turns[j]) = (pos, pos, self.svf[j].velocity(), turns);
         self.v_good[j] = self.dq[j];
         let run = &mut self.switch_run[j];
         let bump = |set: bool, n: u32| if set { n.saturating_add(1) } else { 0 };
@@ -525,6 +546,24 @@ mod tests {
         assert!((d.q()[1] - 0.1).abs() < 1e-4);
         let o = d.record_wrong_length(11, 0.005);
         assert!(!o.is_good() && d.periods() == 4 && d.bad_periods() == 3);
+    }
+
+    #[test]
+    fn an_outage_is_bridged_at_the_last_velocity_without_a_velocity_kick() {
+        let ws = wires();
+        let t = 0.005;
+        let mut d = ReplyDecoder::new(ws.clone(), DecoderConfig::default(), t).unwrap();
+        let v = 0.5; // rad/s on joint 2
+        let q = |k: u64| [0.9, 0.1 + v * t * k as f64];
+        for k in 0..50 {
+            assert!(d.decode(&reply(&ws, &q(k)), t).is_good());
+        }
+        for k in 50..54 {
+            assert!(!d.decode(&[], t).is_good());
+            assert!((d.q()[1] - q(k)[1]).abs() < 1e-4, "tick {k}: {} vs {}", d.q()[1], q(k)[1]);
+        }
+        assert!(d.decode(&reply(&ws, &q(54)), t).is_good());
+        assert!((d.dq()[1] - v).abs() < 0.05, "velocity after the outage {}", d.dq()[1]);
     }
 
     #[test]

@@ -32,11 +32,20 @@ pub struct AnatPlant {
     zero_frame: Vec<u8>,
     reply_timeout: f64,
     quiet_gap: f64,
+    /// A complete reply sooner than this after the frame was sent cannot be
+    /// its answer (the line is slower): it is a late answer to an earlier
+    /// frame, and using it would put the loop a period behind. 0: no check
+    /// (a virtual device that does not pace its replies).
+    min_reply_time: f64,
+    /// Replies refused as too early (stale).
+    pub early_replies: u64,
     max_bad: u64,
     /// The latched fault: from then on only zero frames go out.
     fault: Option<PlantFault>,
     /// The last period was bad: wait for a quiet line before the next frame.
     resync: bool,
+    /// Joints whose last reply was bad (bit j): their reading is held.
+    stale: u8,
     bad: Vec<u32>,
 }
 
@@ -44,6 +53,19 @@ pub struct AnatPlant {
 /// reply's time on the line plus 1.5 ms for the cards and the OS, at most 0.9 T.
 pub fn default_reply_timeout(n: usize, baud: u32, period: f64) -> f64 {
     (nm_anat::device::line_time(1 + n + 5 * n, baud) + 1.5e-3).min(0.9 * period)
+}
+
+/// The least time a complete reply can take on the line: 80 % of the
+/// frame's and the replies' bit time; 0 for a virtual device that answers
+/// at once (`[plant.virtual] line_rate = false`).
+pub fn min_reply_time(launch: &Launch, n: usize, baud: u32) -> f64 {
+    let virtual_unpaced = launch.plant.serial.as_ref().is_some_and(|s| s.port == nm_config::VIRTUAL_PORT)
+        && launch.plant.virtual_device.as_ref().is_some_and(|v| !v.line_rate);
+    if virtual_unpaced {
+        0.0
+    } else {
+        0.8 * nm_anat::device::line_time(1 + n + 5 * n, baud)
+    }
 }
 
 impl AnatPlant {
@@ -72,9 +94,12 @@ impl AnatPlant {
             zero_frame,
             reply_timeout: serial.reply_timeout.unwrap_or_else(|| default_reply_timeout(n, serial.baud, period)),
             quiet_gap: Link::<TTYPort>::default_quiet_gap(serial.baud),
+            min_reply_time: min_reply_time(launch, n, serial.baud),
+            early_replies: 0,
             max_bad: serial.max_bad_periods as u64,
             fault: None,
             resync: false,
+            stale: 0,
             bad: vec![0; n],
         };
         // The start-up frame: motors off, read where the arm is.
@@ -122,6 +147,7 @@ impl AnatPlant {
             // land and drop them, so this period's reply starts aligned.
             self.drain_until_quiet();
         }
+        let sent = std::time::Instant::now();
         let outcome = match self.link.transact(&self.frame, &mut self.reply, self.reply_timeout, self.quiet_gap) {
             Ok(o) => o,
             Err(e) => {
@@ -130,7 +156,11 @@ impl AnatPlant {
             }
         };
         let expected = self.reply.len();
-        let period_outcome = if outcome.complete(expected) {
+        let early = outcome.complete(expected) && sent.elapsed().as_secs_f64() - self.quiet_gap < self.min_reply_time;
+        if early {
+            self.early_replies += 1;
+        }
+        let period_outcome = if outcome.complete(expected) && !early {
             self.decoder.decode(&self.reply, period)
         } else {
             self.decoder.record_wrong_length(outcome.got + usize::from(outcome.extra), period)
@@ -163,10 +193,12 @@ impl AnatPlant {
             }
         }
         self.resync = !period_outcome.is_good();
+        self.stale = period_outcome.bad_cards;
         if !period_outcome.is_good() {
             let total = self.decoder.bad_periods();
             if total <= 5 || total.is_multiple_of(100) {
                 let why = period_outcome.faults(self.wires.len()).next().map_or("?".to_string(), |f| format!("{f:?}"));
+                let why = if early { "a reply sooner than the line allows: a late answer to an earlier frame".to_string() } else { why };
                 eprintln!("gateway: ANAT bad period #{total}: {why} ({} of {expected} bytes{})", outcome.got, if outcome.extra { " and more" } else { "" });
             }
         }
@@ -181,14 +213,17 @@ impl AnatPlant {
 }
 
 impl AnatPlant {
-    /// Read and drop input until the line has been quiet for the quiet gap
-    /// (at most the reply timeout). I/O errors surface on the next transaction.
+    /// Read and drop input until the line has been quiet long enough for an
+    /// answer still on its way to have landed (the least reply time plus the
+    /// quiet gap), giving up after two reply timeouts. I/O errors surface on
+    /// the next transaction.
     fn drain_until_quiet(&mut self) {
         use nm_anat::Port;
-        let give_up = std::time::Instant::now() + Duration::from_secs_f64(self.reply_timeout);
+        let window = Duration::from_secs_f64(self.min_reply_time + self.quiet_gap);
+        let give_up = std::time::Instant::now() + Duration::from_secs_f64(2.0 * self.reply_timeout);
         let mut scratch = [0u8; 64];
         while std::time::Instant::now() < give_up {
-            let quiet_until = std::time::Instant::now() + Duration::from_secs_f64(self.quiet_gap);
+            let quiet_until = (std::time::Instant::now() + window).min(give_up);
             match self.link.port_mut().read_until(&mut scratch, quiet_until) {
                 Ok(0) | Err(_) => return,
                 Ok(_) => {}
@@ -221,6 +256,9 @@ impl Plant for AnatPlant {
     }
     fn bad_replies(&self, out: &mut [u32]) {
         out.copy_from_slice(&self.bad);
+    }
+    fn fresh(&self, j: usize) -> bool {
+        self.stale & (1 << j) == 0
     }
 }
 

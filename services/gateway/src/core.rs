@@ -20,6 +20,11 @@ pub trait Plant {
     fn gravity(&self, q: &[f64], g: &mut [f64]) -> bool;
     /// Hardware link: cumulative bad replies per joint (a simulation has none).
     fn bad_replies(&self, _out: &mut [u32]) {}
+    /// Whether joint j's reading (from [`Plant::read`]) is a new measurement
+    /// (false: held after a bad reply). A simulation always measures.
+    fn fresh(&self, _j: usize) -> bool {
+        true
+    }
 }
 
 /// Why a plant stopped: the joint (1-based; 0: the plant or link as a

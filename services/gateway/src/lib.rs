@@ -177,6 +177,7 @@ impl Gateway {
         let sent = monotonic_ns();
         for j in 0..n {
             let u_applied = if k == 0 { f64::NAN } else { d.u[j] };
+            let flags = if self.plant.fresh(j) { flags } else { flags | state_flags::STALE };
             let s = JointState { tick: k, time, q: d.q[j], dq: d.dq[j], u_applied, period: self.period, joint: j as u32 + 1, flags };
             ports.send_state(j, s)?;
         }

@@ -1,7 +1,7 @@
 //! The controller process's testable step: wire messages in, wire message out.
 
 use ipc_types::mesh::REFERENCE_BUFFER;
-use ipc_types::{command_status, JointCommand, JointState, ReferenceWindow};
+use ipc_types::{command_status, state_flags, JointCommand, JointState, ReferenceWindow};
 use nm_config::{Launch, Scheme};
 use nm_control::{Dnbc, Dnbs, JointController, Measurement, Reference, Status};
 
@@ -61,11 +61,15 @@ pub struct Stepper {
     last_tick: Option<u64>,
     /// Times ticks were skipped (resynchronizations).
     pub gaps: u64,
+    /// The last state answered was stale (held, not measured).
+    last_stale: bool,
+    /// Stale states answered without learning.
+    pub stale: u64,
 }
 
 impl Stepper {
     pub fn new(controller: Box<dyn JointController + Send>, joint: u32) -> Self {
-        Self { controller, joint, last_tick: None, gaps: 0 }
+        Self { controller, joint, last_tick: None, gaps: 0, last_stale: false, stale: 0 }
     }
 
     /// The controller (for snapshots).
@@ -82,7 +86,8 @@ impl Stepper {
     ///
     /// If ticks were skipped since the last answered one (this process was
     /// too late and the gateway moved on), the controller is resynchronized
-    /// first: it must not learn across the gap.
+    /// first: it must not learn across the gap. Likewise for a state marked
+    /// stale, and the one after it.
     pub fn step(&mut self, state: &JointState, x1d: [f64; 3]) -> JointCommand {
         match self.last_tick {
             Some(t) if state.tick != t + 1 => {
@@ -93,6 +98,14 @@ impl Stepper {
             None if state.tick > 0 => self.controller.resync(),
             _ => {}
         }
+        // A held reading, or the first fresh one after it (the pending
+        // prediction was made from the held one): control, but learn nothing.
+        let stale = state.flags & state_flags::STALE != 0;
+        if stale || self.last_stale {
+            self.controller.resync();
+        }
+        self.stale += u64::from(stale);
+        self.last_stale = stale;
         let m = Measurement { q: state.q, dq: state.dq, applied: state.u_applied };
         let out = self.controller.step(m, Reference(x1d), state.period);
         self.last_tick = Some(state.tick);
@@ -152,5 +165,30 @@ mod tests {
         assert!(c.ident_error.abs() < 0.02, "ident error {} spans the gap", c.ident_error);
         assert!(c.u.is_finite() && c.u.abs() <= 150.0);
         assert!(!s.is_new(15) && s.is_new(16));
+    }
+
+    #[test]
+    fn a_stale_reading_and_the_one_after_it_are_not_learned_from() {
+        let run = |stale_at: Option<u64>| {
+            let mut s = Stepper::new(build_controller(&launch(), 0).unwrap(), 1);
+            let mut errors = Vec::new();
+            for k in 0..12u64 {
+                let mut st = state(k, 0.001 * k as f64);
+                if Some(k) == stale_at {
+                    // Held at the previous reading, flagged.
+                    st = JointState { q: 0.001 * (k - 1) as f64, flags: state_flags::STALE, ..st };
+                }
+                errors.push(s.step(&st, [0.0; 3]).ident_error);
+            }
+            (s.stale, errors)
+        };
+        let (none, clean) = run(None);
+        let (one, held) = run(Some(6));
+        assert_eq!((none, one), (0, 1));
+        // Up to the stale tick the runs are the same; at it and the next
+        // nothing is learned (no identification error: no pending prediction).
+        assert_eq!(clean[..6], held[..6]);
+        assert_eq!((held[6], held[7]), (0.0, 0.0), "{held:?}");
+        assert!(clean[6] != 0.0 && clean[7] != 0.0, "{clean:?}");
     }
 }
