@@ -120,7 +120,7 @@ pub mod joint_mode {
 /// computed off the critical path by whoever subscribes.
 #[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
 #[repr(C)]
-#[type_name("neuromesh.PlantState.v2")]
+#[type_name("neuromesh.PlantState.v3")]
 pub struct PlantState {
     /// Tick k; the state is the one at t = k T, before `u` was applied.
     pub tick: u64,
@@ -143,6 +143,11 @@ pub struct PlantState {
     pub u: [f64; MAX_JOINTS],
     /// The controllers' identifier estimate chi1(k) (NaN under fallback or without identifier).
     pub chi1: [f64; MAX_JOINTS],
+    /// The controllers' identification error (NaN under fallback or without identifier).
+    pub ident_error: [f64; MAX_JOINTS],
+    /// EKF health: trace of the covariance P, and the weight vector's norm (NaN under fallback).
+    pub trace_p: [f64; MAX_JOINTS],
+    pub weight_norm: [f64; MAX_JOINTS],
     /// Cumulative deadline misses per joint up to and including this tick.
     pub misses: [u32; MAX_JOINTS],
     /// Hardware link: cumulative replies per joint that were bad (short,
@@ -161,6 +166,7 @@ pub mod process_kind {
     pub const GATEWAY: u32 = 1;
     pub const JOINT: u32 = 2;
     pub const REFERENCE: u32 = 3;
+    pub const LOGGER: u32 = 4;
 }
 
 /// Every process → gateway and launcher: "my ports are up".
@@ -191,6 +197,9 @@ impl PlantState {
             dq_meas: [0.0; MAX_JOINTS],
             u: [0.0; MAX_JOINTS],
             chi1: [f64::NAN; MAX_JOINTS],
+            ident_error: [f64::NAN; MAX_JOINTS],
+            trace_p: [f64::NAN; MAX_JOINTS],
+            weight_norm: [f64::NAN; MAX_JOINTS],
             misses: [0; MAX_JOINTS],
             bad_replies: [0; MAX_JOINTS],
             mode: [joint_mode::CONTROLLER; MAX_JOINTS],

@@ -22,6 +22,18 @@ pub fn spawn(name: &str, kind: &str, mesh: &str, launch: &Path, extra: &[String]
     let exe = std::env::current_exe().context("cannot find the neuromesh executable")?;
     let mut cmd = Command::new(exe);
     cmd.arg(kind).arg("--mesh").arg(mesh).arg("--launch").arg(launch).args(extra);
+    start(name, cmd)
+}
+
+/// Start another program the same way (own process group, SIGTERM if the
+/// launcher dies, stdin closed).
+pub fn spawn_program(name: &str, program: &Path, args: &[String]) -> anyhow::Result<MeshChild> {
+    let mut cmd = Command::new(program);
+    cmd.args(args);
+    start(name, cmd)
+}
+
+fn start(name: &str, mut cmd: Command) -> anyhow::Result<MeshChild> {
     cmd.stdin(Stdio::null());
     // SAFETY: only async-signal-safe calls between fork and exec.
     unsafe {

@@ -333,12 +333,12 @@ pub fn table(joints: &[JointResult], run: &RunResult) -> String {
         let published = j.published_mse.map_or("-".to_string(), |p| format!("{p:.4e}"));
         let ratio = j.published_mse.map_or("-".to_string(), |p| format!("{:.1e}", j.mse / p));
         s += &format!(
-            "{:>5}  {:<6}  {:<11.4e}  {:<12}  {:>6}  {:>8.2} / {:<8.1}  {:>8.2}%  {:>7.2}%  {:>6}  {:<9}",
+            "{:>5}  {:<6}  {:<11.4e}  {:<12}  {:>6}  {:>8.2} / {:<8.1}  {:>8.2}%  {:>7.2}%  {:>6}  {}",
             j.joint, j.scheme, j.mse, published, ratio, j.max_abs_torque, j.torque_limit,
             100.0 * j.saturated_fraction, 100.0 * j.mean_abs_du, j.deadline_misses,
-            if j.within_position_limits { "yes" } else { "NO" }
+            if j.within_position_limits { "yes" } else { "NO " }
         );
-        s += &if serial { format!("  {:>11}\n", j.bad_replies) } else { "\n".to_string() };
+        s += &if serial { format!("  {:>17}\n", j.bad_replies) } else { "\n".to_string() };
     }
     s += "(MSE in rad², m² for a prismatic joint; ratio = ours / published; effort figures after the first second)\n";
     s += &format!("{} of {} ticks, {} clock, {:.0} ticks/s", run.ticks_received, run.ticks_expected, run.clock, run.ticks_per_second);

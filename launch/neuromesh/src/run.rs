@@ -39,6 +39,21 @@ pub struct RunArgs {
     /// No progress display.
     #[arg(long)]
     pub quiet: bool,
+    /// Record the run for the rerun viewer into this .rrd file (starts the logger).
+    #[arg(long)]
+    pub save: Option<PathBuf>,
+    /// Serve the run live: gRPC for `rerun --connect`, and the web viewer (prints the URL).
+    #[arg(long)]
+    pub serve: bool,
+    /// Send the run live to a rerun viewer already running at this URL (rerun+http://host:port/proxy).
+    #[arg(long)]
+    pub connect: Option<String>,
+    /// Start a local rerun viewer (the `rerun` executable on PATH) and show the run in it.
+    #[arg(long)]
+    pub spawn_viewer: bool,
+    /// No logger, whatever the launch file's [viewer] says.
+    #[arg(long, conflicts_with_all = ["save", "serve", "connect", "spawn_viewer"])]
+    pub no_viewer: bool,
 }
 
 /// Read the launch file, apply the command-line overrides, check it all.
@@ -52,6 +67,19 @@ fn resolve(args: &RunArgs) -> anyhow::Result<Launch> {
     }
     if let Some(p) = args.period {
         launch.run.period = p;
+    }
+    let v = &mut launch.viewer;
+    if args.no_viewer {
+        *v = nm_config::ViewerSection::default();
+    }
+    if let Some(path) = &args.save {
+        let abs = std::env::current_dir().map(|d| d.join(path)).unwrap_or_else(|_| path.clone());
+        v.save = Some(abs.display().to_string());
+    }
+    v.serve |= args.serve;
+    v.spawn |= args.spawn_viewer;
+    if let Some(url) = &args.connect {
+        v.connect = Some(url.clone());
     }
     launch.validate(&format!("{} (with command-line overrides)", args.launch.display()))?;
     Ok(launch)
@@ -139,10 +167,20 @@ fn run_mesh(args: &RunArgs, launch: &Launch, mesh_name: &str, resolved: &Path, s
     let mut log = EventLog::create(&args.out.join("events.log"))?;
     let mut sup = Supervisor::new(launch, mesh_name, resolved.to_path_buf(), snapshots);
     let mut device = None;
+    let mut logger = None;
     let outcome = start_device(args, launch, mesh_name, resolved, &mut sup, &mut device)
-        .and_then(|()| start_and_watch(args, launch, &mesh, &watch, &mut sup, &mut rec, &mut log));
+        .and_then(|()| start_and_watch(args, launch, &mesh, &watch, &mut sup, &mut rec, &mut log, &mut logger));
     sup.ending();
     stop_all(sup.children(), Duration::from_secs(3));
+    // The logger finishes on its own after the last tick (flushing its
+    // recording); only a run that ended otherwise stops it.
+    if let Some(l) = logger.as_mut() {
+        let until = monotonic_ns() + if outcome.is_ok() { 30_000_000_000 } else { 0 };
+        while l.poll().is_none() && monotonic_ns() < until {
+            std::thread::sleep(Duration::from_millis(20));
+        }
+        stop_all(vec![l], Duration::from_secs(10));
+    }
     // The device last: the gateway's final zero-PWM frame must reach it.
     let device_status = device.as_mut().map(|d: &mut MeshChild| {
         stop_all(vec![&mut *d], Duration::from_secs(2));
@@ -167,6 +205,55 @@ fn run_mesh(args: &RunArgs, launch: &Launch, mesh_name: &str, resolved: &Path, s
         End::Completed => {}
     }
     Ok(())
+}
+
+/// Start the rerun logger (`nm-logger`, beside this executable) and wait
+/// until it is subscribed, so it sees tick 0. It is never required: if it
+/// cannot start, the run goes on without it and says so.
+fn start_logger(args: &RunArgs, launch: &Launch, mesh: &str, resolved: &Path, watch: &Watch, sup: &mut Supervisor) -> anyhow::Result<Option<MeshChild>> {
+    let v = &launch.viewer;
+    let exe = std::env::current_exe().context("cannot find the neuromesh executable")?;
+    let program = exe.with_file_name("nm-logger");
+    if !program.exists() {
+        eprintln!("neuromesh: the logger is not built ({} is missing): `cargo build --release -p nm-logger`; running without a viewer or recording", program.display());
+        return Ok(None);
+    }
+    let mut a: Vec<String> = vec!["--mesh".into(), mesh.into(), "--launch".into(), resolved.display().to_string()];
+    a.extend(["--batch".into(), v.batch.to_string(), "--arm-rate".into(), v.arm_rate.to_string(), "--bind".into(), v.bind.clone()]);
+    if let Some(save) = &v.save {
+        let path = args.out.join(save);
+        a.extend(["--save".into(), path.display().to_string()]);
+    }
+    if v.serve {
+        a.extend(["--serve".into(), v.port.to_string(), "--web-port".into(), v.web_port.to_string()]);
+    }
+    if let Some(url) = &v.connect {
+        a.extend(["--connect".into(), url.clone()]);
+    }
+    if v.spawn {
+        a.push("--spawn".into());
+    }
+    let mut child = crate::children::spawn_program("logger", &program, &a)?;
+    let give_up = monotonic_ns() + 20_000_000_000;
+    loop {
+        while let Some(r) = watch.ready.receive().context("launcher: mesh/ready")? {
+            sup.mark_ready(r.pid);
+            if r.kind == process_kind::LOGGER {
+                println!("logger: pid {}", child.pid());
+                return Ok(Some(child));
+            }
+        }
+        if let Some(st) = child.poll() {
+            eprintln!("neuromesh: the logger stopped during start-up ({}); running without it", describe(st));
+            return Ok(None);
+        }
+        if stop_requested() || monotonic_ns() > give_up {
+            eprintln!("neuromesh: the logger did not come up within 20 s; running without it");
+            stop_all(vec![&mut child], Duration::from_secs(2));
+            return Ok(None);
+        }
+        std::thread::sleep(Duration::from_millis(5));
+    }
 }
 
 /// With `plant.serial.port = "virtual"`: start the virtual ANAT device, wait
@@ -204,6 +291,7 @@ fn start_device(args: &RunArgs, launch: &Launch, mesh: &str, resolved: &Path, su
 /// Start the gateway, wait until it is up, then the reference and the joints
 /// (so the gateway's subscriber sees their announcements), then watch until
 /// the gateway finishes or something fails, supervising and answering `ctl`.
+#[allow(clippy::too_many_arguments)]
 fn start_and_watch(
     args: &RunArgs,
     launch: &Launch,
@@ -212,9 +300,14 @@ fn start_and_watch(
     sup: &mut Supervisor,
     rec: &mut Recorder,
     log: &mut EventLog,
+    logger: &mut Option<MeshChild>,
 ) -> anyhow::Result<End> {
     sup.start(0, false)?;
     wait_ready(watch, sup, process_kind::GATEWAY)?;
+    if launch.viewer.enabled() {
+        let (name, file) = (sup.mesh_name(), sup.launch_file().to_path_buf());
+        *logger = start_logger(args, launch, &name, &file, watch, sup)?;
+    }
     for i in 1..sup.procs.len() {
         sup.start(i, false)?;
     }
@@ -222,6 +315,7 @@ fn start_and_watch(
     println!("processes: {}", pids.join(", "));
     let mut progress = Progress::new(launch.ticks(), !args.quiet);
     let mut last_cleanup = monotonic_ns();
+    let mut logger_reported = false;
     loop {
         let _ = watch.plant_tick.timed_wait(|_| {}, Duration::from_millis(20));
         let before = rec.received;
@@ -266,6 +360,10 @@ fn start_and_watch(
                     publish(watch, rec, event_kind::PROCESS_RESTARTED, joint, restarts as f64);
                 }
             }
+        }
+        if let Some(st) = logger.as_mut().and_then(|l| l.poll().filter(|_| !logger_reported)) {
+            logger_reported = true;
+            log.line(rec.time(), &format!("logger exited ({}); the run goes on without it", describe(st)));
         }
         if exited || monotonic_ns() - last_cleanup > 1_000_000_000 {
             mesh.cleanup_dead_nodes();

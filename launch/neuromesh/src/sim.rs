@@ -100,6 +100,7 @@ pub fn sim(args: &SimArgs) -> anyhow::Result<()> {
             let a = mixer.select(j, Some(c.u), q[j], dq[j], f64::NAN);
             u[j] = a.u;
             (out.u[j], out.chi1[j], out.mode[j], out.misses[j]) = (u[j], c.chi1, a.mode, 0);
+            (out.ident_error[j], out.trace_p[j], out.weight_norm[j]) = (c.ident_error, c.trace_p, c.weight_norm);
         }
         (out.tick, out.time, out.flags) = (k, time, flags);
         let t0 = clock(args.time_steps);

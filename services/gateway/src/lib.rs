@@ -195,6 +195,9 @@ impl Gateway {
             d.u[j] = a.u;
             o.u[j] = a.u;
             o.chi1[j] = d.got[j].map_or(f64::NAN, |c| c.chi1);
+            o.ident_error[j] = d.got[j].map_or(f64::NAN, |c| c.ident_error);
+            o.trace_p[j] = d.got[j].map_or(f64::NAN, |c| c.trace_p);
+            o.weight_norm[j] = d.got[j].map_or(f64::NAN, |c| c.weight_norm);
             o.mode[j] = a.mode;
             o.misses[j] = self.mixer.misses(j);
             ports.report(k, j, a.transition, self.mixer.fallback_ticks(j));

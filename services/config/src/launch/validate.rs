@@ -74,7 +74,18 @@ impl Launch {
         for j in 0..n {
             self.validate_joint(j).map_err(|(key, msg)| fail(Some(j + 1), &key, msg))?;
         }
-        self.validate_plant(n).map_err(|(key, msg)| fail(None, &key, msg))
+        self.validate_plant(n).map_err(|(key, msg)| fail(None, &key, msg))?;
+        let v = &self.viewer;
+        if v.batch == 0 {
+            return Err(fail(None, "viewer.batch", "must be at least 1".into()));
+        }
+        if !(v.arm_rate > 0.0 && v.arm_rate <= 1000.0) {
+            return Err(fail(None, "viewer.arm_rate", format!("must be in (0, 1000] Hz, got {}", v.arm_rate)));
+        }
+        if v.serve && v.port == v.web_port {
+            return Err(fail(None, "viewer.web_port", format!("must differ from viewer.port ({})", v.port)));
+        }
+        Ok(())
     }
 
     fn validate_plant(&self, n: usize) -> Result<(), (String, String)> {

@@ -1,0 +1,336 @@
+//! `nm-logger`: the mesh made visible in the rerun viewer, and recorded.
+//!
+//! A process of its own (the only one that links rerun), started by
+//! `neuromesh run` when the launch file or the command line asks for a
+//! viewer or a recording. It only *subscribes*: `plant/state` (every tick:
+//! per joint the measured and true position, velocity, torque, the
+//! identifier's estimate, identification error and EKF health) and
+//! `mesh/events`; it never publishes to the control path, so a slow or
+//! killed logger cannot delay a tick. When it falls behind, iceoryx2 drops
+//! the oldest samples of its subscription (8192 ticks of slack); it counts
+//! every lost tick and says so in its log and in the recording.
+//!
+//! Sinks (any together): a `.rrd` file (`--save`), a gRPC server viewers
+//! connect to (`--serve`, also hosting the web viewer), a running viewer
+//! (`--connect`), a spawned local viewer (`--spawn`). The scalars of every
+//! tick go into the recording in column batches (`--batch` ticks); the 3D
+//! arm at a display rate (`--arm-rate`).
+
+use std::path::PathBuf;
+use std::time::{Duration, Instant};
+
+use anyhow::{bail, Context};
+use clap::Parser;
+use ipc_types::{event_kind, joint_mode, plant_fault, state_flags, Mesh, PlantState};
+use rerun::blueprint::{Blueprint, BlueprintActivation, Grid, Spatial3DView, TextLogView, TimeSeriesView, Vertical};
+use rerun::{RecordingStream, TimeColumn};
+
+#[derive(Debug, Parser)]
+#[command(name = "nm-logger", version, about = "The neuromesh logger: shows a running mesh live in the rerun viewer and records it (started by `neuromesh run`)")]
+struct Args {
+    /// The mesh to watch.
+    #[arg(long)]
+    mesh: String,
+    /// The mesh's resolved launch file (robot, reference, limits).
+    #[arg(long)]
+    launch: PathBuf,
+    /// Record everything into this .rrd file.
+    #[arg(long)]
+    save: Option<PathBuf>,
+    /// Serve the data over gRPC on this port, and the web viewer on `--web-port`.
+    #[arg(long)]
+    serve: Option<u16>,
+    /// The web viewer's HTTP port with `--serve` (0: none).
+    #[arg(long, default_value_t = 9090)]
+    web_port: u16,
+    /// Address to serve on.
+    #[arg(long, default_value = "127.0.0.1")]
+    bind: String,
+    /// Also send to a running viewer at this URL (e.g. rerun+http://127.0.0.1:9876/proxy).
+    #[arg(long)]
+    connect: Option<String>,
+    /// Start a local viewer (the `rerun` executable on PATH) and send to it.
+    #[arg(long)]
+    spawn: bool,
+    /// Memory the gRPC server keeps for late viewers (oldest dropped first).
+    #[arg(long, default_value = "512MiB")]
+    server_memory: String,
+    /// Ticks of scalars per batch sent to the sinks.
+    #[arg(long, default_value_t = 100)]
+    batch: usize,
+    /// Display rate of the 3D arm, Hz.
+    #[arg(long, default_value_t = 30.0)]
+    arm_rate: f64,
+}
+
+fn main() -> std::process::ExitCode {
+    let args = Args::parse();
+    match run(&args) {
+        Ok(()) => std::process::ExitCode::SUCCESS,
+        Err(e) => {
+            eprintln!("nm-logger: error: {e:#}");
+            std::process::ExitCode::FAILURE
+        }
+    }
+}
+
+/// The recording stream with every sink asked for.
+fn open_stream(args: &Args) -> anyhow::Result<(RecordingStream, Option<impl Drop>)> {
+    let mut sinks: Vec<Box<dyn rerun::sink::LogSink>> = Vec::new();
+    if let Some(path) = &args.save {
+        let sink = rerun::sink::FileSink::new(path).with_context(|| format!("cannot record to {}", path.display()))?;
+        sinks.push(Box::new(sink));
+    }
+    let mut web = None;
+    if let Some(port) = args.serve {
+        let memory_limit = rerun::MemoryLimit::parse(&args.server_memory).map_err(|e| anyhow::anyhow!("--server-memory: {e}"))?;
+        let options = rerun::ServerOptions { memory_limit, ..Default::default() };
+        let sink = rerun::grpc_server::GrpcServerSink::new(&args.bind, port, options).with_context(|| format!("cannot serve on {}:{port}", args.bind))?;
+        let url = format!("rerun+http://{}:{port}/proxy", args.bind);
+        sinks.push(Box::new(sink));
+        if args.web_port > 0 {
+            let config = rerun::web_viewer::WebViewerConfig {
+                bind_ip: args.bind.clone(),
+                web_port: args.web_port.into(),
+                connect_to: vec![url.clone()],
+                open_browser: false,
+                ..Default::default()
+            };
+            let server = rerun::serve_web_viewer(config).with_context(|| format!("cannot serve the web viewer on {}:{}", args.bind, args.web_port))?;
+            let encoded: String = url.bytes().map(|b| if b.is_ascii_alphanumeric() { (b as char).to_string() } else { format!("%{b:02X}") }).collect();
+            println!("nm-logger: web viewer: http://{}:{}/?url={encoded}", args.bind, args.web_port);
+            web = Some(server);
+        }
+        println!("nm-logger: serving {url} (rerun --connect {url})");
+    }
+    if let Some(url) = &args.connect {
+        let uri = url.parse().map_err(|e| anyhow::anyhow!("--connect {url}: {e}"))?;
+        sinks.push(Box::new(rerun::sink::GrpcSink::new(uri)));
+    }
+    if args.spawn {
+        let opts = rerun::SpawnOptions::default();
+        rerun::spawn(&opts).context("cannot start a local viewer (is the `rerun` executable on PATH? pip install rerun-sdk==0.36.3)")?;
+        let url = format!("rerun+http://{}/proxy", opts.connect_addr());
+        sinks.push(Box::new(rerun::sink::GrpcSink::new(url.parse().map_err(|e| anyhow::anyhow!("{url}: {e}"))?)));
+    }
+    if sinks.is_empty() {
+        bail!("nothing to do: give --save, --serve, --connect or --spawn");
+    }
+    let rec = rerun::RecordingStreamBuilder::new("neuromesh")
+        .recording_id(args.mesh.clone())
+        .batcher_config(rerun::log::ChunkBatcherConfig::LOW_LATENCY)
+        .set_sinks(sinks)
+        .context("cannot open the rerun recording stream")?;
+    Ok((rec, web))
+}
+
+/// Per-joint columns of the ticks not sent yet.
+struct Columns {
+    ticks: Vec<i64>,
+    times: Vec<f64>,
+    /// Per joint: (reference, measured, identifier), (tracking, identification),
+    /// (torque, +limit, -limit), (trace P, weight norm), velocity, mode.
+    position: Vec<Vec<f64>>,
+    error: Vec<Vec<f64>>,
+    torque: Vec<Vec<f64>>,
+    ekf: Vec<Vec<f64>>,
+    velocity: Vec<Vec<f64>>,
+    mode: Vec<Vec<f64>>,
+}
+
+impl Columns {
+    fn new(n: usize, cap: usize) -> Self {
+        let v = |k: usize| (0..n).map(|_| Vec::with_capacity(cap * k)).collect();
+        Self {
+            ticks: Vec::with_capacity(cap),
+            times: Vec::with_capacity(cap),
+            position: v(3),
+            error: v(2),
+            torque: v(3),
+            ekf: v(2),
+            velocity: v(1),
+            mode: v(1),
+        }
+    }
+
+    fn len(&self) -> usize {
+        self.ticks.len()
+    }
+
+    /// Send every column and start again.
+    fn send(&mut self, rec: &RecordingStream) -> anyhow::Result<()> {
+        if self.ticks.is_empty() {
+            return Ok(());
+        }
+        let rows = self.ticks.len();
+        let index = || [TimeColumn::new_sequence("tick", self.ticks.iter().copied()), TimeColumn::new_duration_secs("sim_time", self.times.iter().copied())];
+        let groups: [(&str, &mut Vec<Vec<f64>>, usize); 6] = [
+            ("position", &mut self.position, 3),
+            ("error", &mut self.error, 2),
+            ("torque", &mut self.torque, 3),
+            ("ekf", &mut self.ekf, 2),
+            ("velocity", &mut self.velocity, 1),
+            ("mode", &mut self.mode, 1),
+        ];
+        for (name, per_joint, k) in groups {
+            for (j, values) in per_joint.iter_mut().enumerate() {
+                let scalars = rerun::Scalars::new(values.drain(..)).columns(std::iter::repeat_n(k, rows))?;
+                rec.send_columns(format!("joints/{}/{name}", j + 1), index(), scalars)?;
+            }
+        }
+        self.ticks.clear();
+        self.times.clear();
+        Ok(())
+    }
+}
+
+/// An entity's series: its name, the series' names and colours.
+type Series<'a> = (&'a str, &'a [&'a str], &'a [[u8; 3]]);
+
+/// Static styling: series names and colours per entity, the arm's axes.
+fn send_static(rec: &RecordingStream, n: usize) -> anyhow::Result<()> {
+    let series: [Series; 6] = [
+        ("position", &["reference", "measured", "identifier"], &[[140, 140, 140], [31, 119, 180], [255, 127, 14]]),
+        ("error", &["tracking error", "identification error"], &[[214, 39, 40], [148, 103, 189]]),
+        ("torque", &["applied", "+limit", "-limit"], &[[44, 160, 44], [120, 120, 120], [120, 120, 120]]),
+        ("ekf", &["trace P", "weight norm"], &[[23, 190, 207], [188, 189, 34]]),
+        ("velocity", &["measured velocity"], &[[31, 119, 180]]),
+        ("mode", &["0 controller, 1 fallback, 2 hand-back"], &[[227, 119, 194]]),
+    ];
+    for j in 1..=n {
+        for (name, names, colors) in series {
+            let lines = rerun::SeriesLines::new()
+                .with_names(names.iter().copied())
+                .with_colors(colors.iter().map(|c| rerun::Color::from_rgb(c[0], c[1], c[2])));
+            rec.log_static(format!("joints/{j}/{name}"), &lines)?;
+        }
+    }
+    rec.log_static("arm", &rerun::ViewCoordinates::RIGHT_HAND_Z_UP())?;
+    Ok(())
+}
+
+/// One row per joint (position vs reference, error, torque vs limit), the
+/// 3D arm and the event log beside them.
+fn blueprint(n: usize) -> Blueprint {
+    let rows: Vec<rerun::blueprint::ContainerLike> = (1..=n)
+        .flat_map(|j| {
+            [
+                TimeSeriesView::new(format!("joint {j}: position")).with_origin(format!("joints/{j}/position")).into(),
+                TimeSeriesView::new(format!("joint {j}: error")).with_origin(format!("joints/{j}/error")).into(),
+                TimeSeriesView::new(format!("joint {j}: torque")).with_origin(format!("joints/{j}/torque")).into(),
+            ]
+        })
+        .collect();
+    let joints = Grid::new(rows).with_grid_columns(3).with_name("joints");
+    let side = Vertical::new([
+        Spatial3DView::new("arm").with_origin("arm").into(),
+        TextLogView::new("events").with_origin("events").into(),
+    ])
+    .with_row_shares([2.0, 1.0]);
+    Blueprint::new(rerun::blueprint::Horizontal::new([joints.into(), side.into()]).with_column_shares([3.0, 1.0]))
+}
+
+fn describe_event(e: &ipc_types::MeshEvent) -> Option<(String, &'static str)> {
+    let j = e.joint;
+    Some(match e.kind {
+        event_kind::FALLBACK_ENGAGED => (format!("joint {j}: deadline missed, fallback engaged"), "WARN"),
+        event_kind::CONTROL_RESTORED => (format!("joint {j}: control handed back to the controller"), "INFO"),
+        event_kind::PROCESS_EXITED if j > 0 => (format!("joint {j}: controller exited"), "ERROR"),
+        event_kind::PROCESS_EXITED => ("a process exited".to_string(), "ERROR"),
+        event_kind::PROCESS_RESTARTED => (format!("joint {j}: controller restarted (restart {})", e.value), "INFO"),
+        event_kind::WARM_START => (format!("joint {j}: controller warm-started from tick {}", e.value), "INFO"),
+        event_kind::COLD_START => (format!("joint {j}: controller started cold"), "INFO"),
+        event_kind::PLANT_FAULT => (format!("joint {j}: {}; motors stopped", plant_fault::describe(e.value as u32)), "CRITICAL"),
+        _ => return None,
+    })
+}
+
+fn run(args: &Args) -> anyhow::Result<()> {
+    nm_runtime::install_stop_handler();
+    nm_runtime::set_process_identity("nm-logger");
+    if args.batch == 0 || args.arm_rate.is_nan() || args.arm_rate <= 0.0 {
+        bail!("--batch and --arm-rate must be positive");
+    }
+    let launch = nm_runtime::load_launch(&args.launch)?;
+    let robot = launch.robot();
+    let chain = robot.chain().map_err(|e| anyhow::anyhow!("robot {}: {e}", robot.name))?;
+    let limits = robot.effort_limits();
+    let trajectory = nm_reference::trajectory(&launch);
+    let n = launch.joint.len();
+    let (rec, _web) = open_stream(args)?;
+    send_static(&rec, n)?;
+    blueprint(n).send(&rec, BlueprintActivation { make_active: true, make_default: true })?;
+    let mesh = Mesh::join(&args.mesh, "logger")?;
+    let ctx = "logger: mesh services";
+    let plant = mesh.plant_state()?.subscriber_builder().create().context(ctx)?;
+    let wake = mesh.plant_tick()?.listener_builder().create().context(ctx)?;
+    let events = mesh.events()?.subscriber_builder().create().context(ctx)?;
+    // Subscribed: tell the launcher, which waits for this before the first tick.
+    let _announcement = mesh.announce(ipc_types::process_kind::LOGGER, 0)?;
+    println!("nm-logger: watching mesh {} ({n} joints)", args.mesh);
+    let mut cols = Columns::new(n, args.batch);
+    let arm_every = Duration::from_secs_f64(1.0 / args.arm_rate);
+    let (mut last_arm, mut next_tick, mut lost, mut done) = (Instant::now() - arm_every, None::<u64>, 0u64, false);
+    let mut origins = vec![[0.0; 3]; n];
+    let mut latest: Option<PlantState> = None;
+    while !done && !nm_runtime::stop_requested() {
+        let _ = wake.timed_wait(|_| {}, Duration::from_millis(50));
+        while let Some(s) = plant.receive().context("logger: plant/state")? {
+            let s = *s;
+            if let Some(expected) = next_tick {
+                if s.tick > expected {
+                    lost += s.tick - expected;
+                    let what = format!("logger fell behind: {} ticks lost before tick {} ({lost} so far)", s.tick - expected, s.tick);
+                    eprintln!("nm-logger: {what}");
+                    rec.set_time_sequence("tick", s.tick as i64);
+                    rec.log("events", &rerun::TextLog::new(what).with_level("WARN"))?;
+                }
+            }
+            next_tick = Some(s.tick + 1);
+            cols.ticks.push(s.tick as i64);
+            cols.times.push(s.time);
+            #[allow(clippy::needless_range_loop)] // one index across a dozen per-joint arrays
+            for j in 0..n {
+                let qd = trajectory.position(j, s.time).unwrap_or(f64::NAN);
+                cols.position[j].extend([qd, s.q_meas[j], s.chi1[j]]);
+                cols.error[j].extend([s.q[j] - qd, s.ident_error[j]]);
+                cols.torque[j].extend([s.u[j], limits[j], -limits[j]]);
+                cols.ekf[j].extend([s.trace_p[j], s.weight_norm[j]]);
+                cols.velocity[j].push(s.dq_meas[j]);
+                cols.mode[j].push(match s.mode[j] {
+                    joint_mode::CONTROLLER => 0.0,
+                    joint_mode::FALLBACK => 1.0,
+                    _ => 2.0,
+                });
+            }
+            if cols.len() >= args.batch {
+                cols.send(&rec)?;
+            }
+            done |= s.flags & state_flags::LAST_TICK != 0;
+            latest = Some(s);
+        }
+        if let Some(s) = latest.filter(|_| last_arm.elapsed() >= arm_every) {
+            last_arm = Instant::now();
+            chain.frame_origins(&s.q[..n], &mut origins);
+            let points: Vec<[f32; 3]> = std::iter::once([0.0f32; 3]).chain(origins.iter().map(|p| [p[0] as f32, p[1] as f32, p[2] as f32])).collect();
+            rec.set_time_sequence("tick", s.tick as i64);
+            rec.set_duration_secs("sim_time", s.time);
+            rec.log("arm/links", &rerun::LineStrips3D::new([points.clone()]).with_radii([0.015]))?;
+            rec.log("arm/joints", &rerun::Points3D::new(points).with_radii([0.03]))?;
+        }
+        while let Ok(Some(e)) = events.receive() {
+            if let Some((text, level)) = describe_event(&e) {
+                rec.set_time_sequence("tick", e.tick as i64);
+                rec.set_duration_secs("sim_time", e.tick as f64 * launch.run.period);
+                rec.log("events", &rerun::TextLog::new(text).with_level(level))?;
+            }
+        }
+    }
+    cols.send(&rec)?;
+    if lost > 0 {
+        eprintln!("nm-logger: {lost} ticks were lost in all (the logger could not keep up)");
+    }
+    rec.flush_with_timeout(Duration::from_secs(10)).context("logger: flushing the recording")?;
+    println!("nm-logger: done, {} ticks logged, {lost} lost", next_tick.unwrap_or(0).saturating_sub(lost));
+    Ok(())
+}
