@@ -105,3 +105,21 @@ fn a_bad_launch_file_is_refused_naming_file_joint_and_key() {
     assert!(!dir.join("out").exists(), "nothing may start from a refused file");
     let _ = std::fs::remove_dir_all(&dir);
 }
+
+#[test]
+fn a_run_becomes_one_png_figure_per_joint() {
+    let out = std::env::temp_dir().join(unique_mesh("plot"));
+    sim("launch/two_dof.toml", &out);
+    let o = std::process::Command::new(NEUROMESH).current_dir(repo()).arg("plot").arg(&out).output().expect("run plot");
+    assert!(o.status.success(), "plot failed: {}", String::from_utf8_lossy(&o.stderr));
+    for j in 1..=2 {
+        let png = std::fs::read(out.join(format!("figures/joint{j}.png"))).expect("a figure per joint");
+        assert_eq!(&png[..8], b"\x89PNG\r\n\x1a\n", "joint {j}: not a PNG");
+        // 1200 x 900 by default (IHDR width and height, big-endian).
+        assert_eq!((u32::from_be_bytes(png[16..20].try_into().unwrap()), u32::from_be_bytes(png[20..24].try_into().unwrap())), (1200, 900));
+        assert!(png.len() > 50_000, "joint {j}: a {} byte image has no plot in it", png.len());
+    }
+    // A folder that is not a run is refused with its name.
+    let o = std::process::Command::new(NEUROMESH).arg("plot").arg("/nonexistent-run").output().unwrap();
+    assert!(!o.status.success() && String::from_utf8_lossy(&o.stderr).contains("/nonexistent-run"));
+}

@@ -7,6 +7,7 @@ mod bench;
 mod children;
 mod ctl;
 mod device;
+mod plot;
 mod record;
 mod run;
 mod sim;
@@ -30,6 +31,8 @@ enum Command {
     Sim(sim::SimArgs),
     /// Control a running mesh: status, kill or restart a joint's controller, stop.
     Ctl(ctl::CtlArgs),
+    /// A run's results as PNG figures: per joint tracking, error and torque (no viewer needed).
+    Plot(plot::PlotArgs),
     /// A virtual ANAT robot on a pseudo-terminal, answering the RS-485 protocol (prints its tty).
     AnatDevice(device::DeviceArgs),
     /// Measure the mesh beside the OS wake-up floor and the in-process bound (performance.json).
@@ -56,6 +59,7 @@ fn main() -> std::process::ExitCode {
         Command::Ctl(a) => ("neuromesh ctl", ctl::ctl(a)),
         Command::Bench(a) => ("neuromesh bench", bench::bench(a)),
         Command::AnatDevice(a) => ("anat device", device::device(a)),
+        Command::Plot(a) => ("neuromesh plot", plot::plot(a)),
         Command::BenchPeer(a) => ("neuromesh bench-peer", bench::peer(a)),
         Command::BenchUdsJoint(a) => ("neuromesh bench-uds-joint", uds::joint(a)),
         Command::Gateway(a) => ("gateway", nm_gateway::run(a)),

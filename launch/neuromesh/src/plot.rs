@@ -1,0 +1,155 @@
+//! `neuromesh plot`: a run's results as PNG figures for reports, no viewer
+//! needed — per joint, like the dissertation's figures: tracking (position
+//! against the reference), the tracking error, and the torque against its
+//! limits, stacked on one time axis.
+
+use std::path::{Path, PathBuf};
+
+use anyhow::{bail, Context};
+use plotters::prelude::*;
+
+/// Arguments of `neuromesh plot`.
+#[derive(Debug, Clone, clap::Args)]
+pub struct PlotArgs {
+    /// A run's output directory (with timeseries.csv and results.json).
+    pub run: PathBuf,
+    /// Where to write the PNGs (default: <run>/figures).
+    #[arg(long)]
+    pub out: Option<PathBuf>,
+    /// A TrueType font for the labels (default: DejaVu Sans or Liberation Sans where installed).
+    #[arg(long)]
+    pub font: Option<PathBuf>,
+    /// Image size, pixels.
+    #[arg(long, default_value_t = 1200)]
+    pub width: u32,
+    #[arg(long, default_value_t = 900)]
+    pub height: u32,
+}
+
+const FONTS: [&str; 4] = [
+    "/usr/share/fonts/truetype/dejavu/DejaVuSans.ttf",
+    "/usr/share/fonts/dejavu/DejaVuSans.ttf",
+    "/usr/share/fonts/truetype/liberation/LiberationSans-Regular.ttf",
+    "/usr/share/fonts/liberation-sans/LiberationSans-Regular.ttf",
+];
+
+fn load_font(given: Option<&Path>) -> anyhow::Result<()> {
+    let path = match given {
+        Some(p) => p.to_path_buf(),
+        None => FONTS.iter().map(PathBuf::from).find(|p| p.exists()).ok_or_else(|| {
+            anyhow::anyhow!("no font for the labels: none of {FONTS:?} exists (Debian: apt install fonts-dejavu-core), or give --font FILE.ttf")
+        })?,
+    };
+    let bytes = std::fs::read(&path).with_context(|| format!("cannot read the font {}", path.display()))?;
+    plotters::style::register_font("sans-serif", FontStyle::Normal, Box::leak(bytes.into_boxed_slice()))
+        .map_err(|_| anyhow::anyhow!("{} is not a usable TrueType font", path.display()))
+}
+
+/// One joint's columns of timeseries.csv.
+struct Joint {
+    q: Vec<f64>,
+    qd: Vec<f64>,
+    u: Vec<f64>,
+}
+
+/// timeseries.csv: time and per joint q, qd, chi, u, mode.
+fn read_series(path: &Path) -> anyhow::Result<(Vec<f64>, Vec<Joint>)> {
+    let text = std::fs::read_to_string(path).with_context(|| format!("cannot read {}", path.display()))?;
+    let mut lines = text.lines();
+    let header: Vec<&str> = lines.next().context("empty timeseries.csv")?.split(',').collect();
+    let col = |name: &str| header.iter().position(|h| *h == name);
+    let n = (1..).take_while(|j| col(&format!("q{j}")).is_some()).count();
+    if header.first() != Some(&"t") || n == 0 {
+        bail!("{}: not a neuromesh timeseries (header {header:?})", path.display());
+    }
+    let idx: Vec<[usize; 3]> = (1..=n)
+        .map(|j| Ok([col(&format!("q{j}")), col(&format!("qd{j}")), col(&format!("u{j}"))].map(|c| c.unwrap_or(usize::MAX))))
+        .collect::<anyhow::Result<_>>()?;
+    let (mut t, mut joints) = (Vec::new(), (0..n).map(|_| Joint { q: vec![], qd: vec![], u: vec![] }).collect::<Vec<_>>());
+    for (k, line) in lines.enumerate() {
+        let v: Vec<f64> = line.split(',').map(|x| x.parse().unwrap_or(f64::NAN)).collect();
+        let get = |i: usize| v.get(i).copied().unwrap_or(f64::NAN);
+        if v.len() != header.len() {
+            bail!("{}: line {} has {} fields, the header {}", path.display(), k + 2, v.len(), header.len());
+        }
+        t.push(v[0]);
+        for (j, [iq, iqd, iu]) in idx.iter().enumerate() {
+            joints[j].q.push(get(*iq));
+            joints[j].qd.push(get(*iqd));
+            joints[j].u.push(get(*iu));
+        }
+    }
+    Ok((t, joints))
+}
+
+/// The finite range of some series, widened a little (never empty).
+fn range<'a>(series: impl IntoIterator<Item = &'a [f64]>) -> (f64, f64) {
+    let (mut lo, mut hi) = (f64::INFINITY, f64::NEG_INFINITY);
+    for s in series {
+        for &v in s.iter().filter(|v| v.is_finite()) {
+            (lo, hi) = (lo.min(v), hi.max(v));
+        }
+    }
+    if !lo.is_finite() {
+        return (-1.0, 1.0);
+    }
+    let pad = ((hi - lo) * 0.05).max(1e-9);
+    (lo - pad, hi + pad)
+}
+
+type Panel<'a> = (&'a str, &'a str, Vec<(&'a str, &'a [f64], RGBColor)>);
+
+fn draw(path: &Path, title: &str, t: &[f64], panels: &[Panel], size: (u32, u32)) -> anyhow::Result<()> {
+    let root = BitMapBackend::new(path, size).into_drawing_area();
+    root.fill(&WHITE)?;
+    let root = root.titled(title, ("sans-serif", 28))?;
+    let areas = root.split_evenly((panels.len(), 1));
+    let t_end = t.last().copied().unwrap_or(1.0).max(1e-9);
+    for (area, (name, unit, lines)) in areas.iter().zip(panels) {
+        let (lo, hi) = range(lines.iter().map(|(_, s, _)| *s));
+        let mut chart = ChartBuilder::on(area)
+            .caption(*name, ("sans-serif", 20))
+            .margin(8)
+            .x_label_area_size(36)
+            .y_label_area_size(90)
+            .build_cartesian_2d(0.0..t_end, lo..hi)?;
+        chart.configure_mesh().x_desc("t (s)").y_desc(*unit).label_style(("sans-serif", 14)).draw()?;
+        for (label, s, color) in lines {
+            let c = *color;
+            chart
+                .draw_series(LineSeries::new(t.iter().zip(s.iter()).filter(|(_, v)| v.is_finite()).map(|(&a, &b)| (a, b)), c.stroke_width(2)))?
+                .label(*label)
+                .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], c.stroke_width(2)));
+        }
+        chart.configure_series_labels().background_style(WHITE.mix(0.8)).border_style(BLACK).label_font(("sans-serif", 14)).draw()?;
+    }
+    root.present().with_context(|| format!("cannot write {}", path.display()))?;
+    Ok(())
+}
+
+pub fn plot(args: &PlotArgs) -> anyhow::Result<()> {
+    load_font(args.font.as_deref())?;
+    let (t, joints) = read_series(&args.run.join("timeseries.csv"))?;
+    let results: serde_json::Value = serde_json::from_str(
+        &std::fs::read_to_string(args.run.join("results.json")).with_context(|| format!("no results.json in {}", args.run.display()))?,
+    )?;
+    let out = args.out.clone().unwrap_or_else(|| args.run.join("figures"));
+    std::fs::create_dir_all(&out).with_context(|| format!("cannot create {}", out.display()))?;
+    for (j, s) in joints.iter().enumerate() {
+        let r = &results[j];
+        let limit = r["torque_limit"].as_f64().unwrap_or(f64::NAN);
+        let (scheme, mse) = (r["scheme"].as_str().unwrap_or("?").to_uppercase(), r["mse"].as_f64().unwrap_or(f64::NAN));
+        let error: Vec<f64> = s.q.iter().zip(&s.qd).map(|(a, b)| a - b).collect();
+        let (plus, minus) = (vec![limit; t.len()], vec![-limit; t.len()]);
+        let panels: [Panel; 3] = [
+            ("tracking", "q (rad or m)", vec![("reference", &s.qd, RGBColor(140, 140, 140)), ("joint", &s.q, RGBColor(31, 119, 180))]),
+            ("tracking error", "q - q_ref", vec![("q - q_ref", &error, RGBColor(214, 39, 40))]),
+            ("torque", "u (N m or N)", vec![("applied", &s.u, RGBColor(44, 160, 44)), ("+limit", &plus, RGBColor(120, 120, 120)), ("-limit", &minus, RGBColor(120, 120, 120))]),
+        ];
+        let path = out.join(format!("joint{}.png", j + 1));
+        let title = format!("joint {} ({scheme}), MSE {mse:.3e}", j + 1);
+        draw(&path, &title, &t, &panels, (args.width, args.height))?;
+        println!("{}", path.display());
+    }
+    Ok(())
+}
