@@ -220,6 +220,7 @@ fn start_logger(args: &RunArgs, launch: &Launch, mesh: &str, resolved: &Path, wa
     }
     let mut a: Vec<String> = vec!["--mesh".into(), mesh.into(), "--launch".into(), resolved.display().to_string()];
     a.extend(["--batch".into(), v.batch.to_string(), "--arm-rate".into(), v.arm_rate.to_string(), "--bind".into(), v.bind.clone()]);
+    a.extend(["--display-rate".into(), v.display_rate.to_string()]);
     if let Some(save) = &v.save {
         let path = args.out.join(save);
         a.extend(["--save".into(), path.display().to_string()]);

@@ -429,6 +429,9 @@ pub struct ViewerSection {
     /// Display rate of the 3D arm, Hz.
     #[serde(default = "default_arm_rate")]
     pub arm_rate: f64,
+    /// Rate of the scalars sent to live viewers, Hz (the recording keeps every tick).
+    #[serde(default = "default_display_rate")]
+    pub display_rate: f64,
 }
 
 impl Default for ViewerSection {
@@ -443,6 +446,7 @@ impl Default for ViewerSection {
             spawn: false,
             batch: default_batch(),
             arm_rate: default_arm_rate(),
+            display_rate: default_display_rate(),
         }
     }
 }
@@ -468,6 +472,9 @@ fn default_batch() -> usize {
 }
 fn default_arm_rate() -> f64 {
     30.0
+}
+fn default_display_rate() -> f64 {
+    100.0
 }
 
 /// Reads the robot file a launch file names: path as written → (text, name

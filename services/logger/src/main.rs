@@ -61,6 +61,11 @@ struct Args {
     /// Display rate of the 3D arm, Hz.
     #[arg(long, default_value_t = 30.0)]
     arm_rate: f64,
+    /// Rate of the scalars sent to live viewers, Hz (every tick still goes
+    /// into the recording): a viewer drawing every tick of a 1 kHz 7-joint
+    /// arm falls behind.
+    #[arg(long, default_value_t = 100.0)]
+    display_rate: f64,
 }
 
 fn main() -> std::process::ExitCode {
@@ -74,20 +79,37 @@ fn main() -> std::process::ExitCode {
     }
 }
 
-/// The recording stream with every sink asked for.
-fn open_stream(args: &Args) -> anyhow::Result<(RecordingStream, Option<impl Drop>)> {
-    let mut sinks: Vec<Box<dyn rerun::sink::LogSink>> = Vec::new();
+/// Where the data goes: the recording (every tick) and the live viewers
+/// (every `every`-th tick), each a stream of its own with its own columns.
+struct Out {
+    rec: RecordingStream,
+    cols: Columns,
+    every: u64,
+}
+
+fn stream(args: &Args, sinks: Vec<Box<dyn rerun::sink::LogSink>>) -> anyhow::Result<RecordingStream> {
+    rerun::RecordingStreamBuilder::new("neuromesh")
+        .recording_id(args.mesh.clone())
+        .batcher_config(rerun::log::ChunkBatcherConfig::LOW_LATENCY)
+        .set_sinks(sinks)
+        .context("cannot open the rerun recording stream")
+}
+
+/// The recording, and the live sinks asked for (with the web viewer's server, kept alive).
+fn open_streams(args: &Args, n: usize, period: f64) -> anyhow::Result<(Vec<Out>, Option<impl Drop>)> {
+    let mut outs = Vec::new();
     if let Some(path) = &args.save {
         let sink = rerun::sink::FileSink::new(path).with_context(|| format!("cannot record to {}", path.display()))?;
-        sinks.push(Box::new(sink));
+        outs.push(Out { rec: stream(args, vec![Box::new(sink)])?, cols: Columns::new(n, args.batch), every: 1 });
     }
+    let mut live: Vec<Box<dyn rerun::sink::LogSink>> = Vec::new();
     let mut web = None;
     if let Some(port) = args.serve {
         let memory_limit = rerun::MemoryLimit::parse(&args.server_memory).map_err(|e| anyhow::anyhow!("--server-memory: {e}"))?;
         let options = rerun::ServerOptions { memory_limit, ..Default::default() };
         let sink = rerun::grpc_server::GrpcServerSink::new(&args.bind, port, options).with_context(|| format!("cannot serve on {}:{port}", args.bind))?;
         let url = format!("rerun+http://{}:{port}/proxy", args.bind);
-        sinks.push(Box::new(sink));
+        live.push(Box::new(sink));
         if args.web_port > 0 {
             let config = rerun::web_viewer::WebViewerConfig {
                 bind_ip: args.bind.clone(),
@@ -105,23 +127,23 @@ fn open_stream(args: &Args) -> anyhow::Result<(RecordingStream, Option<impl Drop
     }
     if let Some(url) = &args.connect {
         let uri = url.parse().map_err(|e| anyhow::anyhow!("--connect {url}: {e}"))?;
-        sinks.push(Box::new(rerun::sink::GrpcSink::new(uri)));
+        live.push(Box::new(rerun::sink::GrpcSink::new(uri)));
     }
     if args.spawn {
         let opts = rerun::SpawnOptions::default();
         rerun::spawn(&opts).context("cannot start a local viewer (is the `rerun` executable on PATH? pip install rerun-sdk==0.36.3)")?;
         let url = format!("rerun+http://{}/proxy", opts.connect_addr());
-        sinks.push(Box::new(rerun::sink::GrpcSink::new(url.parse().map_err(|e| anyhow::anyhow!("{url}: {e}"))?)));
+        live.push(Box::new(rerun::sink::GrpcSink::new(url.parse().map_err(|e| anyhow::anyhow!("{url}: {e}"))?)));
     }
-    if sinks.is_empty() {
+    if !live.is_empty() {
+        let every = ((1.0 / (period * args.display_rate)).round() as u64).max(1);
+        println!("nm-logger: live viewers get every {every}. tick ({:.0} Hz); the recording gets them all", 1.0 / (period * every as f64));
+        outs.push(Out { rec: stream(args, live)?, cols: Columns::new(n, args.batch), every });
+    }
+    if outs.is_empty() {
         bail!("nothing to do: give --save, --serve, --connect or --spawn");
     }
-    let rec = rerun::RecordingStreamBuilder::new("neuromesh")
-        .recording_id(args.mesh.clone())
-        .batcher_config(rerun::log::ChunkBatcherConfig::LOW_LATENCY)
-        .set_sinks(sinks)
-        .context("cannot open the rerun recording stream")?;
-    Ok((rec, web))
+    Ok((outs, web))
 }
 
 /// Per-joint columns of the ticks not sent yet.
@@ -155,6 +177,26 @@ impl Columns {
 
     fn len(&self) -> usize {
         self.ticks.len()
+    }
+
+    /// Add one tick of every joint.
+    fn push(&mut self, s: &PlantState, n: usize, trajectory: &nm_trajectory::Trajectory, limits: &[f64]) {
+        self.ticks.push(s.tick as i64);
+        self.times.push(s.time);
+        #[allow(clippy::needless_range_loop)] // one index across a dozen per-joint arrays
+        for j in 0..n {
+            let qd = trajectory.position(j, s.time).unwrap_or(f64::NAN);
+            self.position[j].extend([qd, s.q_meas[j], s.chi1[j]]);
+            self.error[j].extend([s.q[j] - qd, s.ident_error[j]]);
+            self.torque[j].extend([s.u[j], limits[j], -limits[j]]);
+            self.ekf[j].extend([s.trace_p[j], s.weight_norm[j]]);
+            self.velocity[j].push(s.dq_meas[j]);
+            self.mode[j].push(match s.mode[j] {
+                joint_mode::CONTROLLER => 0.0,
+                joint_mode::FALLBACK => 1.0,
+                _ => 2.0,
+            });
+        }
     }
 
     /// Send every column and start again.
@@ -248,8 +290,8 @@ fn describe_event(e: &ipc_types::MeshEvent) -> Option<(String, &'static str)> {
 fn run(args: &Args) -> anyhow::Result<()> {
     nm_runtime::install_stop_handler();
     nm_runtime::set_process_identity("nm-logger");
-    if args.batch == 0 || args.arm_rate.is_nan() || args.arm_rate <= 0.0 {
-        bail!("--batch and --arm-rate must be positive");
+    if args.batch == 0 || [args.arm_rate, args.display_rate].iter().any(|r| r.is_nan() || *r <= 0.0) {
+        bail!("--batch, --arm-rate and --display-rate must be positive");
     }
     let launch = nm_runtime::load_launch(&args.launch)?;
     let robot = launch.robot();
@@ -257,9 +299,11 @@ fn run(args: &Args) -> anyhow::Result<()> {
     let limits = robot.effort_limits();
     let trajectory = nm_reference::trajectory(&launch);
     let n = launch.joint.len();
-    let (rec, _web) = open_stream(args)?;
-    send_static(&rec, n)?;
-    blueprint(n).send(&rec, BlueprintActivation { make_active: true, make_default: true })?;
+    let (mut outs, _web) = open_streams(args, n, launch.run.period)?;
+    for o in &outs {
+        send_static(&o.rec, n)?;
+        blueprint(n).send(&o.rec, BlueprintActivation { make_active: true, make_default: true })?;
+    }
     let mesh = Mesh::join(&args.mesh, "logger")?;
     let ctx = "logger: mesh services";
     let plant = mesh.plant_state()?.subscriber_builder().create().context(ctx)?;
@@ -268,7 +312,6 @@ fn run(args: &Args) -> anyhow::Result<()> {
     // Subscribed: tell the launcher, which waits for this before the first tick.
     let _announcement = mesh.announce(ipc_types::process_kind::LOGGER, 0)?;
     println!("nm-logger: watching mesh {} ({n} joints)", args.mesh);
-    let mut cols = Columns::new(n, args.batch);
     let arm_every = Duration::from_secs_f64(1.0 / args.arm_rate);
     let (mut last_arm, mut next_tick, mut lost, mut done) = (Instant::now() - arm_every, None::<u64>, 0u64, false);
     let mut origins = vec![[0.0; 3]; n];
@@ -282,29 +325,19 @@ fn run(args: &Args) -> anyhow::Result<()> {
                     lost += s.tick - expected;
                     let what = format!("logger fell behind: {} ticks lost before tick {} ({lost} so far)", s.tick - expected, s.tick);
                     eprintln!("nm-logger: {what}");
-                    rec.set_time_sequence("tick", s.tick as i64);
-                    rec.log("events", &rerun::TextLog::new(what).with_level("WARN"))?;
+                    for o in &outs {
+                        o.rec.set_time_sequence("tick", s.tick as i64);
+                        o.rec.log("events", &rerun::TextLog::new(what.clone()).with_level("WARN"))?;
+                    }
                 }
             }
             next_tick = Some(s.tick + 1);
-            cols.ticks.push(s.tick as i64);
-            cols.times.push(s.time);
-            #[allow(clippy::needless_range_loop)] // one index across a dozen per-joint arrays
-            for j in 0..n {
-                let qd = trajectory.position(j, s.time).unwrap_or(f64::NAN);
-                cols.position[j].extend([qd, s.q_meas[j], s.chi1[j]]);
-                cols.error[j].extend([s.q[j] - qd, s.ident_error[j]]);
-                cols.torque[j].extend([s.u[j], limits[j], -limits[j]]);
-                cols.ekf[j].extend([s.trace_p[j], s.weight_norm[j]]);
-                cols.velocity[j].push(s.dq_meas[j]);
-                cols.mode[j].push(match s.mode[j] {
-                    joint_mode::CONTROLLER => 0.0,
-                    joint_mode::FALLBACK => 1.0,
-                    _ => 2.0,
-                });
-            }
-            if cols.len() >= args.batch {
-                cols.send(&rec)?;
+            for o in outs.iter_mut().filter(|o| s.tick % o.every == 0) {
+                o.cols.push(&s, n, &trajectory, &limits);
+                // A batch spans `batch` mesh ticks on every stream, so live viewers stay as current as the recording.
+                if o.cols.len() as u64 >= (args.batch as u64 / o.every).max(1) {
+                    o.cols.send(&o.rec)?;
+                }
             }
             done |= s.flags & state_flags::LAST_TICK != 0;
             latest = Some(s);
@@ -313,24 +346,32 @@ fn run(args: &Args) -> anyhow::Result<()> {
             last_arm = Instant::now();
             chain.frame_origins(&s.q[..n], &mut origins);
             let points: Vec<[f32; 3]> = std::iter::once([0.0f32; 3]).chain(origins.iter().map(|p| [p[0] as f32, p[1] as f32, p[2] as f32])).collect();
-            rec.set_time_sequence("tick", s.tick as i64);
-            rec.set_duration_secs("sim_time", s.time);
-            rec.log("arm/links", &rerun::LineStrips3D::new([points.clone()]).with_radii([0.015]))?;
-            rec.log("arm/joints", &rerun::Points3D::new(points).with_radii([0.03]))?;
+            for o in &outs {
+                o.rec.set_time_sequence("tick", s.tick as i64);
+                o.rec.set_duration_secs("sim_time", s.time);
+                o.rec.log("arm/links", &rerun::LineStrips3D::new([points.clone()]).with_radii([0.015]))?;
+                o.rec.log("arm/joints", &rerun::Points3D::new(points.clone()).with_radii([0.03]))?;
+            }
         }
         while let Ok(Some(e)) = events.receive() {
             if let Some((text, level)) = describe_event(&e) {
-                rec.set_time_sequence("tick", e.tick as i64);
-                rec.set_duration_secs("sim_time", e.tick as f64 * launch.run.period);
-                rec.log("events", &rerun::TextLog::new(text).with_level(level))?;
+                for o in &outs {
+                    o.rec.set_time_sequence("tick", e.tick as i64);
+                    o.rec.set_duration_secs("sim_time", e.tick as f64 * launch.run.period);
+                    o.rec.log("events", &rerun::TextLog::new(text.clone()).with_level(level))?;
+                }
             }
         }
     }
-    cols.send(&rec)?;
+    for o in outs.iter_mut() {
+        o.cols.send(&o.rec)?;
+    }
     if lost > 0 {
         eprintln!("nm-logger: {lost} ticks were lost in all (the logger could not keep up)");
     }
-    rec.flush_with_timeout(Duration::from_secs(10)).context("logger: flushing the recording")?;
+    for o in &outs {
+        o.rec.flush_with_timeout(Duration::from_secs(10)).context("logger: flushing the recording")?;
+    }
     println!("nm-logger: done, {} ticks logged, {lost} lost", next_tick.unwrap_or(0).saturating_sub(lost));
     Ok(())
 }

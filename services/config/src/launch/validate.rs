@@ -82,6 +82,9 @@ impl Launch {
         if !(v.arm_rate > 0.0 && v.arm_rate <= 1000.0) {
             return Err(fail(None, "viewer.arm_rate", format!("must be in (0, 1000] Hz, got {}", v.arm_rate)));
         }
+        if !(v.display_rate > 0.0 && v.display_rate.is_finite()) {
+            return Err(fail(None, "viewer.display_rate", format!("must be a positive rate in Hz, got {}", v.display_rate)));
+        }
         if v.serve && v.port == v.web_port {
             return Err(fail(None, "viewer.web_port", format!("must differ from viewer.port ({})", v.port)));
         }
