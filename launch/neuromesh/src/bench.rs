@@ -65,6 +65,42 @@ pub struct Case {
     pub preemptions_per_tick: Option<f64>,
 }
 
+impl Case {
+    /// A case with no figures yet.
+    #[allow(clippy::too_many_arguments)]
+    fn new(case: String, transport: &'static str, joints: usize, mode: &'static str, period: f64, load: &'static str, knobs: &'static str) -> Self {
+        Self {
+            case,
+            transport,
+            joints,
+            mode,
+            period_us: period * 1e6,
+            load,
+            p50_us: None,
+            p99_us: None,
+            p999_us: None,
+            max_us: None,
+            ticks_per_s: None,
+            deadline_misses: None,
+            knobs,
+            wakeups_per_tick: None,
+            preemptions_per_tick: None,
+        }
+    }
+
+    /// The round-trip quantiles of `h` (none if it is empty).
+    fn with_latency(mut self, h: &Histogram) -> Self {
+        (self.p50_us, self.p99_us, self.p999_us) = (h.quantile_us(0.5), h.quantile_us(0.99), h.quantile_us(0.999));
+        self.max_us = self.p50_us.map(|_| h.max_us());
+        self
+    }
+}
+
+/// "round trip 7 joints" in realtime, "throughput 7 joints" in lockstep.
+fn mesh_case_name(n: usize, mode: &str) -> String {
+    format!("{} {n} joints", if mode == "lockstep" { "throughput" } else { "round trip" })
+}
+
 /// The scheduling knobs a case runs with (`[run]` keys of the launch file).
 #[derive(Debug, Clone, Copy)]
 pub struct Knobs {
@@ -136,6 +172,13 @@ struct SchedGuard {
 }
 
 impl SchedGuard {
+    /// Save this process's state, then pin it to `cpus` for the case.
+    fn pin(cpus: &[usize]) -> anyhow::Result<Self> {
+        let saved = Self::save();
+        nm_runtime::set_affinity(cpus).map_err(anyhow::Error::msg)?;
+        Ok(saved)
+    }
+
     fn save() -> Self {
         // SAFETY: plain queries on this process into structs we own.
         unsafe {
@@ -290,8 +333,7 @@ pub fn peer(args: &PeerArgs) -> anyhow::Result<()> {
 fn os_floor(n: usize, period: f64, secs: f64, load: &'static str, knobs: Knobs) -> anyhow::Result<Case> {
     let ticks = (secs / period) as u64;
     counted(|_| ticks as f64, || {
-        let _restore = SchedGuard::save();
-        nm_runtime::set_affinity(knobs.affinity).map_err(anyhow::Error::msg)?;
+        let _restore = SchedGuard::pin(knobs.affinity)?;
         let exe = std::env::current_exe()?;
         let mut peers: Vec<Child> = (0..n)
             .map(|_| {
@@ -327,23 +369,8 @@ fn os_floor(n: usize, period: f64, secs: f64, load: &'static str, knobs: Knobs) 
         for mut p in peers {
             let _ = p.wait();
         }
-        Ok(Case {
-            case: format!("round trip, {n} peers"),
-            transport: "os-floor",
-            joints: n,
-            mode: "realtime",
-            period_us: period * 1e6,
-            load,
-            p50_us: h.quantile_us(0.5),
-            p99_us: h.quantile_us(0.99),
-            p999_us: h.quantile_us(0.999),
-            max_us: Some(h.max_us()),
-            ticks_per_s: None,
-            deadline_misses: Some(misses),
-            knobs: knobs.name,
-            wakeups_per_tick: None,
-            preemptions_per_tick: None,
-        })
+        let case = Case::new(format!("round trip, {n} peers"), "os-floor", n, "realtime", period, load, knobs.name).with_latency(&h);
+        Ok(Case { deadline_misses: Some(misses), ..case })
     })
 }
 
@@ -395,21 +422,13 @@ fn mesh(out: &Path, launch: &str, n: usize, period: f64, secs: f64, load: &'stat
         }
         let rt = &run["round_trip_us"];
         Ok(Case {
-            case: format!("{} {n} joints", if mode == "lockstep" { "throughput" } else { "round trip" }),
-            transport: "iceoryx2",
-            joints: n,
-            mode,
-            period_us: period * 1e6,
-            load,
             p50_us: rt["p50"].as_f64(),
             p99_us: rt["p99"].as_f64(),
             p999_us: rt["p999"].as_f64(),
             max_us: rt["max"].as_f64(),
             ticks_per_s: run["ticks_per_second"].as_f64(),
             deadline_misses: Some(misses_of(&dir.join("run"))?),
-            knobs: knobs.name,
-            wakeups_per_tick: None,
-            preemptions_per_tick: None,
+            ..Case::new(mesh_case_name(n, mode), "iceoryx2", n, mode, period, load, knobs.name)
         })
     })
 }
@@ -421,26 +440,10 @@ fn uds_mesh(out: &Path, launch: &str, n: usize, period: f64, secs: f64, load: &'
     let (l, file) = variant(launch, &dir, mode, period, secs, knobs)?;
     counted(|c| ticks_of(c, secs), || {
         // The UDS gateway is this process: it takes the knobs for the case only.
-        let _restore = SchedGuard::save();
-        nm_runtime::set_affinity(knobs.affinity).map_err(anyhow::Error::msg)?;
+        let _restore = SchedGuard::pin(knobs.affinity)?;
         let (h, tps, misses) = crate::uds::run(&l, &file, &dir.join("sockets"))?;
-        Ok(Case {
-            case: format!("{} {n} joints", if mode == "lockstep" { "throughput" } else { "round trip" }),
-            transport: "uds",
-            joints: n,
-            mode,
-            period_us: period * 1e6,
-            load,
-            p50_us: h.quantile_us(0.5),
-            p99_us: h.quantile_us(0.99),
-            p999_us: h.quantile_us(0.999),
-            max_us: h.quantile_us(0.5).map(|_| h.max_us()),
-            ticks_per_s: Some(tps),
-            deadline_misses: Some(misses),
-            knobs: knobs.name,
-            wakeups_per_tick: None,
-            preemptions_per_tick: None,
-        })
+        let case = Case::new(mesh_case_name(n, mode), "uds", n, mode, period, load, knobs.name).with_latency(&h);
+        Ok(Case { ticks_per_s: Some(tps), deadline_misses: Some(misses), ..case })
     })
 }
 
@@ -457,21 +460,9 @@ fn step_compute(out: &Path, launch: &str, n: usize, period: f64, secs: f64) -> a
     let text = std::fs::read_to_string(dir.join("step_ns.json")).with_context(|| format!("no step_ns.json in {}", dir.display()))?;
     let t: serde_json::Value = serde_json::from_str(&text)?;
     let case = |what: String, q: &serde_json::Value| Case {
-        case: what,
-        transport: "inprocess",
-        joints: n,
-        mode: "lockstep",
-        period_us: period * 1e6,
-        load: "idle",
         p50_us: q["p50"].as_f64().map(|v| v / 1e3),
         p99_us: q["p99"].as_f64().map(|v| v / 1e3),
-        p999_us: None,
-        max_us: None,
-        ticks_per_s: None,
-        deadline_misses: None,
-        knobs: "-",
-        wakeups_per_tick: None,
-        preemptions_per_tick: None,
+        ..Case::new(what, "inprocess", n, "lockstep", period, "idle", "-")
     };
     let mut cases = vec![case(format!("plant step ({stem})"), &t["plant"])];
     // Joints of one scheme are pooled by their median: one line per scheme and robot.
@@ -490,21 +481,5 @@ fn in_process(out: &Path, launch: &str, n: usize, period: f64) -> anyhow::Result
         bail!("sim {launch}: {}", String::from_utf8_lossy(&o.stderr));
     }
     let run = run_json(&dir)?;
-    Ok(Case {
-        case: format!("throughput {n} joints"),
-        transport: "inprocess",
-        joints: n,
-        mode: "lockstep",
-        period_us: period * 1e6,
-        load: "idle",
-        p50_us: None,
-        p99_us: None,
-        p999_us: None,
-        max_us: None,
-        ticks_per_s: run["ticks_per_second"].as_f64(),
-        deadline_misses: None,
-        knobs: "-",
-        wakeups_per_tick: None,
-        preemptions_per_tick: None,
-    })
+    Ok(Case { ticks_per_s: run["ticks_per_second"].as_f64(), ..Case::new(format!("throughput {n} joints"), "inprocess", n, "lockstep", period, "idle", "-") })
 }

@@ -11,7 +11,7 @@ use std::sync::mpsc;
 use std::time::{Duration, Instant};
 
 use anyhow::{bail, Context};
-use nm_anat::{device::line_time, Fault, Framer, Pty, VirtualAnat};
+use nm_anat::{Fault, Framer, Pty, VirtualAnat};
 use nm_dynamics::{ArmSimulator, Encoder};
 
 /// Arguments of `neuromesh anat-device`.
@@ -33,9 +33,6 @@ pub struct DeviceArgs {
     /// Fault probability per reply, instead of the launch file's.
     #[arg(long)]
     pub fault_rate: Option<f64>,
-    /// Answer at once instead of at the line's pace (`baud`).
-    #[arg(long)]
-    pub no_line_rate: bool,
 }
 
 /// Parse a command line of the device's stdin: `drop`, `corrupt`, `late`,
@@ -93,14 +90,18 @@ pub fn device(args: &DeviceArgs) -> anyhow::Result<()> {
         std::fs::write(&tmp, pty.path.display().to_string()).with_context(|| format!("cannot write {}", tmp.display()))?;
         std::fs::rename(&tmp, p).with_context(|| format!("cannot write {}", p.display()))?;
     }
-    eprintln!("anat device: {} cards on {} ({} baud{}), T = {period} s", n, pty.path.display(), serial.baud, if args.no_line_rate || !virt.line_rate { ", no line pacing" } else { "" });
+    // Pacing is the launch file's `[plant.virtual] line_rate` only: the
+    // gateway reads the same key to know how soon a reply can come.
+    let pace = virt.line_rate;
+    eprintln!("anat device: {} cards on {} ({} baud{}), T = {period} s", n, pty.path.display(), serial.baud, if pace { "" } else { ", no line pacing" });
     let commands = stdin_commands();
     // The device stands for hardware that is always on time: it runs at the
     // mesh's real-time priority when the mesh does.
     nm_runtime::apply_run_knobs(&launch, "anat device");
-    let pace = !args.no_line_rate && virt.line_rate;
-    let reply_pace = line_time(1 + n + 5 * n, serial.baud);
-    let (mut buf, mut reply, mut frames) = ([0u8; 256], Vec::with_capacity(5 * n + 1), Vec::<Vec<u8>>::new());
+    let reply_pace = nm_anat::link::exchange_time(n, serial.baud);
+    // Frames of one read, back to back (a frame is 1 + n bytes): one buffer, reused.
+    let frame_len = 1 + n;
+    let (mut buf, mut reply, mut frames) = ([0u8; 256], Vec::with_capacity(nm_anat::CARD_BYTES * n + 1), Vec::with_capacity(256 + frame_len));
     let mut framer = Framer::new(n);
     let mut superseded = 0u64;
     while !nm_runtime::stop_requested() {
@@ -119,14 +120,14 @@ pub fn device(args: &DeviceArgs) -> anyhow::Result<()> {
             Err(e) => return Err(e).context("anat device: reading the pty"),
         };
         let arrived = Instant::now();
-        framer.push(&buf[..got], |f| frames.push(f.to_vec()));
+        framer.push(&buf[..got], |f| frames.extend_from_slice(f));
         // Frames that queued up while this process was not running (the
         // host timed out and sent the next): each still drives the plant for
         // its period, but only the newest is answered — a card answers at
         // once or not at all, and a stale answer would misalign the host.
-        let newest = frames.len().saturating_sub(1);
-        for (i, f) in frames.drain(..).enumerate() {
-            let action = dev.on_frame(&f, &mut reply);
+        let newest = (frames.len() / frame_len).saturating_sub(1);
+        for (i, f) in frames.chunks_exact(frame_len).enumerate() {
+            let action = dev.on_frame(f, &mut reply);
             if i < newest {
                 superseded += u64::from(action != nm_anat::FrameAction::Ignored);
                 continue;
@@ -142,6 +143,7 @@ pub fn device(args: &DeviceArgs) -> anyhow::Result<()> {
             }
             pty.write_all(&reply).context("anat device: writing the pty")?;
         }
+        frames.clear();
     }
     let summary = serde_json::json!({
         "frames": dev.frames(),

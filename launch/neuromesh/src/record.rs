@@ -204,8 +204,9 @@ impl Recorder {
             self.latency.add(s.round_trip_ns);
             self.over_deadline += u64::from(s.round_trip_ns > self.deadline_ns);
         }
-        let missed: Vec<usize> = (0..self.n).filter(|&j| s.misses[j] > self.misses[j]).map(|j| j + 1).collect();
-        if !missed.is_empty() {
+        let missed = |j: &usize| s.misses[*j] > self.misses[*j];
+        if (0..self.n).any(|j| missed(&j)) {
+            let joints = (self.causes.first.len() < 50).then(|| (0..self.n).filter(missed).map(|j| j + 1).collect());
             let c = &mut self.causes;
             c.ticks_with_misses += 1;
             if s.publish_late_ns > self.deadline_ns / 2 {
@@ -213,8 +214,8 @@ impl Recorder {
             } else {
                 c.controller_late += 1;
             }
-            if c.first.len() < 50 {
-                c.first.push(MissRecord { tick: s.tick, joints: missed, gateway_published_late_us: s.publish_late_ns as f64 / 1e3 });
+            if let Some(joints) = joints {
+                c.first.push(MissRecord { tick: s.tick, joints, gateway_published_late_us: s.publish_late_ns as f64 / 1e3 });
             }
         }
         self.bad_replies.copy_from_slice(&s.bad_replies[..self.n]);
@@ -232,7 +233,6 @@ impl Recorder {
         Ok(())
     }
 
-    /// Finish: per-joint and run figures.
     /// Fallback ticks per joint so far.
     pub fn fallback_ticks(&self) -> &[u64] {
         &self.fallback_ticks
@@ -248,6 +248,7 @@ impl Recorder {
         self.next_tick.saturating_sub(1) as f64 * self.period
     }
 
+    /// Finish: per-joint and run figures.
     pub fn finish(&mut self, launch: &Launch, mesh: &str, restarts: &[u32]) -> anyhow::Result<(Vec<JointResult>, RunResult)> {
         self.csv.flush().context("cannot write timeseries.csv")?;
         let robot = launch.robot();

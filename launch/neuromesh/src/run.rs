@@ -169,7 +169,7 @@ fn run_mesh(args: &RunArgs, launch: &Launch, mesh_name: &str, resolved: &Path, s
     let mut device = None;
     let mut logger = None;
     let outcome = start_device(args, launch, mesh_name, resolved, &mut sup, &mut device)
-        .and_then(|()| start_and_watch(args, launch, &mesh, &watch, &mut sup, &mut rec, &mut log, &mut logger));
+        .and_then(|()| start_and_watch(args, launch, (&mesh, mesh_name, resolved), &watch, &mut sup, &mut rec, &mut log, &mut logger));
     sup.ending();
     stop_all(sup.children(), Duration::from_secs(3));
     // The logger finishes on its own after the last tick (flushing its
@@ -296,7 +296,7 @@ fn start_device(args: &RunArgs, launch: &Launch, mesh: &str, resolved: &Path, su
 fn start_and_watch(
     args: &RunArgs,
     launch: &Launch,
-    mesh: &Mesh,
+    (mesh, mesh_name, resolved): (&Mesh, &str, &Path),
     watch: &Watch,
     sup: &mut Supervisor,
     rec: &mut Recorder,
@@ -306,8 +306,7 @@ fn start_and_watch(
     sup.start(0, false)?;
     wait_ready(watch, sup, process_kind::GATEWAY)?;
     if launch.viewer.enabled() {
-        let (name, file) = (sup.mesh_name(), sup.launch_file().to_path_buf());
-        *logger = start_logger(args, launch, &name, &file, watch, sup)?;
+        *logger = start_logger(args, launch, mesh_name, resolved, watch, sup)?;
     }
     for i in 1..sup.procs.len() {
         sup.start(i, false)?;

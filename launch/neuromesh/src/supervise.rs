@@ -81,16 +81,6 @@ impl Supervisor {
         Ok(pid)
     }
 
-    /// The mesh's name.
-    pub fn mesh_name(&self) -> String {
-        self.mesh.clone()
-    }
-
-    /// The resolved launch file every process reads.
-    pub fn launch_file(&self) -> &std::path::Path {
-        &self.launch
-    }
-
     /// Extra command-line arguments of the gateway (the virtual device's tty).
     pub fn gateway_args(&mut self, extra: Vec<String>) {
         self.procs[0].extra.extend(extra);

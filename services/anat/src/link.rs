@@ -69,6 +69,12 @@ impl Port for TTYPort {
     }
 }
 
+/// Time on the line of one whole transaction with `n` cards — the frame
+/// (`1 + n` bytes) and every card's reply (`5 n`) — at `baud` (8N1), seconds.
+pub fn exchange_time(n: usize, baud: u32) -> f64 {
+    line_time(1 + n + crate::CARD_BYTES * n, baud)
+}
+
 /// Result of one transaction.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub struct TransactOutcome {

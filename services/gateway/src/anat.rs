@@ -37,8 +37,6 @@ pub struct AnatPlant {
     /// frame, and using it would put the loop a period behind. 0: no check
     /// (a virtual device that does not pace its replies).
     min_reply_time: f64,
-    /// Replies refused as too early (stale).
-    pub early_replies: u64,
     max_bad: u64,
     /// The latched fault: from then on only zero frames go out.
     fault: Option<PlantFault>,
@@ -46,13 +44,12 @@ pub struct AnatPlant {
     resync: bool,
     /// Joints whose last reply was bad (bit j): their reading is held.
     stale: u8,
-    bad: Vec<u32>,
 }
 
 /// The reply deadline when the launch file gives none: the frame's and the
 /// reply's time on the line plus 1.5 ms for the cards and the OS, at most 0.9 T.
 pub fn default_reply_timeout(n: usize, baud: u32, period: f64) -> f64 {
-    (nm_anat::device::line_time(1 + n + 5 * n, baud) + 1.5e-3).min(0.9 * period)
+    (nm_anat::link::exchange_time(n, baud) + 1.5e-3).min(0.9 * period)
 }
 
 /// The least time a complete reply can take on the line: 80 % of the
@@ -64,7 +61,7 @@ pub fn min_reply_time(launch: &Launch, n: usize, baud: u32) -> f64 {
     if virtual_unpaced {
         0.0
     } else {
-        0.8 * nm_anat::device::line_time(1 + n + 5 * n, baud)
+        0.8 * nm_anat::link::exchange_time(n, baud)
     }
 }
 
@@ -90,17 +87,15 @@ impl AnatPlant {
             wires,
             model,
             frame: vec![0u8; 1 + n],
-            reply: vec![0u8; 5 * n],
+            reply: vec![0u8; nm_anat::CARD_BYTES * n],
             zero_frame,
             reply_timeout: serial.reply_timeout.unwrap_or_else(|| default_reply_timeout(n, serial.baud, period)),
             quiet_gap: Link::<TTYPort>::default_quiet_gap(serial.baud),
             min_reply_time: min_reply_time(launch, n, serial.baud),
-            early_replies: 0,
             max_bad: serial.max_bad_periods as u64,
             fault: None,
             resync: false,
             stale: 0,
-            bad: vec![0; n],
         };
         // The start-up frame: motors off, read where the arm is.
         let mut tries = 0;
@@ -113,7 +108,6 @@ impl AnatPlant {
                 Err(f) => anyhow::bail!("ANAT on {port}: {f}"),
             }
         }
-        plant.bad.fill(0);
         Ok(plant)
     }
 
@@ -157,17 +151,11 @@ impl AnatPlant {
         };
         let expected = self.reply.len();
         let early = outcome.complete(expected) && sent.elapsed().as_secs_f64() - self.quiet_gap < self.min_reply_time;
-        if early {
-            self.early_replies += 1;
-        }
         let period_outcome = if outcome.complete(expected) && !early {
             self.decoder.decode(&self.reply, period)
         } else {
             self.decoder.record_wrong_length(outcome.got + usize::from(outcome.extra), period)
         };
-        for (b, &total) in self.bad.iter_mut().zip(self.decoder.bad_replies()) {
-            *b = total.min(u32::MAX as u64) as u32;
-        }
         for f in period_outcome.faults(self.wires.len()) {
             match f {
                 LinkFault::LimitSwitch { joint, upper } => {
@@ -233,9 +221,6 @@ impl AnatPlant {
 }
 
 impl Plant for AnatPlant {
-    fn joints(&self) -> usize {
-        self.wires.len()
-    }
     fn read(&mut self, _period: f64, q: &mut [f64], dq: &mut [f64]) {
         q.copy_from_slice(self.decoder.q());
         dq.copy_from_slice(self.decoder.dq());
@@ -255,7 +240,9 @@ impl Plant for AnatPlant {
         true
     }
     fn bad_replies(&self, out: &mut [u32]) {
-        out.copy_from_slice(&self.bad);
+        for (o, &total) in out.iter_mut().zip(self.decoder.bad_replies()) {
+            *o = total.min(u32::MAX as u64) as u32;
+        }
     }
     fn fresh(&self, j: usize) -> bool {
         self.stale & (1 << j) == 0

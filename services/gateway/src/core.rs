@@ -6,8 +6,6 @@ use nm_dynamics::{ArmSimulator, Dynamics};
 
 /// A plant the gateway drives: read sensors, apply torques for one period.
 pub trait Plant {
-    /// Number of joints.
-    fn joints(&self) -> usize;
     /// Sensor readings now (call once per period: velocity is differentiated).
     fn read(&mut self, period: f64, q: &mut [f64], dq: &mut [f64]);
     /// The true state where known (simulation), else the last measurement.
@@ -43,9 +41,6 @@ impl std::fmt::Display for PlantFault {
 }
 
 impl<D: Dynamics> Plant for ArmSimulator<D> {
-    fn joints(&self) -> usize {
-        self.model.dof()
-    }
     fn read(&mut self, period: f64, q: &mut [f64], dq: &mut [f64]) {
         self.measure(period, q, dq);
     }

@@ -221,11 +221,12 @@ impl Gateway {
         // Realtime: due `deadline` after the period boundary; but if the
         // gateway itself published late, the controllers still get half the
         // deadline from the moment they were sent their state.
+        let start = monotonic_ns();
         let limit = match self.clock {
-            ClockMode::Realtime => (tick_start + self.deadline_ns).max(monotonic_ns() + self.deadline_ns / 2),
+            ClockMode::Realtime => (tick_start + self.deadline_ns).max(start + self.deadline_ns / 2),
             ClockMode::Lockstep => tick_start + self.watchdog_ns,
         };
-        let spin_until = monotonic_ns() + self.spin_ns;
+        let spin_until = start + self.spin_ns;
         loop {
             let signalled = ports.drain_commands_event();
             for (j, slot) in got.iter_mut().enumerate() {

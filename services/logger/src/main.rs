@@ -119,7 +119,7 @@ fn open_streams(args: &Args, n: usize, period: f64) -> anyhow::Result<(Vec<Out>,
                 ..Default::default()
             };
             let server = rerun::serve_web_viewer(config).with_context(|| format!("cannot serve the web viewer on {}:{}", args.bind, args.web_port))?;
-            let encoded: String = url.bytes().map(|b| if b.is_ascii_alphanumeric() { (b as char).to_string() } else { format!("%{b:02X}") }).collect();
+            let encoded = percent_encoding::utf8_percent_encode(&url, percent_encoding::NON_ALPHANUMERIC);
             println!("nm-logger: web viewer: http://{}:{}/?url={encoded}", args.bind, args.web_port);
             web = Some(server);
         }
@@ -179,13 +179,11 @@ impl Columns {
         self.ticks.len()
     }
 
-    /// Add one tick of every joint.
-    fn push(&mut self, s: &PlantState, n: usize, trajectory: &nm_trajectory::Trajectory, limits: &[f64]) {
+    /// Add one tick of every joint, with each joint's reference position.
+    fn push(&mut self, s: &PlantState, reference: &[f64], limits: &[f64]) {
         self.ticks.push(s.tick as i64);
         self.times.push(s.time);
-        #[allow(clippy::needless_range_loop)] // one index across a dozen per-joint arrays
-        for j in 0..n {
-            let qd = trajectory.position(j, s.time).unwrap_or(f64::NAN);
+        for (j, &qd) in reference.iter().enumerate() {
             self.position[j].extend([qd, s.q_meas[j], s.chi1[j]]);
             self.error[j].extend([s.q[j] - qd, s.ident_error[j]]);
             self.torque[j].extend([s.u[j], limits[j], -limits[j]]);
@@ -272,6 +270,16 @@ fn blueprint(n: usize) -> Blueprint {
     Blueprint::new(rerun::blueprint::Horizontal::new([joints.into(), side.into()]).with_column_shares([3.0, 1.0]))
 }
 
+/// Log `what` at `path` on every output, at tick `tick` (plant time `time`).
+fn log_all(outs: &[Out], tick: u64, time: f64, path: &str, what: &dyn rerun::AsComponents) -> anyhow::Result<()> {
+    for o in outs {
+        o.rec.set_time_sequence("tick", tick as i64);
+        o.rec.set_duration_secs("sim_time", time);
+        o.rec.log(path, what)?;
+    }
+    Ok(())
+}
+
 fn describe_event(e: &ipc_types::MeshEvent) -> Option<(String, &'static str)> {
     let j = e.joint;
     Some(match e.kind {
@@ -315,6 +323,7 @@ fn run(args: &Args) -> anyhow::Result<()> {
     let arm_every = Duration::from_secs_f64(1.0 / args.arm_rate);
     let (mut last_arm, mut next_tick, mut lost, mut done) = (Instant::now() - arm_every, None::<u64>, 0u64, false);
     let mut origins = vec![[0.0; 3]; n];
+    let mut reference = vec![0.0; n];
     let mut latest: Option<PlantState> = None;
     while !done && !nm_runtime::stop_requested() {
         let _ = wake.timed_wait(|_| {}, Duration::from_millis(50));
@@ -325,15 +334,15 @@ fn run(args: &Args) -> anyhow::Result<()> {
                     lost += s.tick - expected;
                     let what = format!("logger fell behind: {} ticks lost before tick {} ({lost} so far)", s.tick - expected, s.tick);
                     eprintln!("nm-logger: {what}");
-                    for o in &outs {
-                        o.rec.set_time_sequence("tick", s.tick as i64);
-                        o.rec.log("events", &rerun::TextLog::new(what.clone()).with_level("WARN"))?;
-                    }
+                    log_all(&outs, s.tick, s.time, "events", &rerun::TextLog::new(what).with_level("WARN"))?;
                 }
             }
             next_tick = Some(s.tick + 1);
+            for (j, qd) in reference.iter_mut().enumerate() {
+                *qd = trajectory.position(j, s.time).unwrap_or(f64::NAN);
+            }
             for o in outs.iter_mut().filter(|o| s.tick % o.every == 0) {
-                o.cols.push(&s, n, &trajectory, &limits);
+                o.cols.push(&s, &reference, &limits);
                 // A batch spans `batch` mesh ticks on every stream, so live viewers stay as current as the recording.
                 if o.cols.len() as u64 >= (args.batch as u64 / o.every).max(1) {
                     o.cols.send(&o.rec)?;
@@ -342,24 +351,17 @@ fn run(args: &Args) -> anyhow::Result<()> {
             done |= s.flags & state_flags::LAST_TICK != 0;
             latest = Some(s);
         }
-        if let Some(s) = latest.filter(|_| last_arm.elapsed() >= arm_every) {
+        // The arm at display rate, and only for a state not drawn yet.
+        if let Some(s) = (last_arm.elapsed() >= arm_every).then(|| latest.take()).flatten() {
             last_arm = Instant::now();
             chain.frame_origins(&s.q[..n], &mut origins);
             let points: Vec<[f32; 3]> = std::iter::once([0.0f32; 3]).chain(origins.iter().map(|p| [p[0] as f32, p[1] as f32, p[2] as f32])).collect();
-            for o in &outs {
-                o.rec.set_time_sequence("tick", s.tick as i64);
-                o.rec.set_duration_secs("sim_time", s.time);
-                o.rec.log("arm/links", &rerun::LineStrips3D::new([points.clone()]).with_radii([0.015]))?;
-                o.rec.log("arm/joints", &rerun::Points3D::new(points.clone()).with_radii([0.03]))?;
-            }
+            log_all(&outs, s.tick, s.time, "arm/links", &rerun::LineStrips3D::new([points.clone()]).with_radii([0.015]))?;
+            log_all(&outs, s.tick, s.time, "arm/joints", &rerun::Points3D::new(points).with_radii([0.03]))?;
         }
         while let Ok(Some(e)) = events.receive() {
             if let Some((text, level)) = describe_event(&e) {
-                for o in &outs {
-                    o.rec.set_time_sequence("tick", e.tick as i64);
-                    o.rec.set_duration_secs("sim_time", e.tick as f64 * launch.run.period);
-                    o.rec.log("events", &rerun::TextLog::new(text.clone()).with_level(level))?;
-                }
+                log_all(&outs, e.tick, e.tick as f64 * launch.run.period, "events", &rerun::TextLog::new(text).with_level(level))?;
             }
         }
     }
