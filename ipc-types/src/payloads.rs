@@ -103,6 +103,15 @@ pub struct JointCommand {
     pub status: u32,
 }
 
+impl JointCommand {
+    /// A command that carries only a torque (the diagnostics NaN): what a
+    /// transport without them (the bench's socket baseline) hands the gateway.
+    pub fn torque(tick: u64, joint: u32, u: f64) -> Self {
+        let nan = f64::NAN;
+        Self { tick, u, chi1: nan, chi2: nan, tracking_error: nan, ident_error: nan, surface: nan, trace_p: nan, weight_norm: nan, joint, status: command_status::OK }
+    }
+}
+
 /// How the gateway drove a joint during a tick ([`PlantState::mode`]).
 pub mod joint_mode {
     /// The joint's controller command for this tick was applied.

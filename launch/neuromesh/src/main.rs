@@ -3,16 +3,12 @@
 //! `cargo build` gives every process, and a launcher can never start a child
 //! built from another version of the wire types.
 
-mod bench;
-mod children;
-mod ctl;
 mod device;
-mod plot;
-mod record;
-mod run;
-mod sim;
-mod supervise;
-mod uds;
+mod mesh;
+mod tools;
+
+use mesh::{ctl, run};
+use tools::{bench, plot, sim};
 
 use clap::{Parser, Subcommand};
 
@@ -35,14 +31,9 @@ enum Command {
     Plot(plot::PlotArgs),
     /// A virtual ANAT robot on a pseudo-terminal, answering the RS-485 protocol (prints its tty).
     AnatDevice(device::DeviceArgs),
-    /// Measure the mesh beside the OS wake-up floor and the in-process bound (performance.json).
+    /// Measure the mesh beside the OS wake-up floor, a Unix-socket mesh and the in-process bound
+    /// (performance.json; runs `nm-bench`: `cargo build --release -p nm-bench`).
     Bench(bench::BenchArgs),
-    /// A ping-pong peer or CPU hog of `bench` (started by it).
-    #[command(hide = true)]
-    BenchPeer(bench::PeerArgs),
-    /// A joint controller of the Unix-socket baseline of `bench` (started by it).
-    #[command(hide = true)]
-    BenchUdsJoint(uds::UdsJointArgs),
     /// The gateway process: plant and clock (started by `run`).
     Gateway(nm_gateway::Args),
     /// One joint's controller process (started by `run`).
@@ -60,8 +51,6 @@ fn main() -> std::process::ExitCode {
         Command::Bench(a) => ("neuromesh bench", bench::bench(a)),
         Command::AnatDevice(a) => ("anat device", device::device(a)),
         Command::Plot(a) => ("neuromesh plot", plot::plot(a)),
-        Command::BenchPeer(a) => ("neuromesh bench-peer", bench::peer(a)),
-        Command::BenchUdsJoint(a) => ("neuromesh bench-uds-joint", uds::joint(a)),
         Command::Gateway(a) => ("gateway", nm_gateway::run(a)),
         Command::Joint(a) => ("joint", nm_joint::run(a)),
         Command::Reference(a) => ("reference", nm_reference::run(a)),

@@ -1,8 +1,12 @@
-//! The gateway's testable step, no IPC: which torque each joint gets this tick
-//! (its controller's, or its fallback), the actuator limit, the plant.
+//! The gateway's testable core, no IPC: the tick ([`Tick`], the one loop every
+//! driver of a run calls), which torque each joint gets this tick (its
+//! controller's, or its fallback; [`CommandMixer`]), the actuator limit, the plant.
 
 use nm_config::Fallback;
 use nm_dynamics::{ArmSimulator, Dynamics};
+
+mod tick;
+pub use tick::{Exchange, Tick};
 
 /// A plant the gateway drives: read sensors, apply torques for one period.
 pub trait Plant {

@@ -93,21 +93,17 @@ fn warm_start(args: &Args, launch: &Launch, who: &Identity, controller: &mut dyn
 /// never waits for them (iceoryx2 hands the history to a new subscriber when
 /// the generator next sends or refreshes its connections).
 fn await_references(ports: &Ports, refs: &mut ReferenceRing, joint: u32) -> anyhow::Result<()> {
-    let give_up = nm_runtime::monotonic_ns() + 30_000_000_000;
-    loop {
+    // Start-up only: poll briskly, the generator does not wake us for history.
+    let pause = |left: std::time::Duration| ports.wait(left.min(std::time::Duration::from_millis(5)));
+    nm_runtime::wait_for(std::time::Duration::from_secs(30), pause, || {
         ports.drain_references(refs)?;
-        if refs.newest().is_some() {
-            return Ok(());
-        }
-        if stop_requested() {
-            bail!("joint {joint}: stopped during start-up");
-        }
-        if nm_runtime::monotonic_ns() > give_up {
-            bail!("joint {joint}: no reference windows from the reference generator within 30 s");
-        }
-        // Start-up only: poll briskly, the generator does not wake us for history.
-        ports.wait(std::time::Duration::from_millis(5));
-    }
+        Ok(refs.newest().map(|_| ()))
+    })
+    .map_err(|e| match e {
+        nm_runtime::WaitEnd::Stopped => anyhow::anyhow!("joint {joint}: stopped during start-up"),
+        nm_runtime::WaitEnd::TimedOut(_) => anyhow::anyhow!("joint {joint}: no reference windows from the reference generator within 30 s"),
+        nm_runtime::WaitEnd::Failed(e) => e,
+    })
 }
 
 /// The loop: sleep until woken; when the state of a new tick and its reference

@@ -76,16 +76,11 @@ pub fn run(args: &Args) -> anyhow::Result<()> {
 /// The plant's latest tick, from plant/state's history (a restart joins a
 /// running mesh; the gateway publishes every tick).
 fn current_tick(plant: &ipc_types::iceoryx2::port::subscriber::Subscriber<Ipc, ipc_types::PlantState, ()>) -> anyhow::Result<u64> {
-    let give_up = nm_runtime::monotonic_ns() + 5_000_000_000;
-    loop {
-        if let Some(k) = latest_tick(plant)? {
-            return Ok(k);
-        }
-        if stop_requested() || nm_runtime::monotonic_ns() > give_up {
-            anyhow::bail!("reference: --resume, but no plant state within 5 s");
-        }
-        std::thread::sleep(std::time::Duration::from_millis(2));
-    }
+    let every = std::time::Duration::from_millis(2);
+    nm_runtime::wait_for(std::time::Duration::from_secs(5), nm_runtime::sleep_for(every), || latest_tick(plant)).map_err(|e| match e {
+        nm_runtime::WaitEnd::Failed(e) => e,
+        _ => anyhow::anyhow!("reference: --resume, but no plant state within 5 s"),
+    })
 }
 
 /// The newest tick on plant/state, if any arrived since the last look.

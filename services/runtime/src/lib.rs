@@ -4,6 +4,11 @@
 //! Not a pure library (it touches signals, files and the clock): services use
 //! it, pure libraries never do.
 
+mod histogram;
+mod startup;
+pub use histogram::Histogram;
+pub use startup::{sleep_for, wait_for, WaitEnd};
+
 use std::path::PathBuf;
 use std::sync::atomic::{AtomicBool, Ordering};
 

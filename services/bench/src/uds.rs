@@ -13,19 +13,18 @@ use std::path::{Path, PathBuf};
 use std::process::{Child, Command, Stdio};
 
 use anyhow::{bail, Context};
-use ipc_types::JointState;
+use ipc_types::{state_flags, JointCommand, JointState, PlantState};
 use nm_config::{ClockMode, Launch};
+use nm_gateway::core::{Exchange, Tick};
 use nm_joint::step::{build_controller, Stepper};
-use nm_runtime::monotonic_ns;
-
-use crate::record::Histogram;
+use nm_runtime::{monotonic_ns, Histogram};
 
 /// Wire: tick, q, dq, u_applied, period, x1d[3], flags — 8 little-endian 8-byte words.
 const STATE_LEN: usize = 64;
 /// Wire: tick, u.
 const COMMAND_LEN: usize = 16;
 
-/// Arguments of the hidden `neuromesh bench-uds-joint`.
+/// Arguments of the hidden `nm-bench uds-joint`.
 #[derive(Debug, Clone, clap::Args)]
 pub struct UdsJointArgs {
     #[arg(long)]
@@ -92,7 +91,7 @@ pub fn run(launch: &Launch, resolved: &Path, dir: &Path) -> anyhow::Result<(Hist
     let mut children: Vec<Child> = (1..=n)
         .map(|j| {
             Command::new(&exe)
-                .args(["bench-uds-joint", "--joint", &j.to_string(), "--launch"])
+                .args(["uds-joint", "--joint", &j.to_string(), "--launch"])
                 .arg(resolved)
                 .arg("--dir")
                 .arg(dir)
@@ -114,67 +113,100 @@ pub fn run(launch: &Launch, resolved: &Path, dir: &Path) -> anyhow::Result<(Hist
     result
 }
 
-fn drive(launch: &Launch, gw: &UnixDatagram, dir: &Path) -> anyhow::Result<(Histogram, f64, u64)> {
-    let n = launch.joint.len();
-    let joints: Vec<PathBuf> = (1..=n).map(|j| dir.join(format!("j{j}"))).collect();
-    let mut plant = nm_gateway::build_plant(launch)?;
-    let mut mixer = nm_gateway::core::mixer(launch);
-    let tr = nm_reference::trajectory(launch);
-    let (period, ticks) = (launch.run.period, launch.ticks());
-    let period_ns = (period * 1e9) as u64;
-    let deadline_ns = (launch.run.deadline * period * 1e9) as u64;
-    let realtime = launch.run.clock == ClockMode::Realtime;
-    nm_runtime::apply_run_knobs(launch, "uds gateway");
-    let (mut q, mut dq, mut u) = (vec![0.0; n], vec![0.0; n], vec![0.0; n]);
-    let mut got: Vec<Option<f64>> = vec![None; n];
-    let (mut h, mut misses) = (Histogram::new(), vec![0u64; n]);
-    let start = monotonic_ns();
-    for k in 0..ticks {
-        let due = start + k * period_ns;
-        if realtime {
-            nm_runtime::sleep_until_ns(due);
+/// The gateway's side of the UDS mesh: the one tick ([`Tick`]) with its
+/// states and commands carried by datagrams.
+struct Sockets<'a> {
+    gw: &'a UnixDatagram,
+    joints: Vec<PathBuf>,
+    trajectory: nm_trajectory::Trajectory,
+    period: f64,
+    realtime: bool,
+    start: u64,
+    period_ns: u64,
+    deadline_ns: u64,
+    /// This tick's due time and when it began.
+    due: u64,
+    t0: u64,
+    latency: Histogram,
+    worst_misses: u64,
+}
+
+impl Exchange for Sockets<'_> {
+    fn begin(&mut self, k: u64) -> anyhow::Result<()> {
+        self.due = self.start + k * self.period_ns;
+        if self.realtime {
+            nm_runtime::sleep_until_ns(self.due);
         }
-        let t0 = monotonic_ns();
-        plant.read(period, &mut q, &mut dq);
-        let last = k + 1 == ticks;
-        for j in 0..n {
-            let w = tr.window(j, k, period).expect("checked at parse");
-            let ua = if last { f64::INFINITY } else if k == 0 { f64::NAN } else { u[j] };
-            let vals = [f64::from_bits(k), q[j], dq[j], ua, period, w[0], w[1], w[2]];
+        self.t0 = monotonic_ns();
+        Ok(())
+    }
+
+    fn send(&mut self, k: u64, states: &[JointState]) -> anyhow::Result<()> {
+        for (j, s) in states.iter().enumerate() {
+            let w = self.trajectory.window(j, k, self.period).expect("checked at parse");
+            let ua = if s.flags & state_flags::LAST_TICK != 0 { f64::INFINITY } else { s.u_applied };
+            let vals = [f64::from_bits(k), s.q, s.dq, ua, s.period, w[0], w[1], w[2]];
             let mut b = [0u8; STATE_LEN];
             for (i, v) in vals.iter().enumerate() {
                 b[8 * i..8 * i + 8].copy_from_slice(&v.to_le_bytes());
             }
             // A full queue means the joint is behind: it misses this tick.
-            let _ = gw.send_to(&b, &joints[j]);
+            let _ = self.gw.send_to(&b, &self.joints[j]);
         }
-        let limit = if realtime { (due + deadline_ns).max(t0 + deadline_ns / 2) } else { t0 + 2_000_000_000 };
-        let all = collect(gw, k, limit, &mut got)?;
-        if all {
-            h.add(monotonic_ns() - t0);
-        } else if !realtime {
+        Ok(())
+    }
+
+    fn collect(&mut self, k: u64, got: &mut [Option<JointCommand>]) -> anyhow::Result<()> {
+        let limit = if self.realtime { (self.due + self.deadline_ns).max(self.t0 + self.deadline_ns / 2) } else { self.t0 + 2_000_000_000 };
+        if collect(self.gw, k, limit, got)? {
+            self.latency.add(monotonic_ns() - self.t0);
+        } else if !self.realtime {
             bail!("uds mesh: a joint was silent for 2 s at tick {k}");
         }
-        for j in 0..n {
-            misses[j] += u64::from(got[j].is_none());
-            u[j] = mixer.select(j, got[j], q[j], dq[j], f64::NAN).u;
-        }
-        plant.apply(&u, period).map_err(anyhow::Error::msg)?;
+        Ok(())
     }
-    let secs = (monotonic_ns() - start) as f64 / 1e9;
-    Ok((h, ticks as f64 / secs, misses.into_iter().max().unwrap_or(0)))
+
+    fn publish(&mut self, out: &mut PlantState) -> anyhow::Result<()> {
+        let n = self.joints.len();
+        self.worst_misses = out.misses[..n].iter().copied().max().unwrap_or(0) as u64;
+        Ok(())
+    }
+}
+
+fn drive(launch: &Launch, gw: &UnixDatagram, dir: &Path) -> anyhow::Result<(Histogram, f64, u64)> {
+    let n = launch.joint.len();
+    let period = launch.run.period;
+    let mut tick = Tick::new(launch, nm_gateway::build_plant(launch)?);
+    let mut x = Sockets {
+        gw,
+        joints: (1..=n).map(|j| dir.join(format!("j{j}"))).collect(),
+        trajectory: nm_reference::trajectory(launch),
+        period,
+        realtime: launch.run.clock == ClockMode::Realtime,
+        start: 0,
+        period_ns: (period * 1e9) as u64,
+        deadline_ns: (launch.run.deadline * period * 1e9) as u64,
+        due: 0,
+        t0: 0,
+        latency: Histogram::new(),
+        worst_misses: 0,
+    };
+    nm_runtime::apply_run_knobs(launch, "uds gateway");
+    x.start = monotonic_ns();
+    tick.run(&mut x)?;
+    let secs = (monotonic_ns() - x.start) as f64 / 1e9;
+    Ok((x.latency, tick.ticks() as f64 / secs, x.worst_misses))
 }
 
 /// Receive every joint's command of tick k until `limit`; whether all came.
-fn collect(gw: &UnixDatagram, k: u64, limit: u64, got: &mut [Option<f64>]) -> anyhow::Result<bool> {
-    got.fill(None);
+fn collect(gw: &UnixDatagram, k: u64, limit: u64, got: &mut [Option<JointCommand>]) -> anyhow::Result<bool> {
     gw.set_nonblocking(true)?;
     let mut b = [0u8; 32];
     loop {
         while let Ok((len, from)) = gw.recv_from(&mut b) {
             let Some(j) = from.as_pathname().and_then(joint_of) else { continue };
             if len == COMMAND_LEN && u64::from_le_bytes(b[..8].try_into().unwrap()) == k && j < got.len() {
-                got[j] = Some(f64::from_le_bytes(b[8..16].try_into().unwrap()));
+                got[j] = Some(JointCommand::torque(k, j as u32 + 1, f64::from_le_bytes(b[8..16].try_into().unwrap())));
             }
         }
         if got.iter().all(Option::is_some) {

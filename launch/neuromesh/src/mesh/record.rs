@@ -8,51 +8,9 @@ use anyhow::Context;
 use ipc_types::{joint_mode, PlantState};
 use nm_config::{published_mse, Launch};
 use nm_control::metrics::JointMetrics;
+use nm_runtime::Histogram;
 use nm_trajectory::Trajectory;
 use serde::Serialize;
-
-/// Latency histogram at 1 µs resolution up to 100 ms (beyond: the last bucket).
-pub struct Histogram {
-    buckets: Vec<u32>,
-    count: u64,
-    max_ns: u64,
-}
-
-impl Histogram {
-    const BUCKETS: usize = 100_000;
-
-    pub fn new() -> Self {
-        Self { buckets: vec![0; Self::BUCKETS], count: 0, max_ns: 0 }
-    }
-
-    pub fn add(&mut self, ns: u64) {
-        let us = ((ns / 1000) as usize).min(Self::BUCKETS - 1);
-        self.buckets[us] += 1;
-        self.count += 1;
-        self.max_ns = self.max_ns.max(ns);
-    }
-
-    /// The largest sample, µs.
-    pub fn max_us(&self) -> f64 {
-        self.max_ns as f64 / 1000.0
-    }
-
-    /// The q-quantile in µs (upper edge of its 1 µs bucket); None if empty.
-    pub fn quantile_us(&self, q: f64) -> Option<f64> {
-        if self.count == 0 {
-            return None;
-        }
-        let rank = ((q * self.count as f64).ceil() as u64).max(1);
-        let mut seen = 0;
-        for (us, &n) in self.buckets.iter().enumerate() {
-            seen += n as u64;
-            if seen >= rank {
-                return Some(us as f64 + 1.0);
-            }
-        }
-        Some(self.max_ns as f64 / 1000.0)
-    }
-}
 
 /// One joint's line of `results.json`.
 #[derive(Debug, Serialize)]
@@ -285,8 +243,8 @@ impl Recorder {
             p50,
             p99: self.latency.quantile_us(0.99).unwrap_or(f64::NAN),
             p999: self.latency.quantile_us(0.999).unwrap_or(f64::NAN),
-            max: self.latency.max_ns as f64 / 1000.0,
-            samples: self.latency.count,
+            max: self.latency.max_us(),
+            samples: self.latency.count(),
         });
         let run = RunResult {
             mesh: mesh.to_string(),
@@ -350,21 +308,4 @@ pub fn table(joints: &[JointResult], run: &RunResult) -> String {
         s += &format!("\nWARNING: {} plant samples were lost by the launcher: figures are incomplete", run.lost_samples);
     }
     s
-}
-
-#[cfg(test)]
-mod tests {
-    use super::*;
-
-    #[test]
-    fn histogram_quantiles() {
-        let mut h = Histogram::new();
-        for us in 1..=100u64 {
-            h.add(us * 1000 - 500);
-        }
-        assert_eq!(h.quantile_us(0.5), Some(50.0));
-        assert_eq!(h.quantile_us(0.99), Some(99.0));
-        assert_eq!(h.quantile_us(1.0), Some(100.0));
-        assert!(Histogram::new().quantile_us(0.5).is_none());
-    }
 }

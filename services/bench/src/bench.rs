@@ -1,4 +1,4 @@
-//! `neuromesh bench`: the mesh measured beside what it must be compared with,
+//! `neuromesh bench` (this package's `nm-bench`): the mesh measured beside what it must be compared with,
 //! in one run, written to `<out>/performance.json` (docs/performance.md).
 //!
 //! Cases:
@@ -28,7 +28,7 @@ use std::process::{Child, Command, Stdio};
 use anyhow::{bail, Context};
 use serde::Serialize;
 
-use crate::record::Histogram;
+use nm_runtime::Histogram;
 
 /// Arguments of `neuromesh bench`.
 #[derive(Debug, Clone, clap::Args)]
@@ -202,6 +202,16 @@ impl Drop for SchedGuard {
     }
 }
 
+/// The `neuromesh` executable beside this one: the mesh (`run`) and the
+/// one-process bound (`sim`) that the bench measures.
+fn neuromesh() -> anyhow::Result<PathBuf> {
+    let exe = std::env::current_exe().context("cannot find the nm-bench executable")?.with_file_name("neuromesh");
+    if !exe.exists() {
+        bail!("{} is missing: `cargo build --release -p neuromesh`", exe.display());
+    }
+    Ok(exe)
+}
+
 /// The robots measured: launch file, joints, period.
 const ROBOTS: [(&str, usize, f64); 3] =
     [("launch/two_dof.toml", 2, 0.0025), ("launch/anat_dnbc.toml", 5, 0.005), ("launch/pa10_dnbc.toml", 7, 0.001)];
@@ -280,7 +290,7 @@ struct Hog(Child);
 impl Hog {
     fn start() -> anyhow::Result<Self> {
         let exe = std::env::current_exe()?;
-        Ok(Hog(Command::new(exe).arg("bench-peer").arg("--hog").stdin(Stdio::null()).spawn().context("cannot start the CPU hog")?))
+        Ok(Hog(Command::new(exe).arg("peer").arg("--hog").stdin(Stdio::null()).spawn().context("cannot start the CPU hog")?))
     }
 }
 
@@ -291,7 +301,7 @@ impl Drop for Hog {
     }
 }
 
-/// Arguments of the hidden `neuromesh bench-peer` (a ping-pong peer or a CPU hog).
+/// Arguments of the hidden `nm-bench peer` (a ping-pong peer or a CPU hog).
 #[derive(Debug, Clone, clap::Args)]
 pub struct PeerArgs {
     /// Spin forever instead of answering pings.
@@ -337,7 +347,7 @@ fn os_floor(n: usize, period: f64, secs: f64, load: &'static str, knobs: Knobs) 
         let exe = std::env::current_exe()?;
         let mut peers: Vec<Child> = (0..n)
             .map(|_| {
-                Command::new(&exe).args(["bench-peer", "--priority", &knobs.rt_priority.to_string()]).stdin(Stdio::piped()).stdout(Stdio::piped()).spawn()
+                Command::new(&exe).args(["peer", "--priority", &knobs.rt_priority.to_string()]).stdin(Stdio::piped()).stdout(Stdio::piped()).spawn()
             })
             .collect::<Result<_, _>>()
             .context("cannot start the ping-pong peers")?;
@@ -413,8 +423,7 @@ fn mesh(out: &Path, launch: &str, n: usize, period: f64, secs: f64, load: &'stat
     let dir = case_dir(out, "mesh", n, period, mode, load, knobs);
     let (_, file) = variant(launch, &dir, mode, period, secs, knobs)?;
     counted(|c| ticks_of(c, secs), || {
-        let exe = std::env::current_exe()?;
-        let o = Command::new(exe).args(["run", "--quiet", "--out"]).arg(dir.join("run")).arg(&file).output().context("cannot run the mesh")?;
+        let o = Command::new(neuromesh()?).args(["run", "--quiet", "--out"]).arg(dir.join("run")).arg(&file).output().context("cannot run the mesh")?;
         // A 10 kHz run of gains tuned for 1 ms may track badly; only its timing is read here.
         let run = run_json(&dir.join("run"))?;
         if run["ticks_received"].as_u64().unwrap_or(0) == 0 {
@@ -452,8 +461,7 @@ fn uds_mesh(out: &Path, launch: &str, n: usize, period: f64, secs: f64, load: &'
 fn step_compute(out: &Path, launch: &str, n: usize, period: f64, secs: f64) -> anyhow::Result<Vec<Case>> {
     let stem = Path::new(launch).file_stem().map_or("x".into(), |s| s.to_string_lossy().to_string());
     let dir = out.join(format!("steps-{stem}"));
-    let exe = std::env::current_exe()?;
-    let o = Command::new(exe).args(["sim", launch, "--time-steps", "--duration", &secs.to_string(), "--out"]).arg(&dir).output().context("cannot run sim")?;
+    let o = Command::new(neuromesh()?).args(["sim", launch, "--time-steps", "--duration", &secs.to_string(), "--out"]).arg(&dir).output().context("cannot run sim")?;
     if !o.status.success() {
         bail!("sim {launch}: {}", String::from_utf8_lossy(&o.stderr));
     }
@@ -475,8 +483,7 @@ fn step_compute(out: &Path, launch: &str, n: usize, period: f64, secs: f64) -> a
 /// The same launch file in one process and one thread: the compute lower bound.
 fn in_process(out: &Path, launch: &str, n: usize, period: f64) -> anyhow::Result<Case> {
     let dir = out.join(format!("inprocess-{n}"));
-    let exe = std::env::current_exe()?;
-    let o = Command::new(exe).args(["sim", launch, "--out"]).arg(&dir).output().context("cannot run sim")?;
+    let o = Command::new(neuromesh()?).args(["sim", launch, "--out"]).arg(&dir).output().context("cannot run sim")?;
     if !o.status.success() {
         bail!("sim {launch}: {}", String::from_utf8_lossy(&o.stderr));
     }

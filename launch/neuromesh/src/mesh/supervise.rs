@@ -8,7 +8,7 @@ use ipc_types::{process_state, put_str, ProcessStatus, MAX_PROCESSES};
 use nm_config::{Launch, Restart, RestartPolicy};
 use nm_runtime::monotonic_ns;
 
-use crate::children::{describe, spawn, MeshChild};
+use super::children::{describe, spawn, MeshChild};
 
 /// One supervised process.
 pub struct Proc {

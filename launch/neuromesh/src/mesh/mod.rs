@@ -1,0 +1,11 @@
+//! The mesh, as the launcher runs it: start and watch it (`run`), supervise
+//! its processes (`supervise`, `children`), record what the plant did
+//! (`record`), tell the user (`console`), and `neuromesh ctl`, the client of a
+//! running mesh (`ctl`).
+
+mod console;
+pub mod ctl;
+mod children;
+pub mod record;
+pub mod run;
+mod supervise;

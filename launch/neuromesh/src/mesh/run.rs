@@ -1,0 +1,526 @@
+//! `neuromesh run`: start a mesh from a launch file, watch it, write the results.
+
+use std::path::PathBuf;
+use std::time::Duration;
+
+use anyhow::{bail, Context};
+use ipc_types::iceoryx2::port::{listener::Listener, publisher::Publisher, server::Server, subscriber::Subscriber};
+use ipc_types::mesh::{remove_mesh_files, Ipc};
+use ipc_types::{ctl_command, event_kind, process_kind, CtlRequest, CtlResponse, Mesh, MeshEvent, PlantState, Ready};
+use nm_config::Launch;
+use nm_runtime::{monotonic_ns, sleep_for, stop_requested, wait_for, WaitEnd};
+
+use super::children::{describe, spawn, spawn_program, stop_all, MeshChild};
+use super::console::{EventLog, Progress};
+use super::record::{table, write_results, Recorder};
+use super::supervise::{Happening, Supervisor};
+
+/// Arguments of `neuromesh run`.
+#[derive(Debug, Clone, clap::Args)]
+pub struct RunArgs {
+    /// The launch file (TOML), e.g. launch/two_dof.toml.
+    pub launch: PathBuf,
+    /// Directory for results.json, run.json, timeseries.csv and the resolved launch file.
+    #[arg(long)]
+    pub out: PathBuf,
+    /// Override the launch file's clock mode.
+    #[arg(long, value_parser = ["lockstep", "realtime"])]
+    pub clock: Option<String>,
+    /// Override the launch file's duration, s.
+    #[arg(long)]
+    pub duration: Option<f64>,
+    /// Override the launch file's control period, s (benchmarks: e.g. 0.0001 for 10 kHz).
+    #[arg(long)]
+    pub period: Option<f64>,
+    /// Mesh name (default: the launch file's name plus a random suffix). Selects the
+    /// iceoryx2 prefix, so meshes with different names never see each other.
+    #[arg(long)]
+    pub mesh: Option<String>,
+    /// No progress display.
+    #[arg(long)]
+    pub quiet: bool,
+    /// Record the run for the rerun viewer into this .rrd file (starts the logger).
+    #[arg(long)]
+    pub save: Option<PathBuf>,
+    /// Serve the run live: gRPC for `rerun --connect`, and the web viewer (prints the URL).
+    #[arg(long)]
+    pub serve: bool,
+    /// Send the run live to a rerun viewer already running at this URL (rerun+http://host:port/proxy).
+    #[arg(long)]
+    pub connect: Option<String>,
+    /// Start a local rerun viewer (the `rerun` executable on PATH) and show the run in it.
+    #[arg(long)]
+    pub spawn_viewer: bool,
+    /// No logger, whatever the launch file's [viewer] says.
+    #[arg(long, conflicts_with_all = ["save", "serve", "connect", "spawn_viewer"])]
+    pub no_viewer: bool,
+}
+
+/// Read the launch file, apply the command-line overrides, check it all.
+fn resolve(args: &RunArgs) -> anyhow::Result<Launch> {
+    let mut launch = nm_runtime::load_launch(&args.launch)?;
+    if let Some(c) = &args.clock {
+        launch.run.clock = c.parse().map_err(anyhow::Error::msg)?;
+    }
+    if let Some(d) = args.duration {
+        launch.run.duration = d;
+    }
+    if let Some(p) = args.period {
+        launch.run.period = p;
+    }
+    let v = &mut launch.viewer;
+    if args.no_viewer {
+        *v = nm_config::ViewerSection::default();
+    }
+    if let Some(path) = &args.save {
+        let abs = std::env::current_dir().map(|d| d.join(path)).unwrap_or_else(|_| path.clone());
+        v.save = Some(abs.display().to_string());
+    }
+    v.serve |= args.serve;
+    v.spawn |= args.spawn_viewer;
+    if let Some(url) = &args.connect {
+        v.connect = Some(url.clone());
+    }
+    launch.validate(&format!("{} (with command-line overrides)", args.launch.display()))?;
+    Ok(launch)
+}
+
+fn mesh_name(args: &RunArgs) -> anyhow::Result<String> {
+    if let Some(m) = &args.mesh {
+        if !ipc_types::names::valid_mesh_name(m) {
+            bail!("--mesh {m:?}: use 1-48 characters of A-Z a-z 0-9 _ -");
+        }
+        return Ok(m.clone());
+    }
+    let stem = args.launch.file_stem().map_or("mesh".into(), |s| s.to_string_lossy().to_string());
+    let stem: String = stem.chars().filter(|c| c.is_ascii_alphanumeric() || *c == '_' || *c == '-').take(32).collect();
+    let salt = (monotonic_ns() ^ ((std::process::id() as u64) << 20)) & 0xff_ffff;
+    Ok(format!("{stem}-{salt:06x}"))
+}
+
+pub fn run(args: &RunArgs) -> anyhow::Result<()> {
+    nm_runtime::install_stop_handler();
+    let launch = resolve(args)?;
+    // Every mesh process inherits the launcher's CPUs (and re-applies them once set up).
+    nm_runtime::set_affinity(&launch.run.affinity).map_err(|e| anyhow::anyhow!("{}: run.affinity: {e}", args.launch.display()))?;
+    std::fs::create_dir_all(&args.out).with_context(|| format!("cannot create {}", args.out.display()))?;
+    let resolved = args.out.join("launch.resolved.toml");
+    std::fs::write(&resolved, launch.to_toml()).with_context(|| format!("cannot write {}", resolved.display()))?;
+    // Snapshots are this run's own: never resume from an earlier run's.
+    let snapshots = args.out.join("snapshots");
+    let _ = std::fs::remove_dir_all(&snapshots);
+    let mesh_name = mesh_name(args)?;
+    refuse_running_mesh(&mesh_name)?;
+    println!("mesh: {mesh_name}");
+    let result = Launcher::new(args, &launch, &mesh_name, resolved, snapshots).and_then(Launcher::run);
+    remove_mesh_files(&mesh_name);
+    result
+}
+
+/// Two launchers must never share a mesh name; files a crashed run left are removed.
+fn refuse_running_mesh(name: &str) -> anyhow::Result<()> {
+    if !ipc_types::mesh::config_path(name).exists() {
+        return Ok(());
+    }
+    let running = Mesh::join(name, &format!("probe-{}", std::process::id())).is_ok_and(|m| m.control_open().is_ok());
+    if running {
+        bail!("a mesh named {name:?} is already running (`neuromesh ctl --mesh {name} status`); choose another --mesh");
+    }
+    let removed = remove_mesh_files(name);
+    eprintln!("neuromesh: removed {removed} files a previous run of mesh {name:?} left behind");
+    Ok(())
+}
+
+/// The launcher's ports on the mesh.
+struct Watch {
+    plant: Subscriber<Ipc, PlantState, ()>,
+    plant_tick: Listener<Ipc>,
+    ready: Subscriber<Ipc, Ready, ()>,
+    events_in: Subscriber<Ipc, MeshEvent, ()>,
+    events_out: Publisher<Ipc, MeshEvent, ()>,
+    control: Server<Ipc, CtlRequest, (), CtlResponse, ()>,
+}
+
+impl Watch {
+    fn open(mesh: &Mesh) -> anyhow::Result<Self> {
+        let ctx = "launcher: mesh services";
+        Ok(Self {
+            plant: mesh.plant_state()?.subscriber_builder().create().context(ctx)?,
+            plant_tick: mesh.plant_tick()?.listener_builder().create().context(ctx)?,
+            ready: mesh.ready()?.subscriber_builder().create().context(ctx)?,
+            events_in: mesh.events()?.subscriber_builder().create().context(ctx)?,
+            events_out: mesh.events()?.publisher_builder().create().context(ctx)?,
+            control: mesh.control_create()?.server_builder().create().context(ctx)?,
+        })
+    }
+}
+
+/// Why the watch ended without an error.
+enum End {
+    /// The gateway ran the whole duration.
+    Completed,
+    /// `neuromesh ctl stop`.
+    StoppedByCtl,
+}
+
+/// One run of a mesh: its processes, what it records, what it tells the user.
+struct Launcher<'a> {
+    args: &'a RunArgs,
+    launch: &'a Launch,
+    name: String,
+    resolved: PathBuf,
+    mesh: Mesh,
+    watch: Watch,
+    sup: Supervisor,
+    rec: Recorder,
+    log: EventLog,
+    /// The virtual ANAT, when the launch file asks for it (not supervised: not on the mesh).
+    device: Option<MeshChild>,
+    /// The rerun logger, when a viewer or a recording is asked for (never required).
+    logger: Option<MeshChild>,
+}
+
+impl<'a> Launcher<'a> {
+    /// Join the mesh and open the launcher's ports (before any other process
+    /// exists, so nothing the plant publishes is missed).
+    fn new(args: &'a RunArgs, launch: &'a Launch, name: &str, resolved: PathBuf, snapshots: PathBuf) -> anyhow::Result<Self> {
+        let mesh = Mesh::join(name, "launcher")?;
+        let watch = Watch::open(&mesh)?;
+        Ok(Self {
+            args,
+            launch,
+            name: name.to_string(),
+            sup: Supervisor::new(launch, name, resolved.clone(), snapshots),
+            resolved,
+            mesh,
+            watch,
+            rec: Recorder::new(launch, nm_reference::trajectory(launch), &args.out)?,
+            log: EventLog::create(&args.out.join("events.log"))?,
+            device: None,
+            logger: None,
+        })
+    }
+
+    /// Start every process, watch the run, stop what is left, write the results.
+    fn run(mut self) -> anyhow::Result<()> {
+        let outcome = self.start_device().and_then(|()| self.start_mesh()).and_then(|()| self.watch_run());
+        let device_status = self.stop_all(outcome.is_ok());
+        self.drain()?;
+        self.drain_events();
+        let (joints, run) = self.rec.finish(self.launch, &self.name, &self.sup.joint_restarts())?;
+        write_results(&self.args.out, &joints, &run)?;
+        println!("{}", table(&joints, &run));
+        println!("results: {}", self.args.out.join("results.json").display());
+        let outcome = outcome.map_err(|e| match device_status {
+            // A device that died on its own (not stopped by us) is part of the story.
+            Some(st) if !st.success() => e.context(format!("the virtual ANAT device ended with {}", describe(st))),
+            _ => e,
+        });
+        match outcome? {
+            End::StoppedByCtl => println!("stopped by `neuromesh ctl stop` at tick {}", run.ticks_received),
+            End::Completed if !run.complete => {
+                bail!("run incomplete: {} of {} ticks received, {} lost", run.ticks_received, run.ticks_expected, run.lost_samples)
+            }
+            End::Completed => {}
+        }
+        Ok(())
+    }
+
+    /// Stop every process still running, in order; the virtual device's exit
+    /// status if it had ended on its own.
+    fn stop_all(&mut self, completed: bool) -> Option<std::process::ExitStatus> {
+        self.sup.ending();
+        stop_all(self.sup.children(), Duration::from_secs(3));
+        // The logger finishes on its own after the last tick (flushing its
+        // recording); only a run that ended otherwise stops it.
+        if let Some(l) = self.logger.as_mut() {
+            let until = monotonic_ns() + if completed { 30_000_000_000 } else { 0 };
+            while l.poll().is_none() && monotonic_ns() < until {
+                std::thread::sleep(Duration::from_millis(20));
+            }
+            stop_all(vec![l], Duration::from_secs(10));
+        }
+        // The device last: the gateway's final zero-PWM frame must reach it.
+        let d = self.device.as_mut()?;
+        stop_all(vec![&mut *d], Duration::from_secs(2));
+        d.exited
+    }
+
+    /// With `plant.serial.port = "virtual"`: start the virtual ANAT device, wait
+    /// for its tty, and point the gateway at it.
+    fn start_device(&mut self) -> anyhow::Result<()> {
+        let l = self.launch;
+        if l.plant.backend != nm_config::Backend::Anat || l.plant.serial.as_ref().is_none_or(|s| s.port != nm_config::VIRTUAL_PORT) {
+            return Ok(());
+        }
+        let out = &self.args.out;
+        let path_file = out.join("device.tty");
+        let _ = std::fs::remove_file(&path_file);
+        let report = out.join("device.json");
+        let extra = ["--path-file".to_string(), path_file.display().to_string(), "--report".to_string(), report.display().to_string()];
+        let d = self.device.insert(spawn("anat device", "anat-device", &self.name, &self.resolved, &extra)?);
+        let tty = wait_for(Duration::from_secs(10), sleep_for(Duration::from_millis(5)), || {
+            if let Ok(tty) = std::fs::read_to_string(&path_file) {
+                return Ok(Some(tty));
+            }
+            match d.poll() {
+                Some(st) => bail!("the virtual ANAT device stopped during start-up: {}", describe(st)),
+                None => Ok(None),
+            }
+        })
+        .map_err(|e| match e {
+            WaitEnd::Failed(e) => e,
+            _ => anyhow::anyhow!("the virtual ANAT device did not open its tty within 10 s"),
+        })?;
+        println!("virtual ANAT device: pid {} on {tty}", d.pid());
+        self.sup.gateway_args(vec!["--port".into(), tty]);
+        Ok(())
+    }
+
+    /// Start the gateway, wait until it is up, then the logger (if asked
+    /// for), the reference and the joints (so the gateway's subscriber sees
+    /// their announcements).
+    fn start_mesh(&mut self) -> anyhow::Result<()> {
+        self.sup.start(0, false)?;
+        self.wait_ready(process_kind::GATEWAY)?;
+        if self.launch.viewer.enabled() {
+            self.logger = self.start_logger()?;
+        }
+        for i in 1..self.sup.procs.len() {
+            self.sup.start(i, false)?;
+        }
+        let pids: Vec<String> = self.sup.procs.iter().map(|p| format!("{} {}", p.name, p.child.as_ref().map_or(0, |c| c.pid()))).collect();
+        println!("processes: {}", pids.join(", "));
+        Ok(())
+    }
+
+    /// Start the rerun logger (`nm-logger`, beside this executable) and wait
+    /// until it is subscribed, so it sees tick 0. It is never required: if it
+    /// cannot start, the run goes on without it and says so.
+    fn start_logger(&mut self) -> anyhow::Result<Option<MeshChild>> {
+        let v = &self.launch.viewer;
+        let exe = std::env::current_exe().context("cannot find the neuromesh executable")?;
+        let program = exe.with_file_name("nm-logger");
+        if !program.exists() {
+            eprintln!("neuromesh: the logger is not built ({} is missing): `cargo build --release -p nm-logger`; running without a viewer or recording", program.display());
+            return Ok(None);
+        }
+        let mut a: Vec<String> = vec!["--mesh".into(), self.name.clone(), "--launch".into(), self.resolved.display().to_string()];
+        a.extend(["--batch".into(), v.batch.to_string(), "--arm-rate".into(), v.arm_rate.to_string(), "--bind".into(), v.bind.clone()]);
+        a.extend(["--display-rate".into(), v.display_rate.to_string()]);
+        if let Some(save) = &v.save {
+            a.extend(["--save".into(), self.args.out.join(save).display().to_string()]);
+        }
+        if v.serve {
+            a.extend(["--serve".into(), v.port.to_string(), "--web-port".into(), v.web_port.to_string()]);
+        }
+        if let Some(url) = &v.connect {
+            a.extend(["--connect".into(), url.clone()]);
+        }
+        if v.spawn {
+            a.push("--spawn".into());
+        }
+        let mut child = spawn_program("logger", &program, &a)?;
+        let (watch, sup) = (&self.watch, &mut self.sup);
+        let up = wait_for(Duration::from_secs(20), sleep_for(Duration::from_millis(5)), || {
+            while let Some(r) = watch.ready.receive().context("launcher: mesh/ready")? {
+                sup.mark_ready(r.pid);
+                if r.kind == process_kind::LOGGER {
+                    return Ok(Some(true));
+                }
+            }
+            match child.poll() {
+                Some(st) => {
+                    eprintln!("neuromesh: the logger stopped during start-up ({}); running without it", describe(st));
+                    Ok(Some(false))
+                }
+                None => Ok(None),
+            }
+        });
+        match up {
+            Ok(true) => {
+                println!("logger: pid {}", child.pid());
+                Ok(Some(child))
+            }
+            Ok(false) => Ok(None),
+            Err(WaitEnd::Failed(e)) => Err(e),
+            Err(_) => {
+                eprintln!("neuromesh: the logger did not come up within 20 s; running without it");
+                stop_all(vec![&mut child], Duration::from_secs(2));
+                Ok(None)
+            }
+        }
+    }
+
+    /// Wait until a process of `kind` announces itself; fail if a child dies first.
+    fn wait_ready(&mut self, kind: u32) -> anyhow::Result<()> {
+        let (watch, sup) = (&self.watch, &mut self.sup);
+        wait_for(Duration::from_secs(30), sleep_for(Duration::from_millis(5)), || {
+            while let Some(r) = watch.ready.receive().context("launcher: mesh/ready")? {
+                sup.mark_ready(r.pid);
+                if r.kind == kind {
+                    return Ok(Some(()));
+                }
+            }
+            for p in sup.procs.iter_mut() {
+                if let Some(status) = p.child.as_mut().and_then(|c| c.poll()) {
+                    bail!("{} stopped during start-up: {}", p.name, describe(status));
+                }
+            }
+            Ok(None)
+        })
+        .map_err(|e| match e {
+            WaitEnd::Failed(e) => e,
+            _ => anyhow::anyhow!("start-up did not complete (process kind {kind} never announced itself)"),
+        })
+    }
+
+    /// Watch until the gateway finishes or something fails, recording,
+    /// supervising and answering `ctl`.
+    fn watch_run(&mut self) -> anyhow::Result<End> {
+        let mut progress = Progress::new(self.launch.ticks(), !self.args.quiet);
+        let mut last_cleanup = monotonic_ns();
+        let mut logger_reported = false;
+        loop {
+            let _ = self.watch.plant_tick.timed_wait(|_| {}, Duration::from_millis(20));
+            let before = self.rec.received;
+            self.drain()?;
+            if before == 0 && self.rec.received > 0 {
+                println!("running: every process is up, the plant is ticking");
+            }
+            progress.show(self.rec.received);
+            self.drain_ready()?;
+            self.drain_events();
+            if self.serve_control()? {
+                progress.done();
+                return Ok(End::StoppedByCtl);
+            }
+            if stop_requested() {
+                progress.done();
+                bail!("interrupted: the mesh was stopped at tick {}", self.rec.received);
+            }
+            let mut exited = false;
+            for h in self.sup.poll(self.rec.time()) {
+                exited |= matches!(h, Happening::Exited { .. });
+                if let Some(end) = self.happened(h)? {
+                    progress.done();
+                    return Ok(end);
+                }
+            }
+            if let Some(st) = self.logger.as_mut().and_then(|l| l.poll().filter(|_| !logger_reported)) {
+                logger_reported = true;
+                self.log.line(self.rec.time(), &format!("logger exited ({}); the run goes on without it", describe(st)));
+            }
+            if exited || monotonic_ns() - last_cleanup > 1_000_000_000 {
+                self.mesh.cleanup_dead_nodes();
+                last_cleanup = monotonic_ns();
+            }
+        }
+    }
+
+    /// Act on what the supervisor saw; Some when the run is over.
+    fn happened(&mut self, h: Happening) -> anyhow::Result<Option<End>> {
+        match h {
+            Happening::GatewayEnded(Ok(())) => return Ok(Some(End::Completed)),
+            Happening::GatewayEnded(Err(e)) => {
+                self.drain_events();
+                match &self.log.plant_fault {
+                    Some(f) => bail!("gateway stopped the motors: {f} (gateway {e})"),
+                    None => bail!("gateway stopped unexpectedly: {e}"),
+                }
+            }
+            Happening::Fatal(msg) => bail!("{msg}"),
+            Happening::Exited { name, joint, fault, restart_in } => {
+                let then = restart_in.map_or(String::new(), |s| format!("; restarting in {s:.2} s"));
+                self.log.line(self.rec.time(), &format!("{name} exited: {fault}{then}"));
+                self.publish(event_kind::PROCESS_EXITED, joint, 0.0);
+            }
+            Happening::Restarted { name, joint, pid, restarts } => {
+                self.log.line(self.rec.time(), &format!("{name} restarted (pid {pid}, restart {restarts})"));
+                self.publish(event_kind::PROCESS_RESTARTED, joint, restarts as f64);
+            }
+        }
+        Ok(None)
+    }
+
+    fn drain(&mut self) -> anyhow::Result<()> {
+        while let Some(s) = self.watch.plant.receive().context("launcher: plant/state")? {
+            self.rec.add(&s, monotonic_ns())?;
+        }
+        Ok(())
+    }
+
+    fn drain_ready(&mut self) -> anyhow::Result<()> {
+        while let Some(r) = self.watch.ready.receive().context("launcher: mesh/ready")? {
+            self.sup.mark_ready(r.pid);
+        }
+        Ok(())
+    }
+
+    fn publish(&self, kind: u32, joint: u32, value: f64) {
+        let tick = self.rec.received.saturating_sub(1);
+        let _ = self.watch.events_out.send_copy(MeshEvent { tick, kind, joint, value });
+    }
+
+    /// Write the mesh's events into events.log and on standard output.
+    fn drain_events(&mut self) {
+        while let Ok(Some(e)) = self.watch.events_in.receive() {
+            let what = match e.kind {
+                event_kind::FALLBACK_ENGAGED => "fallback engaged (command missed the deadline)".to_string(),
+                event_kind::CONTROL_RESTORED => format!("control handed back to the controller ({} ticks under fallback so far)", e.value),
+                event_kind::WARM_START => format!("controller warm-started from its snapshot of tick {}", e.value),
+                event_kind::COLD_START if e.value > 0.0 => "controller started cold (its snapshot was refused)".to_string(),
+                event_kind::COLD_START => "controller started cold".to_string(),
+                event_kind::PLANT_FAULT => {
+                    let what = ipc_types::plant_fault::describe(e.value as u32);
+                    let f = if e.joint > 0 { format!("joint {}: {what}", e.joint) } else { what.to_string() };
+                    let t = e.tick as f64 * self.rec.period();
+                    self.log.line(t, &format!("plant fault at tick {}: {f}; motors stopped", e.tick));
+                    self.log.plant_fault = Some(f);
+                    continue;
+                }
+                _ => continue, // the launcher's own events are logged where they happen
+            };
+            let t = if e.tick > 0 { e.tick as f64 * self.rec.period() } else { self.rec.time() };
+            self.log.line(t, &format!("joint {}: {what}", e.joint));
+        }
+    }
+
+    /// Answer `neuromesh ctl` requests; true if asked to stop the mesh.
+    fn serve_control(&mut self) -> anyhow::Result<bool> {
+        let mut stop = false;
+        while let Some(req) = self.watch.control.receive().context("launcher: mesh/control")? {
+            let r = *req.payload();
+            let (ok, message) = match r.command {
+                ctl_command::STATUS => (true, String::new()),
+                ctl_command::KILL => flat(self.sup.kill(r.joint)),
+                ctl_command::RESTART => flat(self.sup.restart(r.joint)),
+                ctl_command::STOP => {
+                    stop = true;
+                    (true, "stopping the mesh".to_string())
+                }
+                other => (false, format!("unknown command {other}")),
+            };
+            if !message.is_empty() {
+                self.log.line(self.rec.time(), &format!("ctl: {message}"));
+            }
+            let (processes, count) = self.sup.status(self.rec.fallback_ticks());
+            let resp = CtlResponse {
+                ok: ok as u32,
+                count,
+                tick: self.rec.received.saturating_sub(1),
+                processes,
+                message: ipc_types::put_str(&message),
+            };
+            let _ = req.send_copy(resp);
+        }
+        Ok(stop)
+    }
+}
+
+fn flat(r: Result<String, String>) -> (bool, String) {
+    match r {
+        Ok(m) => (true, m),
+        Err(m) => (false, m),
+    }
+}

@@ -1,0 +1,177 @@
+//! `neuromesh sim`: a launch file run in one process and one thread, no IPC —
+//! the same plant, controllers, reference, mixing and recording as the mesh,
+//! called directly. For tuning gains quickly, and as the pure-compute lower
+//! bound the mesh is measured against. A lockstep mesh run of the same launch
+//! file gives the same numbers bit for bit (system test).
+
+use std::cell::RefCell;
+use std::path::PathBuf;
+use std::rc::Rc;
+
+use anyhow::Context;
+use ipc_types::{JointCommand, JointState, PlantState};
+use nm_gateway::core::{Exchange, Plant, PlantFault, Tick};
+use nm_joint::step::{build_controller, Stepper};
+use nm_runtime::{monotonic_ns, Histogram};
+use nm_trajectory::Trajectory;
+
+use crate::mesh::record::{table, write_results, Recorder};
+
+/// Arguments of `neuromesh sim`.
+#[derive(Debug, Clone, clap::Args)]
+pub struct SimArgs {
+    /// The launch file (TOML).
+    pub launch: PathBuf,
+    /// Directory for results.json, run.json and timeseries.csv.
+    #[arg(long)]
+    pub out: PathBuf,
+    /// Override the launch file's duration, s.
+    #[arg(long)]
+    pub duration: Option<f64>,
+    /// Also time every plant and controller step and write step_ns.json
+    /// (two clock reads per call: off for the throughput figure).
+    #[arg(long)]
+    pub time_steps: bool,
+}
+
+/// Per-step compute, ns (`neuromesh sim --time-steps`, step_ns.json).
+#[derive(Debug, serde::Serialize)]
+struct StepTimes {
+    plant: Quantiles,
+    controllers: Vec<ControllerTimes>,
+}
+
+#[derive(Debug, serde::Serialize)]
+struct ControllerTimes {
+    joint: usize,
+    scheme: String,
+    #[serde(flatten)]
+    ns: Quantiles,
+}
+
+/// step_ns.json's figures of one step, ns (10 ns resolution).
+#[derive(Debug, serde::Serialize)]
+struct Quantiles {
+    p50: u64,
+    p99: u64,
+    samples: u64,
+}
+
+impl Quantiles {
+    fn of(h: &Histogram) -> Self {
+        Self { p50: h.quantile_ns(0.5).unwrap_or(0), p99: h.quantile_ns(0.99).unwrap_or(0), samples: h.count() }
+    }
+}
+
+/// A step time histogram: 10 ns buckets up to 1 ms.
+fn step_histogram() -> Histogram {
+    Histogram::with_resolution(10)
+}
+
+/// The controllers called in-process: a state out is answered at once.
+struct InProcess {
+    joints: Vec<Stepper>,
+    trajectory: Trajectory,
+    period: f64,
+    commands: Vec<JointCommand>,
+    recorder: Recorder,
+    /// Per-controller step times (`--time-steps`).
+    timing: Option<Vec<Histogram>>,
+}
+
+impl Exchange for InProcess {
+    fn begin(&mut self, _k: u64) -> anyhow::Result<()> {
+        Ok(())
+    }
+
+    fn send(&mut self, k: u64, states: &[JointState]) -> anyhow::Result<()> {
+        for (j, s) in states.iter().enumerate() {
+            let window = self.trajectory.window(j, k, self.period).expect("trajectory covers every joint (checked at parse)");
+            let t0 = if self.timing.is_some() { monotonic_ns() } else { 0 };
+            self.commands[j] = self.joints[j].step(s, window);
+            if let Some(t) = self.timing.as_mut() {
+                t[j].add(monotonic_ns() - t0);
+            }
+        }
+        Ok(())
+    }
+
+    fn collect(&mut self, _k: u64, got: &mut [Option<JointCommand>]) -> anyhow::Result<()> {
+        for (slot, c) in got.iter_mut().zip(&self.commands) {
+            *slot = Some(*c);
+        }
+        Ok(())
+    }
+
+    fn publish(&mut self, out: &mut PlantState) -> anyhow::Result<()> {
+        self.recorder.add(out, monotonic_ns())
+    }
+}
+
+/// A plant whose every `apply` is timed (`--time-steps`).
+struct TimedPlant {
+    plant: Box<dyn Plant>,
+    ns: Rc<RefCell<Histogram>>,
+}
+
+impl Plant for TimedPlant {
+    fn read(&mut self, period: f64, q: &mut [f64], dq: &mut [f64]) {
+        self.plant.read(period, q, dq);
+    }
+    fn truth(&self, q: &mut [f64], dq: &mut [f64]) {
+        self.plant.truth(q, dq);
+    }
+    fn apply(&mut self, u: &[f64], period: f64) -> Result<(), PlantFault> {
+        let t0 = monotonic_ns();
+        let r = self.plant.apply(u, period);
+        self.ns.borrow_mut().add(monotonic_ns() - t0);
+        r
+    }
+    fn gravity(&self, q: &[f64], g: &mut [f64]) -> bool {
+        self.plant.gravity(q, g)
+    }
+    fn bad_replies(&self, out: &mut [u32]) {
+        self.plant.bad_replies(out);
+    }
+    fn fresh(&self, j: usize) -> bool {
+        self.plant.fresh(j)
+    }
+}
+
+pub fn sim(args: &SimArgs) -> anyhow::Result<()> {
+    let mut launch = nm_runtime::load_launch(&args.launch)?;
+    if let Some(d) = args.duration {
+        launch.run.duration = d;
+        launch.validate(&args.launch.display().to_string())?;
+    }
+    std::fs::create_dir_all(&args.out).with_context(|| format!("cannot create {}", args.out.display()))?;
+    let n = launch.joint.len();
+    let joints = (0..n)
+        .map(|j| Ok(Stepper::new(build_controller(&launch, j).with_context(|| format!("joint {}", j + 1))?, j as u32 + 1)))
+        .collect::<anyhow::Result<Vec<_>>>()?;
+    let trajectory = nm_reference::trajectory(&launch);
+    let recorder = Recorder::new(&launch, trajectory.clone(), &args.out)?;
+    let plant_ns = Rc::new(RefCell::new(step_histogram()));
+    let mut plant = nm_gateway::build_plant(&launch)?;
+    if args.time_steps {
+        plant = Box::new(TimedPlant { plant, ns: plant_ns.clone() });
+    }
+    let timing = args.time_steps.then(|| (0..n).map(|_| step_histogram()).collect());
+    let mut x = InProcess { joints, trajectory, period: launch.run.period, commands: vec![JointCommand::torque(0, 0, 0.0); n], recorder, timing };
+    Tick::new(&launch, plant).run(&mut x)?;
+    let (joints, run) = x.recorder.finish(&launch, "in-process", &[])?;
+    write_results(&args.out, &joints, &run)?;
+    if let Some(timing) = &x.timing {
+        let controllers = timing
+            .iter()
+            .enumerate()
+            .map(|(j, h)| ControllerTimes { joint: j + 1, scheme: launch.joint[j].scheme.name().to_string(), ns: Quantiles::of(h) })
+            .collect();
+        let t = StepTimes { plant: Quantiles::of(&plant_ns.borrow()), controllers };
+        let path = args.out.join("step_ns.json");
+        std::fs::write(&path, serde_json::to_string_pretty(&t)? + "\n").with_context(|| format!("cannot write {}", path.display()))?;
+    }
+    println!("{}", table(&joints, &run));
+    println!("results: {}", args.out.join("results.json").display());
+    Ok(())
+}

@@ -1,0 +1,134 @@
+//! The tick, once: read the plant → every joint's state → the commands back
+//! → mix → apply → the plant state. The gateway (over iceoryx2), `neuromesh
+//! sim` (controllers called in-process) and the bench's Unix-socket baseline
+//! all run this one loop and differ only in their [`Exchange`]: how states go
+//! out, how commands come back, how time passes. So a lockstep mesh and
+//! `neuromesh sim` compute the same numbers by construction.
+
+use ipc_types::{state_flags, JointCommand, JointState, PlantState, MAX_JOINTS};
+
+use super::{CommandMixer, Plant, PlantFault, Transition};
+
+/// How a tick's states reach the controllers and their commands come back.
+pub trait Exchange {
+    /// Tick `k` is about to start: wait for its time (realtime), or refuse to
+    /// go on (a stop was asked for).
+    fn begin(&mut self, k: u64) -> anyhow::Result<()>;
+    /// Hand every joint its state of tick `k` (index j = joint j + 1).
+    fn send(&mut self, k: u64, states: &[JointState]) -> anyhow::Result<()>;
+    /// The commands answering tick `k`, per joint; `None` where a joint's did
+    /// not come in time (the mixer gives it its fallback). `got` is all `None`
+    /// on entry.
+    fn collect(&mut self, k: u64, got: &mut [Option<JointCommand>]) -> anyhow::Result<()>;
+    /// Joint j's fallback changed this tick (only called for a change).
+    fn transition(&mut self, _k: u64, _j: usize, _t: Transition, _fallback_ticks: u64) {}
+    /// The plant stopped at tick `k` (its motors are already stopped).
+    fn plant_fault(&mut self, _k: u64, _fault: &PlantFault) {}
+    /// Tick `k` is done: the plant state it produced. The exchange may fill
+    /// in what only it knows (round trip, how late it published).
+    fn publish(&mut self, out: &mut PlantState) -> anyhow::Result<()>;
+}
+
+/// The gateway's side of a run: the plant, the command mixer and the
+/// per-tick buffers (allocated once: nothing is allocated per tick).
+pub struct Tick {
+    plant: Box<dyn Plant>,
+    mixer: CommandMixer,
+    n: usize,
+    period: f64,
+    ticks: u64,
+    q: [f64; MAX_JOINTS],
+    dq: [f64; MAX_JOINTS],
+    u: [f64; MAX_JOINTS],
+    gravity: [f64; MAX_JOINTS],
+    states: [JointState; MAX_JOINTS],
+    got: [Option<JointCommand>; MAX_JOINTS],
+    out: PlantState,
+}
+
+impl Tick {
+    /// The tick of a launch file's run (its joints, period, duration, mixer)
+    /// driving `plant`. Panics if the launch file has more joints than the
+    /// wire carries (the launch file's validation refuses that).
+    pub fn new(launch: &nm_config::Launch, plant: Box<dyn Plant>) -> Self {
+        let n = launch.joint.len();
+        assert!(n <= MAX_JOINTS, "{n} joints: the wire carries at most {MAX_JOINTS}");
+        let none = JointState { tick: 0, time: 0.0, q: 0.0, dq: 0.0, u_applied: f64::NAN, period: 0.0, joint: 0, flags: 0 };
+        Self {
+            plant,
+            mixer: super::mixer(launch),
+            n,
+            period: launch.run.period,
+            ticks: launch.ticks(),
+            q: [0.0; MAX_JOINTS],
+            dq: [0.0; MAX_JOINTS],
+            u: [0.0; MAX_JOINTS],
+            gravity: [f64::NAN; MAX_JOINTS],
+            states: [none; MAX_JOINTS],
+            got: [None; MAX_JOINTS],
+            out: PlantState::empty(n),
+        }
+    }
+
+    /// Ticks in the run.
+    pub fn ticks(&self) -> u64 {
+        self.ticks
+    }
+
+    /// Run every tick of the run through `x`. Err on the first failure: the
+    /// exchange's, or the plant's (then `x` has been told, and the message
+    /// names the tick).
+    pub fn run(&mut self, x: &mut impl Exchange) -> anyhow::Result<()> {
+        for k in 0..self.ticks {
+            x.begin(k)?;
+            self.step(k, x)?;
+        }
+        Ok(())
+    }
+
+    /// One tick.
+    pub fn step(&mut self, k: u64, x: &mut impl Exchange) -> anyhow::Result<()> {
+        let n = self.n;
+        let time = k as f64 * self.period;
+        let last = if k + 1 == self.ticks { state_flags::LAST_TICK } else { 0 };
+        self.plant.read(self.period, &mut self.q[..n], &mut self.dq[..n]);
+        for j in 0..n {
+            let flags = if self.plant.fresh(j) { last } else { last | state_flags::STALE };
+            let u_applied = if k == 0 { f64::NAN } else { self.u[j] };
+            let (q, dq, period, joint) = (self.q[j], self.dq[j], self.period, j as u32 + 1);
+            self.states[j] = JointState { tick: k, time, q, dq, u_applied, period, joint, flags };
+        }
+        x.send(k, &self.states[..n])?;
+        self.got[..n].fill(None);
+        x.collect(k, &mut self.got[..n])?;
+        let o = &mut self.out;
+        o.q_meas[..n].copy_from_slice(&self.q[..n]);
+        o.dq_meas[..n].copy_from_slice(&self.dq[..n]);
+        self.plant.truth(&mut o.q[..n], &mut o.dq[..n]);
+        if (0..n).any(|j| self.mixer.needs_gravity(j)) && !self.plant.gravity(&self.q[..n], &mut self.gravity[..n]) {
+            self.gravity[..n].fill(f64::NAN);
+        }
+        for j in 0..n {
+            let c = self.got[j];
+            let a = self.mixer.select(j, c.map(|c| c.u), self.q[j], self.dq[j], self.gravity[j]);
+            self.u[j] = a.u;
+            o.u[j] = a.u;
+            o.chi1[j] = c.map_or(f64::NAN, |c| c.chi1);
+            o.ident_error[j] = c.map_or(f64::NAN, |c| c.ident_error);
+            o.trace_p[j] = c.map_or(f64::NAN, |c| c.trace_p);
+            o.weight_norm[j] = c.map_or(f64::NAN, |c| c.weight_norm);
+            o.mode[j] = a.mode;
+            o.misses[j] = self.mixer.misses(j);
+            if a.transition != Transition::None {
+                x.transition(k, j, a.transition, self.mixer.fallback_ticks(j));
+            }
+        }
+        (o.tick, o.time, o.flags, o.round_trip_ns, o.publish_late_ns) = (k, time, last, 0, 0);
+        self.plant.bad_replies(&mut o.bad_replies[..n]);
+        if let Err(fault) = self.plant.apply(&self.u[..n], self.period) {
+            x.plant_fault(k, &fault);
+            anyhow::bail!("tick {k}: {fault}");
+        }
+        x.publish(&mut self.out)
+    }
+}
