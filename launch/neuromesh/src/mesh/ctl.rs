@@ -1,7 +1,7 @@
 //! `neuromesh ctl --mesh NAME status | kill J | restart J | stop`: talk to a
 //! running mesh's launcher over the mesh's own control service.
 
-use std::time::{Duration, Instant};
+use std::time::Duration;
 
 use anyhow::{bail, Context};
 use ipc_types::{ctl_command, get_str, process_state, CtlRequest, CtlResponse, Mesh};
@@ -42,16 +42,14 @@ pub fn ctl(args: &CtlArgs) -> anyhow::Result<()> {
         CtlCommand::Stop => (ctl_command::STOP, 0),
     };
     let pending = client.send_copy(CtlRequest { command, joint }).context("ctl: send")?;
-    let give_up = Instant::now() + Duration::from_secs(3);
-    let resp: CtlResponse = loop {
-        if let Some(r) = pending.receive().context("ctl: receive")? {
-            break *r.payload();
-        }
-        if Instant::now() > give_up {
-            bail!("mesh {:?}: the launcher did not answer within 3 s", args.mesh);
-        }
-        std::thread::sleep(Duration::from_millis(5));
-    };
+    let every = nm_runtime::sleep_for(Duration::from_millis(5));
+    let resp: CtlResponse = nm_runtime::wait_for(Duration::from_secs(3), every, || {
+        Ok(pending.receive().context("ctl: receive")?.map(|r| *r.payload()))
+    })
+    .map_err(|e| match e {
+        nm_runtime::WaitEnd::Failed(e) => e,
+        _ => anyhow::anyhow!("mesh {:?}: the launcher did not answer within 3 s", args.mesh),
+    })?;
     print_status(&resp);
     let message = get_str(&resp.message);
     if resp.ok == 0 {
