@@ -8,7 +8,7 @@ fn main() {
     let path = std::env::args().nth(1).expect("usage: inertia_range <launch file>");
     let text = std::fs::read_to_string(&path).expect("read launch file");
     let dir = std::path::Path::new(&path).parent().unwrap().to_path_buf();
-    let load = |rel: &str| std::fs::read_to_string(dir.join(rel)).map(|t| (t, rel.to_string())).map_err(|e| e.to_string());
+    let load = |rel: &str| std::fs::read_to_string(dir.join(rel)).map(|t| (t, rel.to_string())).map_err(|error| nm_config::RobotReadError { file: rel.to_string(), error });
     let launch = nm_config::Launch::parse(&text, &path, &load).unwrap_or_else(|e| panic!("{e}"));
     let chain = launch.robot().chain().unwrap();
     let n = chain.dof();

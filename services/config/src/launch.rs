@@ -16,12 +16,12 @@ pub enum ClockMode {
 }
 
 impl core::str::FromStr for ClockMode {
-    type Err = String;
-    fn from_str(s: &str) -> Result<Self, String> {
+    type Err = ParseClockModeError;
+    fn from_str(s: &str) -> Result<Self, ParseClockModeError> {
         match s {
             "lockstep" => Ok(Self::Lockstep),
             "realtime" => Ok(Self::Realtime),
-            _ => Err(format!("unknown clock mode {s:?} (lockstep or realtime)")),
+            _ => Err(ParseClockModeError(s.to_string())),
         }
     }
 }
@@ -479,7 +479,7 @@ fn default_display_rate() -> f64 {
 
 /// Reads the robot file a launch file names: path as written → (text, name
 /// for errors), or why not.
-pub type RobotLoader<'a> = dyn Fn(&str) -> Result<(String, String), String> + 'a;
+pub type RobotLoader<'a> = dyn Fn(&str) -> Result<(String, String), RobotReadError> + 'a;
 
 /// A launch file with its joints not yet parsed.
 #[derive(Deserialize)]
@@ -554,7 +554,7 @@ impl Launch {
         let robot = match raw.robot {
             Some(table) => RobotFile::parse(&toml::to_string(&table).unwrap_or_default(), &format!("{file} [robot]")),
             None => {
-                let (text, name) = load_robot(&raw.run.robot).map_err(|e| fail(None, "run.robot", e))?;
+                let (text, name) = load_robot(&raw.run.robot).map_err(|e| fail(None, "run.robot", e.to_string()))?;
                 RobotFile::parse(&text, &name)
             }
         }
@@ -634,9 +634,10 @@ impl Launch {
     }
 
 
-    /// The DNBS configuration of joint `j` (0-based); Err(key) if the section is missing.
-    pub fn dnbs_config(&self, j: usize) -> Result<DnbsConfig, String> {
-        let d = self.joint[j].dnbs.ok_or_else(|| "dnbs".to_string())?;
+    /// The DNBS configuration of joint `j` (0-based), or [`MissingGains`] if
+    /// it has no `[joint.dnbs]` section.
+    pub fn dnbs_config(&self, j: usize) -> Result<DnbsConfig, MissingGains> {
+        let d = self.joint[j].dnbs.ok_or(MissingGains { joint: j + 1, scheme: Scheme::Dnbs })?;
         Ok(DnbsConfig {
             k1: d.k1,
             k2: d.k2,
@@ -652,9 +653,10 @@ impl Launch {
         })
     }
 
-    /// The DNBC configuration of joint `j` (0-based); Err(key) if the section is missing.
-    pub fn dnbc_config(&self, j: usize) -> Result<DnbcConfig, String> {
-        let d = self.joint[j].dnbc.ok_or_else(|| "dnbc".to_string())?;
+    /// The DNBC configuration of joint `j` (0-based), or [`MissingGains`] if
+    /// it has no `[joint.dnbc]` section.
+    pub fn dnbc_config(&self, j: usize) -> Result<DnbcConfig, MissingGains> {
+        let d = self.joint[j].dnbc.ok_or(MissingGains { joint: j + 1, scheme: Scheme::Dnbc })?;
         let ekf = EkfSettings::from;
         Ok(DnbcConfig {
             k1: d.k1,
@@ -680,7 +682,10 @@ impl From<EkfSection> for EkfSettings {
     }
 }
 
+mod error;
 mod validate;
+
+pub use error::{MissingGains, ParseClockModeError, RobotReadError};
 
 #[cfg(test)]
 mod tests;

@@ -300,7 +300,7 @@ impl JointController for Dnbc {
 
     /// The pending prediction is not restored (a snapshot is older than the
     /// present sample): the next step starts from the measurement.
-    fn restore(&mut self, s: &crate::LearnedState) -> Result<(), String> {
+    fn restore(&mut self, s: &crate::LearnedState) -> Result<(), crate::RestoreError> {
         crate::restore_nets(s, "dnbc", &mut [&mut self.ekf1, &mut self.ekf2], 1)?;
         self.u_prev = crate::bound(s.memory[0], self.cfg.u0);
         self.resync();

@@ -160,8 +160,9 @@ impl Dnbs {
         let c = &self.cfg;
         let w1 = [c.c1 / (2.0 * t), -c.k1 * c.c1 / (2.0 * t), 0.0, 0.0, 0.0];
         let w2 = [c.inertia * (1.0 - c.k2) * c.c2 / t, 0.0, 0.0, 0.0, 0.0];
-        self.net1.set_weights(&w1);
-        self.net2.set_weights(&w2);
+        // Refused only if T is so small that a weight overflows: the previous weights stay.
+        let _ = self.net1.set_weights(&w1);
+        let _ = self.net2.set_weights(&w2);
         self.period = Some(t);
     }
 
@@ -253,10 +254,11 @@ impl JointController for Dnbs {
 
     /// Restores the period the weights were learned at, so the first step does
     /// not reset them to the nominal law.
-    fn restore(&mut self, s: &crate::LearnedState) -> Result<(), String> {
-        let period = s.memory.first().copied().unwrap_or(f64::NAN);
+    fn restore(&mut self, s: &crate::LearnedState) -> Result<(), crate::RestoreError> {
+        crate::check_shape(s, "dnbs", 2, 2)?;
+        let period = s.memory[0];
         if !(period > 0.0 && period.is_finite()) {
-            return Err("snapshot has no valid period".into());
+            return Err(crate::RestoreError::Period(period));
         }
         crate::restore_nets(s, "dnbs", &mut [&mut self.net1, &mut self.net2], 2)?;
         self.period = Some(period);

@@ -89,10 +89,10 @@ pub trait JointController {
     /// The learned state (weights, covariances, last estimates) for a warm
     /// restart. Allocates: call now and then, not every tick.
     fn snapshot(&self) -> LearnedState;
-    /// Resume from a snapshot. Refused (state unchanged) if it is of another
-    /// scheme or shape, or holds a non-finite weight or a covariance that is not
-    /// symmetric positive definite.
-    fn restore(&mut self, s: &LearnedState) -> Result<(), String>;
+    /// Resume from a snapshot. Refused (state unchanged) with a [`RestoreError`]
+    /// if it is of another scheme or shape, or holds a non-finite weight or a
+    /// covariance that is not symmetric positive definite.
+    fn restore(&mut self, s: &LearnedState) -> Result<(), RestoreError>;
 }
 
 /// What a controller has learned, as plain data (the joint process writes it
@@ -107,23 +107,64 @@ pub struct LearnedState {
     pub memory: Vec<f64>,
 }
 
-/// Put a snapshot's networks into EKF trainers, all or nothing.
-pub fn restore_nets(s: &LearnedState, scheme: &str, nets: &mut [&mut nm_neural::EkfTrainer], memory: usize) -> Result<(), String> {
-    if s.scheme != scheme {
-        return Err(format!("snapshot is of scheme {}, this controller is {scheme}", s.scheme));
-    }
-    if s.nets.len() != nets.len() || s.memory.len() != memory {
-        return Err(format!("snapshot has {} networks and {} memory values, expected {} and {memory}", s.nets.len(), s.memory.len(), nets.len()));
-    }
-    let backup = snapshot_nets(&nets.iter().map(|n| &**n).collect::<Vec<_>>());
-    for (i, (net, (w, p))) in nets.iter_mut().zip(&s.nets).enumerate() {
-        if w.len() != net.len() || !net.set_weights(w) || !net.set_covariance(p) {
-            for (net, (w, p)) in nets.iter_mut().zip(&backup) {
-                net.set_weights(w);
-                net.set_covariance(p);
+/// Why a controller refused a snapshot ([`JointController::restore`]); the
+/// controller is unchanged.
+#[derive(Debug, Clone, PartialEq)]
+pub enum RestoreError {
+    /// The snapshot is of scheme `found`, the controller of `expected`.
+    Scheme { found: String, expected: String },
+    /// The snapshot has `nets` networks and `memory` memory values, the
+    /// scheme `expected_nets` and `expected_memory`.
+    Shape { nets: usize, memory: usize, expected_nets: usize, expected_memory: usize },
+    /// Network `net` (1-based) refused the snapshot's weights or covariance.
+    Net { net: usize, error: nm_neural::StateError },
+    /// DNBS: the period the weights were learned at is not finite and > 0.
+    Period(f64),
+}
+
+impl core::fmt::Display for RestoreError {
+    fn fmt(&self, f: &mut core::fmt::Formatter<'_>) -> core::fmt::Result {
+        match self {
+            Self::Scheme { found, expected } => write!(f, "snapshot is of scheme {found}, this controller is {expected}"),
+            Self::Shape { nets, memory, expected_nets, expected_memory } => {
+                write!(f, "snapshot has {nets} networks and {memory} memory values, expected {expected_nets} and {expected_memory}")
             }
-            return Err(format!("network {}: weights or covariance of the wrong size, not finite, or P not positive definite", i + 1));
+            Self::Net { net, error } => write!(f, "network {net}: {error}"),
+            Self::Period(t) => write!(f, "snapshot has no valid period (T = {t} s, must be finite and > 0)"),
         }
+    }
+}
+
+// The inner StateError is part of the message, not a `source`.
+impl std::error::Error for RestoreError {}
+
+/// Checks that a snapshot is of `scheme` with `nets` networks and `memory`
+/// memory values: [`RestoreError::Scheme`] or [`RestoreError::Shape`] if not.
+pub fn check_shape(s: &LearnedState, scheme: &str, nets: usize, memory: usize) -> Result<(), RestoreError> {
+    if s.scheme != scheme {
+        return Err(RestoreError::Scheme { found: s.scheme.clone(), expected: scheme.to_string() });
+    }
+    if s.nets.len() != nets || s.memory.len() != memory {
+        return Err(RestoreError::Shape { nets: s.nets.len(), memory: s.memory.len(), expected_nets: nets, expected_memory: memory });
+    }
+    Ok(())
+}
+
+/// Put a snapshot's networks into EKF trainers, all or nothing: each network
+/// takes its weights and covariance on a copy, and the copies replace the
+/// trainers only if every one took them. Fails with the first
+/// [`check_shape`] violation or the first network that refused (see
+/// [`nm_neural::EkfTrainer::set_covariance`]). Allocates.
+pub fn restore_nets(s: &LearnedState, scheme: &str, nets: &mut [&mut nm_neural::EkfTrainer], memory: usize) -> Result<(), RestoreError> {
+    check_shape(s, scheme, nets.len(), memory)?;
+    let mut staged = Vec::with_capacity(nets.len());
+    for (i, (net, (w, p))) in nets.iter().zip(&s.nets).enumerate() {
+        let mut copy = (**net).clone();
+        copy.set_weights(w).and_then(|_| copy.set_covariance(p)).map_err(|error| RestoreError::Net { net: i + 1, error })?;
+        staged.push(copy);
+    }
+    for (net, copy) in nets.iter_mut().zip(staged) {
+        **net = copy;
     }
     Ok(())
 }

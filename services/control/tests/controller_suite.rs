@@ -6,7 +6,8 @@
 mod common;
 
 use common::closed_loop::{dnbc_config, dnbc_pair, dnbs_config, dnbs_pair, run, LIMITS, PERIOD};
-use nm_control::{Dnbc, Dnbs, JointController, Measurement, Reference, Status};
+use nm_control::{Dnbc, Dnbs, JointController, Measurement, Reference, RestoreError, Status};
+use nm_neural::StateError;
 
 type Factory = fn(usize) -> Box<dyn JointController>;
 
@@ -212,17 +213,20 @@ fn a_mismatched_or_corrupt_snapshot_is_refused_and_changes_nothing() {
         c.step(Measurement::new(0.01, 0.1), Reference([0.0; 3]), PERIOD);
         let before = c.snapshot();
         let other = if name == "dnbc" { good_dnbs.clone() } else { good_dnbc.clone() };
-        assert!(c.restore(&other).is_err(), "{name}: took another scheme's snapshot");
+        assert!(matches!(c.restore(&other), Err(RestoreError::Scheme { .. })), "{name}: took another scheme's snapshot");
         let mut short = before.clone();
         short.nets[0].0.pop();
-        assert!(c.restore(&short).is_err(), "{name}: took a short weight vector");
+        let e = c.restore(&short);
+        assert!(matches!(e, Err(RestoreError::Net { net: 1, error: StateError::Length { .. } })), "{name}: took a short weight vector: {e:?}");
         let mut nan = before.clone();
         nan.nets[1].0[0] = f64::NAN;
-        assert!(c.restore(&nan).is_err(), "{name}: took a NaN weight");
+        let e = c.restore(&nan);
+        assert!(matches!(e, Err(RestoreError::Net { net: 2, error: StateError::NonFinite { index: 0, .. } })), "{name}: took a NaN weight: {e:?}");
         let mut indefinite = before.clone();
         let l = (indefinite.nets[1].1.len() as f64).sqrt() as usize;
         indefinite.nets[1].1[l + 1] = -1.0; // P[1][1] < 0
-        assert!(c.restore(&indefinite).is_err(), "{name}: took an indefinite P");
+        let e = c.restore(&indefinite);
+        assert!(matches!(e, Err(RestoreError::Net { net: 2, error: StateError::NotPositiveDefinite })), "{name}: took an indefinite P: {e:?}");
         assert_eq!(c.snapshot(), before, "{name}: a refused snapshot changed the controller");
     }
 }

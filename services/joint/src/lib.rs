@@ -77,7 +77,7 @@ fn warm_start(args: &Args, launch: &Launch, who: &Identity, controller: &mut dyn
     if !path.exists() {
         return (event_kind::COLD_START, 0.0);
     }
-    match snapshot::load(&path, who, &who.scheme).and_then(|(s, tick, time)| controller.restore(&s).map(|_| (tick, time))) {
+    match resume(&path, who, controller) {
         Ok((tick, time)) => {
             eprintln!("joint {}: warm start from the snapshot of tick {tick} (t = {time:.3} s): {}", who.joint, path.display());
             (event_kind::WARM_START, tick as f64)
@@ -87,6 +87,13 @@ fn warm_start(args: &Args, launch: &Launch, who: &Identity, controller: &mut dyn
             (event_kind::COLD_START, 1.0)
         }
     }
+}
+
+/// Load the snapshot at `path` and hand it to the controller: its tick and plant time.
+fn resume(path: &std::path::Path, who: &Identity, controller: &mut dyn JointController) -> anyhow::Result<(u64, f64)> {
+    let (s, tick, time) = snapshot::load(path, who, &who.scheme)?;
+    controller.restore(&s).map_err(|e| anyhow::anyhow!("{}: {e}", path.display()))?;
+    Ok((tick, time))
 }
 
 /// Announce only once the reference windows are flowing, so the first tick

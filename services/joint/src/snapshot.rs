@@ -82,18 +82,53 @@ pub fn encode(who: &Identity, tick: u64, time: f64, s: &LearnedState) -> String 
     serde_json::to_string_pretty(&file).unwrap_or_default()
 }
 
+/// Why a snapshot file was refused; every variant names the file.
+#[derive(Debug)]
+pub enum SnapshotError {
+    /// The file cannot be read.
+    Read { path: PathBuf, error: std::io::Error },
+    /// Not a snapshot file's JSON (e.g. truncated).
+    Corrupt { path: PathBuf, error: serde_json::Error },
+    /// Another format or version of the file.
+    Format { path: PathBuf, format: String, version: u32 },
+    /// The snapshot of another mesh, robot, joint or scheme (`found`).
+    NotOurs { path: PathBuf, found: Identity },
+    /// The numbers do not match the checksum (a damaged file).
+    Checksum { path: PathBuf },
+}
+
+impl std::fmt::Display for SnapshotError {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            Self::Read { path, error } => write!(f, "cannot read {}: {error}", path.display()),
+            Self::Corrupt { path, error } => write!(f, "{} is corrupt: {error}", path.display()),
+            Self::Format { path, format, version } => {
+                write!(f, "{}: format {format} version {version}, expected {FORMAT} version {VERSION}", path.display())
+            }
+            Self::NotOurs { path, found: w } => {
+                write!(f, "{}: it is of mesh {} robot {} joint {} scheme {}, not this one's", path.display(), w.mesh, w.robot, w.joint, w.scheme)
+            }
+            Self::Checksum { path } => write!(f, "{}: checksum mismatch (damaged file)", path.display()),
+        }
+    }
+}
+
+// The I/O and JSON errors are part of the message, not a `source`.
+impl std::error::Error for SnapshotError {}
+
 /// Read and check the snapshot at `path` for `who`: the learned state and its tick, or why not.
-pub fn load(path: &Path, who: &Identity, scheme: &str) -> Result<(LearnedState, u64, f64), String> {
-    let text = std::fs::read_to_string(path).map_err(|e| format!("cannot read {}: {e}", path.display()))?;
-    let f: File = serde_json::from_str(&text).map_err(|e| format!("{} is corrupt: {e}", path.display()))?;
+pub fn load(path: &Path, who: &Identity, scheme: &str) -> Result<(LearnedState, u64, f64), SnapshotError> {
+    let path_buf = || path.to_path_buf();
+    let text = std::fs::read_to_string(path).map_err(|error| SnapshotError::Read { path: path_buf(), error })?;
+    let f: File = serde_json::from_str(&text).map_err(|error| SnapshotError::Corrupt { path: path_buf(), error })?;
     if f.format != FORMAT || f.version != VERSION {
-        return Err(format!("{}: format {} version {}, expected {FORMAT} version {VERSION}", path.display(), f.format, f.version));
+        return Err(SnapshotError::Format { path: path_buf(), format: f.format, version: f.version });
     }
     if f.who != *who {
-        return Err(format!("{}: it is of mesh {} robot {} joint {} scheme {}, not this one's", path.display(), f.who.mesh, f.who.robot, f.who.joint, f.who.scheme));
+        return Err(SnapshotError::NotOurs { path: path_buf(), found: f.who });
     }
     if f.checksum != checksum(&f.body) {
-        return Err(format!("{}: checksum mismatch (damaged file)", path.display()));
+        return Err(SnapshotError::Checksum { path: path_buf() });
     }
     let state = LearnedState {
         scheme: scheme.to_string(),
@@ -162,7 +197,7 @@ mod tests {
                 "robot" => w.robot = other.into(),
                 _ => w.scheme = other.into(),
             }
-            let e = load(&p, &w, "dnbc").unwrap_err();
+            let e = load(&p, &w, "dnbc").unwrap_err().to_string();
             assert!(e.contains("not this one's"), "{field}: {e}");
         }
         let wrong_joint = Identity { joint: 4, ..who() };
@@ -170,10 +205,10 @@ mod tests {
         // A flipped digit in a weight: the checksum catches it.
         let text = std::fs::read_to_string(&p).unwrap().replacen("2.0", "3.0", 1);
         std::fs::write(&p, text).unwrap();
-        assert!(load(&p, &who(), "dnbc").unwrap_err().contains("checksum"));
+        assert!(load(&p, &who(), "dnbc").unwrap_err().to_string().contains("checksum"));
         // Truncated: corrupt.
         std::fs::write(&p, "{\"format\": \"neuromesh-snap").unwrap();
-        assert!(load(&p, &who(), "dnbc").unwrap_err().contains("corrupt"));
+        assert!(load(&p, &who(), "dnbc").unwrap_err().to_string().contains("corrupt"));
         let _ = std::fs::remove_dir_all(&dir);
     }
 }

@@ -9,11 +9,11 @@ use nm_control::{Dnbc, Dnbs, JointController, Measurement, Reference, Status};
 pub fn build_controller(launch: &Launch, j: usize) -> anyhow::Result<Box<dyn JointController + Send>> {
     match launch.joint[j].scheme {
         Scheme::Dnbc => {
-            let cfg = launch.dnbc_config(j).map_err(|key| anyhow::anyhow!("missing [joint.{key}]"))?;
+            let cfg = launch.dnbc_config(j).map_err(|e| anyhow::anyhow!("missing [joint.{}]", e.key()))?;
             Ok(Box::new(Dnbc::new(cfg)?))
         }
         Scheme::Dnbs => {
-            let cfg = launch.dnbs_config(j).map_err(|key| anyhow::anyhow!("missing [joint.{key}]"))?;
+            let cfg = launch.dnbs_config(j).map_err(|e| anyhow::anyhow!("missing [joint.{}]", e.key()))?;
             Ok(Box::new(Dnbs::new(cfg)?))
         }
     }

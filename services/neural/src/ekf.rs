@@ -185,6 +185,47 @@ impl fmt::Display for EkfConfigError {
 
 impl std::error::Error for EkfConfigError {}
 
+/// Why [`EkfTrainer::set_weights`] or [`EkfTrainer::set_covariance`]
+/// refused a value (the trainer is unchanged).
+#[derive(Clone, Debug, PartialEq)]
+pub enum StateError {
+    /// `what` ("weights" or "covariance") has `got` entries, not the
+    /// `expected` L (weights) or L*L (covariance).
+    Length { what: &'static str, expected: usize, got: usize },
+    /// Entry `index` of `what` (row-major for the covariance) is NaN or
+    /// infinite.
+    NonFinite { what: &'static str, index: usize },
+    /// The covariance is not symmetric: the largest `|p_ij - p_ji|` is
+    /// `asymmetry`, more than `1e-12` times the largest `|p_ij|`, `scale`.
+    Asymmetric { asymmetry: f64, scale: f64 },
+    /// `trace(p) > p_max`: the divergence guard would reset it at once.
+    TraceAboveMax { trace: f64, p_max: f64 },
+    /// The covariance is not positive definite (its Cholesky factorization
+    /// fails).
+    NotPositiveDefinite,
+}
+
+impl fmt::Display for StateError {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        match self {
+            Self::Length { what, expected, got } => {
+                write!(f, "{what}: {got} values, expected {expected}")
+            }
+            Self::NonFinite { what, index } => write!(f, "{what}[{index}]: NaN or infinite"),
+            Self::Asymmetric { asymmetry, scale } => write!(
+                f,
+                "covariance: not symmetric (|p_ij - p_ji| up to {asymmetry:e}, largest |p_ij| {scale:e})"
+            ),
+            Self::TraceAboveMax { trace, p_max } => {
+                write!(f, "covariance: trace {trace:e} above p_max = {p_max:e}")
+            }
+            Self::NotPositiveDefinite => write!(f, "covariance: not positive definite"),
+        }
+    }
+}
+
+impl std::error::Error for StateError {}
+
 /// What one [`EkfTrainer::update`] did.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum UpdateOutcome {
@@ -377,14 +418,13 @@ impl EkfTrainer {
         self.w.as_slice()
     }
 
-    /// Replaces the weights (warm restart); `P` is kept. Returns false
-    /// (unchanged) if `w.len() != L` or an entry is not finite.
-    pub fn set_weights(&mut self, w: &[f64]) -> bool {
-        if w.len() != self.len() || !all_finite(w) {
-            return false;
-        }
+    /// Replaces the weights (warm restart); `P` is kept. Refused (unchanged)
+    /// with [`StateError::Length`] if `w.len() != L`, or
+    /// [`StateError::NonFinite`] if an entry is not finite.
+    pub fn set_weights(&mut self, w: &[f64]) -> Result<(), StateError> {
+        check_entries("weights", w, self.len())?;
         self.w.as_mut_slice().copy_from_slice(w);
-        true
+        Ok(())
     }
 
     /// The covariance `P` (L x L, units of `w` squared): exactly symmetric,
@@ -394,31 +434,34 @@ impl EkfTrainer {
     }
 
     /// Replaces `P` with `p` (row-major, length L*L), e.g. on a warm restart,
-    /// stored re-symmetrized. Returns false (unchanged) if the length is
-    /// wrong, an entry is not finite, `|p_ij - p_ji|` exceeds `1e-12` times
-    /// the largest `|p_ij|`, `p` is not positive definite (Cholesky fails),
-    /// or `trace(p) > p_max`. Allocates (an L x L copy): not for the per-step
-    /// path.
-    pub fn set_covariance(&mut self, p: &[f64]) -> bool {
+    /// stored re-symmetrized. Refused (unchanged), checked in this order:
+    /// [`StateError::Length`] if `p.len() != L*L`, [`StateError::NonFinite`]
+    /// if an entry is not finite, [`StateError::Asymmetric`] if
+    /// `|p_ij - p_ji|` exceeds `1e-12` times the largest `|p_ij|`,
+    /// [`StateError::TraceAboveMax`] if `trace(p) > p_max`,
+    /// [`StateError::NotPositiveDefinite`] if the Cholesky factorization
+    /// fails. Allocates (an L x L copy): not for the per-step path.
+    pub fn set_covariance(&mut self, p: &[f64]) -> Result<(), StateError> {
         let n = self.len();
-        if p.len() != n * n || !all_finite(p) {
-            return false;
-        }
+        check_entries("covariance", p, n * n)?;
         let mut m = DMatrix::from_row_slice(n, n, p);
         let scale = m.amax();
-        let asym = (0..n)
+        let asymmetry = (0..n)
             .flat_map(|i| (0..i).map(move |j| (i, j)))
             .map(|(i, j)| (m[(i, j)] - m[(j, i)]).abs())
             .fold(0.0, f64::max);
-        if asym > SYMMETRY_TOL * scale {
-            return false;
+        if asymmetry > SYMMETRY_TOL * scale {
+            return Err(StateError::Asymmetric { asymmetry, scale });
         }
         symmetrize(&mut m);
-        if m.trace() > self.cfg.p_max || !cholesky_in_place(&m, &mut self.chol) {
-            return false;
+        if m.trace() > self.cfg.p_max {
+            return Err(StateError::TraceAboveMax { trace: m.trace(), p_max: self.cfg.p_max });
+        }
+        if !cholesky_in_place(&m, &mut self.chol) {
+            return Err(StateError::NotPositiveDefinite);
         }
         self.p.copy_from(&m);
-        true
+        Ok(())
     }
 
     /// `trace(P)`, the sum of the weight variances (units of `w` squared).
@@ -453,6 +496,17 @@ enum Gain {
     Overflow,
     /// `R + H^T P H <= 0` (or NaN): `P` has lost positive definiteness.
     NotPositive,
+}
+
+/// `x` has length `expected` and only finite entries, or the first violation.
+fn check_entries(what: &'static str, x: &[f64], expected: usize) -> Result<(), StateError> {
+    if x.len() != expected {
+        return Err(StateError::Length { what, expected, got: x.len() });
+    }
+    match x.iter().position(|v| !v.is_finite()) {
+        Some(index) => Err(StateError::NonFinite { what, index }),
+        None => Ok(()),
+    }
 }
 
 fn all_finite(x: &[f64]) -> bool {

@@ -23,5 +23,5 @@ mod ekf;
 mod terms;
 
 pub use activation::logistic;
-pub use ekf::{EkfConfig, EkfConfigError, EkfTrainer, UpdateOutcome};
+pub use ekf::{EkfConfig, EkfConfigError, EkfTrainer, StateError, UpdateOutcome};
 pub use terms::{HighOrderTerms, TermsError};

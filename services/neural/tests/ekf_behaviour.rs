@@ -4,7 +4,7 @@
 mod common;
 
 use common::{dot, Rng};
-use nm_neural::{logistic, EkfConfig, EkfConfigError, EkfTrainer, HighOrderTerms, UpdateOutcome};
+use nm_neural::{logistic, EkfConfig, EkfConfigError, EkfTrainer, HighOrderTerms, StateError, UpdateOutcome};
 
 /// Noisy linear target: the weights converge to the true ones.
 #[test]
@@ -338,25 +338,29 @@ fn config_validation_rejects_each_bad_field() {
 fn set_weights_and_set_covariance_refuse_bad_input() {
     let mut t = trained(2);
     let (w, p) = (t.weights().to_vec(), t.covariance().clone());
-    assert!(!t.set_weights(&[1.0]));
-    assert!(!t.set_weights(&[1.0, f64::NAN]));
+    assert_eq!(t.set_weights(&[1.0]), Err(StateError::Length { what: "weights", expected: 2, got: 1 }));
+    assert_eq!(t.set_weights(&[1.0, f64::NAN]), Err(StateError::NonFinite { what: "weights", index: 1 }));
     assert_eq!(t.weights(), &w[..]);
-    assert!(t.set_weights(&[0.25, -4.0]));
+    assert_eq!(t.set_weights(&[0.25, -4.0]), Ok(()));
     assert_eq!(t.weights(), &[0.25, -4.0]);
     assert_eq!(t.weight_norm(), (0.25f64 * 0.25 + 16.0).sqrt());
 
-    for bad in [
-        vec![1.0, 0.0, 0.0],                // wrong length
-        vec![1.0, 0.1, 0.2, 1.0],           // not symmetric
-        vec![1.0, 2.0, 2.0, 1.0],           // symmetric, indefinite (eigenvalues 3, -1)
-        vec![1.0, 0.0, 0.0, 0.0],           // singular
-        vec![1.0, 0.0, 0.0, f64::NAN],      // non-finite
-        vec![2e6, 0.0, 0.0, 2e6],           // trace above p_max = 2e6
+    let length = StateError::Length { what: "covariance", expected: 4, got: 3 };
+    let asymmetric = StateError::Asymmetric { asymmetry: 0.1, scale: 1.0 };
+    let (indefinite, nan) = (StateError::NotPositiveDefinite, StateError::NonFinite { what: "covariance", index: 3 });
+    let trace = StateError::TraceAboveMax { trace: 4e6, p_max: 2e6 };
+    for (bad, why) in [
+        (vec![1.0, 0.0, 0.0], length),                     // wrong length
+        (vec![1.0, 0.1, 0.2, 1.0], asymmetric),            // not symmetric
+        (vec![1.0, 2.0, 2.0, 1.0], indefinite.clone()),    // symmetric, indefinite (eigenvalues 3, -1)
+        (vec![1.0, 0.0, 0.0, 0.0], indefinite),            // singular
+        (vec![1.0, 0.0, 0.0, f64::NAN], nan),              // non-finite
+        (vec![2e6, 0.0, 0.0, 2e6], trace),                 // trace above p_max = 2e6
     ] {
-        assert!(!t.set_covariance(&bad), "accepted {bad:?}");
+        assert_eq!(t.set_covariance(&bad), Err(why), "accepted {bad:?}");
         assert_eq!(t.covariance(), &p);
     }
-    assert!(t.set_covariance(&[2.0, 0.5, 0.5, 1.0]));
+    assert_eq!(t.set_covariance(&[2.0, 0.5, 0.5, 1.0]), Ok(()));
     assert_eq!(t.covariance().as_slice(), &[2.0, 0.5, 0.5, 1.0]);
     // Eigenvalues of [[2, .5], [.5, 1]]: 1.5 -+ sqrt(0.5).
     assert!((t.min_eigenvalue_p() - (1.5 - 0.5f64.sqrt())).abs() < 1e-14);

@@ -34,10 +34,10 @@ impl MeshArgs {
 pub fn load_launch(path: &std::path::Path) -> anyhow::Result<Launch> {
     let text = std::fs::read_to_string(path).with_context(|| format!("cannot read launch file {}", path.display()))?;
     let dir = path.parent().unwrap_or(std::path::Path::new(".")).to_path_buf();
-    let load_robot = |rel: &str| -> Result<(String, String), String> {
+    let load_robot = |rel: &str| -> Result<(String, String), nm_config::RobotReadError> {
         let p = dir.join(rel);
         let shown = p.display().to_string();
-        std::fs::read_to_string(&p).map(|t| (t, shown.clone())).map_err(|e| format!("cannot read robot file {shown}: {e}"))
+        std::fs::read_to_string(&p).map(|t| (t, shown.clone())).map_err(|error| nm_config::RobotReadError { file: shown, error })
     };
     Ok(Launch::parse(&text, &path.display().to_string(), &load_robot)?)
 }

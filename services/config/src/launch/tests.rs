@@ -1,9 +1,9 @@
 use super::*;
 
 /// Robot files as the launch files name them (relative to launch/).
-fn robots(rel: &str) -> Result<(String, String), String> {
+fn robots(rel: &str) -> Result<(String, String), RobotReadError> {
     let dir = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../../launch");
-    std::fs::read_to_string(dir.join(rel)).map(|t| (t, rel.to_string())).map_err(|e| e.to_string())
+    std::fs::read_to_string(dir.join(rel)).map(|t| (t, rel.to_string())).map_err(|error| RobotReadError { file: rel.to_string(), error })
 }
 
 fn parse(text: &str, file: &str) -> Result<Launch, LaunchError> {

@@ -153,7 +153,7 @@ impl Launch {
                 }
             }
         }
-        let missing = |k: String| (k.clone(), format!("missing: a {0} joint needs its [joint.{0}] section", k));
+        let missing = |e: MissingGains| (e.key().to_string(), format!("missing: a {0} joint needs its [joint.{0}] section", e.key()));
         let checked = match self.joint[j].scheme {
             Scheme::Dnbc => self.dnbc_config(j).map_err(missing)?.validate(),
             Scheme::Dnbs => self.dnbs_config(j).map_err(missing)?.validate(),
