@@ -6,7 +6,6 @@
 mod bench;
 mod children;
 mod ctl;
-mod device;
 mod plot;
 mod record;
 mod run;
@@ -34,7 +33,7 @@ enum Command {
     /// A run's results as PNG figures: per joint tracking, error and torque (no viewer needed).
     Plot(plot::PlotArgs),
     /// A virtual ANAT robot on a pseudo-terminal, answering the RS-485 protocol (prints its tty).
-    AnatDevice(device::DeviceArgs),
+    AnatDevice(nm_anat_device::DeviceArgs),
     /// Measure the mesh beside the OS wake-up floor and the in-process bound (performance.json).
     Bench(bench::BenchArgs),
     /// A ping-pong peer or CPU hog of `bench` (started by it).
@@ -58,7 +57,7 @@ fn main() -> std::process::ExitCode {
         Command::Sim(a) => ("neuromesh sim", sim::sim(a)),
         Command::Ctl(a) => ("neuromesh ctl", ctl::ctl(a)),
         Command::Bench(a) => ("neuromesh bench", bench::bench(a)),
-        Command::AnatDevice(a) => ("anat device", device::device(a)),
+        Command::AnatDevice(a) => ("anat device", nm_anat_device::run(a)),
         Command::Plot(a) => ("neuromesh plot", plot::plot(a)),
         Command::BenchPeer(a) => ("neuromesh bench-peer", bench::peer(a)),
         Command::BenchUdsJoint(a) => ("neuromesh bench-uds-joint", uds::joint(a)),

@@ -14,6 +14,12 @@ pub fn line_time(bytes: usize, baud: u32) -> f64 {
     bytes as f64 * 10.0 / baud as f64
 }
 
+/// Time on the line of one whole transaction with `n` cards — the frame
+/// (`1 + n` bytes) and every card's reply (`5 n`) — at `baud` (8N1), seconds.
+pub fn exchange_time(n: usize, baud: u32) -> f64 {
+    line_time(1 + n + CARD_BYTES * n, baud)
+}
+
 /// A fault the device can inject into one reply. Joints are 1-based; a fault
 /// naming a joint that does not exist is ignored (and not counted).
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Deserialize, Serialize)]

@@ -1,7 +1,9 @@
 //! ANAT serial link (SPEC §9): the wire format, the host-side reply decoder
 //! (positions, turns, SVF velocity, plausibility, stuck-encoder detection),
-//! a virtual ANAT device with fault injection, a pseudo-terminal and the
-//! host transport over a serial port.
+//! and a virtual ANAT device with fault injection. Pure: bytes in, numbers
+//! out, time an argument — no I/O, no clock, no files. The pseudo-terminal and
+//! the device's process are `nm-anat-device`; the host transport over a serial
+//! port is the gateway's (`nm_gateway::anat::link`).
 //!
 //! # Frame layout (defaults; every field is per-joint configuration)
 //!
@@ -43,9 +45,9 @@
 //! instant `(k + 1) T` (the device applies `u_k` for one period, then answers).
 //!
 //! Modules: [`wire`] (bytes ↔ numbers), [`filter`] (state-variable filter),
-//! [`decoder`] (host), [`device`] (virtual ANAT, pure), [`pty`] (Linux
-//! pseudo-terminal), [`link`] (host transport).
+//! [`decoder`] (host), [`device`] (virtual ANAT).
 
+#![forbid(unsafe_code)]
 #![warn(missing_docs)]
 // `!(x > 0.0)` is deliberate: it is true for NaN, so a NaN is refused.
 #![allow(clippy::neg_cmp_op_on_partial_ord)]
@@ -53,15 +55,11 @@
 pub mod decoder;
 pub mod device;
 pub mod filter;
-pub mod link;
-pub mod pty;
 pub mod wire;
 
 pub use decoder::{DecoderConfig, LinkFault, PeriodOutcome, ReplyDecoder};
-pub use device::{line_time, Fault, FaultConfig, FrameAction, Framer, InjectedCounts, VirtualAnat};
+pub use device::{exchange_time, line_time, Fault, FaultConfig, FrameAction, Framer, InjectedCounts, VirtualAnat};
 pub use filter::{Discrete, Svf, SvfConfig};
-pub use link::{open_serial, Link, Port, TransactOutcome};
-pub use pty::Pty;
 pub use wire::{
     decode_card, decode_pwm, encode_card, encode_command, encode_pwm, ByteOrder, CardReading,
     JointKind, JointWire, JointWireOverrides, PwmMapping, WireError, CARD_BYTES, MAX_CARDS,

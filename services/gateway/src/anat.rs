@@ -7,10 +7,12 @@
 //! frame), latch the fault and return it — the gateway reports it to the
 //! mesh and exits. Dropping the plant (any exit) sends a last zero frame.
 
+pub mod link;
+
 use std::time::Duration;
 
 use ipc_types::plant_fault;
-use nm_anat::link::{open_serial, Link};
+use link::{open_serial, Link};
 use nm_anat::{JointWire, LinkFault, ReplyDecoder};
 use nm_config::Launch;
 use nm_dynamics::{Dynamics, SerialChain};
@@ -49,7 +51,7 @@ pub struct AnatPlant {
 /// The reply deadline when the launch file gives none: the frame's and the
 /// reply's time on the line plus 1.5 ms for the cards and the OS, at most 0.9 T.
 pub fn default_reply_timeout(n: usize, baud: u32, period: f64) -> f64 {
-    (nm_anat::link::exchange_time(n, baud) + 1.5e-3).min(0.9 * period)
+    (nm_anat::exchange_time(n, baud) + 1.5e-3).min(0.9 * period)
 }
 
 /// The least time a complete reply can take on the line: 80 % of the
@@ -61,7 +63,7 @@ pub fn min_reply_time(launch: &Launch, n: usize, baud: u32) -> f64 {
     if virtual_unpaced {
         0.0
     } else {
-        0.8 * nm_anat::link::exchange_time(n, baud)
+        0.8 * nm_anat::exchange_time(n, baud)
     }
 }
 
@@ -206,7 +208,7 @@ impl AnatPlant {
     /// quiet gap), giving up after two reply timeouts. I/O errors surface on
     /// the next transaction.
     fn drain_until_quiet(&mut self) {
-        use nm_anat::Port;
+        use link::Port;
         let window = Duration::from_secs_f64(self.min_reply_time + self.quiet_gap);
         let give_up = std::time::Instant::now() + Duration::from_secs_f64(2.0 * self.reply_timeout);
         let mut scratch = [0u8; 64];

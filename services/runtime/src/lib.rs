@@ -4,6 +4,10 @@
 //! Not a pure library (it touches signals, files and the clock): services use
 //! it, pure libraries never do.
 
+mod pty;
+
+pub use pty::{open_raw_pty, RawPty};
+
 use std::path::PathBuf;
 use std::sync::atomic::{AtomicBool, Ordering};
 
@@ -171,6 +175,22 @@ pub fn wait_readable_until(fd: std::os::fd::RawFd, deadline_ns: u64) -> bool {
     // SAFETY: one valid pollfd, a valid timespec, no signal mask change.
     let n = unsafe { libc::ppoll(&mut pfd, 1, &ts, std::ptr::null()) };
     n > 0 && pfd.revents & libc::POLLIN != 0
+}
+
+/// Sleep until `fd` is ready or `timeout` has passed (`poll(2)`, millisecond
+/// resolution): Ok(true) if a read would not block — data, or a hang-up or
+/// an error that the read then reports — Ok(false) on timeout. A signal
+/// (EINTR) is an Err of kind Interrupted, for the caller to check its stop flag.
+pub fn wait_readable(fd: std::os::fd::BorrowedFd<'_>, timeout: std::time::Duration) -> std::io::Result<bool> {
+    use std::os::fd::AsRawFd;
+    let mut pfd = libc::pollfd { fd: fd.as_raw_fd(), events: libc::POLLIN, revents: 0 };
+    let ms = timeout.as_millis().min(i32::MAX as u128) as libc::c_int;
+    // SAFETY: one valid pollfd that we own, on a descriptor borrowed open for the call.
+    match unsafe { libc::poll(&mut pfd, 1, ms) } {
+        0 => Ok(false),
+        n if n > 0 => Ok(true),
+        _ => Err(std::io::Error::last_os_error()),
+    }
 }
 
 /// A Duration from nanoseconds, saturating at zero.

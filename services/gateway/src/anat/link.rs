@@ -1,7 +1,8 @@
 //! Host transport: one command/reply transaction per period over a [`Port`]
-//! (a serial port, or the slave of a [`Pty`](crate::Pty) in tests).
+//! (a serial port: an RS-485 adapter, or the slave of the virtual ANAT's
+//! pseudo-terminal, `nm-anat-device`).
 
-use crate::device::line_time;
+use nm_anat::line_time;
 use serialport::{ClearBuffer, DataBits, FlowControl, Parity, SerialPort, StopBits, TTYPort};
 use std::io::{self, Read, Write};
 use std::time::{Duration, Instant};
@@ -67,12 +68,6 @@ impl Port for TTYPort {
     fn discard_input(&mut self) -> io::Result<()> {
         self.clear(ClearBuffer::Input).map_err(io::Error::from)
     }
-}
-
-/// Time on the line of one whole transaction with `n` cards — the frame
-/// (`1 + n` bytes) and every card's reply (`5 n`) — at `baud` (8N1), seconds.
-pub fn exchange_time(n: usize, baud: u32) -> f64 {
-    line_time(1 + n + crate::CARD_BYTES * n, baud)
 }
 
 /// Result of one transaction.

@@ -2,9 +2,13 @@
 //! thread reads frames from the master; the host opens the slave with
 //! serialport. Positions follow the model; then the device vanishes.
 
+// The fixtures of nm-anat's own tests: the same model and wires.
+#[path = "../../anat/tests/common/mod.rs"]
 mod common;
 use common::*;
 use nm_anat::*;
+use nm_anat_device::Pty;
+use nm_gateway::anat::link::{open_serial, Link, Port};
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::Arc;
 use std::thread;
