@@ -3,6 +3,10 @@
 //!
 //! It depends on iceoryx2 and nothing else (no nalgebra, no rerun).
 
+// Denied, not forbidden: `mesh::listener_fd` needs iceoryx2's unsafe descriptor
+// accessor (its note says why it is sound); nothing else may use unsafe.
+#![deny(unsafe_code)]
+
 pub mod mesh;
 pub mod names;
 pub mod payloads;

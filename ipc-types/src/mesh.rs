@@ -293,6 +293,25 @@ fn walk(dir: &std::path::Path, prefix: &str, f: &mut dyn FnMut(&std::path::Path)
     n
 }
 
+/// The descriptor `listener` sleeps on, borrowed from it, so a process can
+/// wait on it with a finer timeout than iceoryx2's own (the gateway's `ppoll`
+/// with a nanosecond deadline, `nm_runtime::wait_readable_until`). Poll it
+/// only: never read it or close it, the listener owns it.
+///
+/// The crate's one `unsafe` (it denies the rest): iceoryx2 hands out the
+/// descriptor only through an `unsafe` accessor, and this crate is the only one
+/// that names iceoryx2's types for the others (`nm-runtime`, the OS layer,
+/// stays free of iceoryx2).
+#[allow(unsafe_code)]
+pub fn listener_fd(listener: &iceoryx2::port::listener::Listener<Ipc>) -> std::os::fd::BorrowedFd<'_> {
+    use iceoryx2::prelude::FileDescriptorBased;
+    // SAFETY: `native_handle` is unsafe because a copied descriptor may outlive
+    // its owner; here it is borrowed for the listener's lifetime, over which
+    // iceoryx2 keeps the descriptor open and unchanged (its `Listener` says so),
+    // and a `FileDescriptor` is never -1 (iceoryx2 refuses negative values).
+    unsafe { std::os::fd::BorrowedFd::borrow_raw(listener.file_descriptor().native_handle()) }
+}
+
 /// A process's announcement on `mesh/ready`; keep it for the life of the process
 /// (the announcement stays in the service's history while the publisher lives,
 /// so a subscriber that comes later still sees it).

@@ -140,12 +140,10 @@ impl Knobs {
 /// (voluntary, involuntary).
 fn context_switches() -> (u64, u64) {
     let mut total = (0, 0);
-    for who in [libc::RUSAGE_SELF, libc::RUSAGE_CHILDREN] {
-        // SAFETY: getrusage fills the struct we own.
-        let mut u: libc::rusage = unsafe { std::mem::zeroed() };
-        unsafe { libc::getrusage(who, &mut u) };
-        total.0 += u.ru_nvcsw as u64;
-        total.1 += u.ru_nivcsw as u64;
+    for of in [nm_runtime::UsageOf::This, nm_runtime::UsageOf::Children] {
+        let (voluntary, involuntary) = nm_runtime::context_switches(of);
+        total.0 += voluntary;
+        total.1 += involuntary;
     }
     total
 }
@@ -165,40 +163,21 @@ fn counted(ticks: impl FnOnce(&Case) -> f64, f: impl FnOnce() -> anyhow::Result<
 
 /// This process's scheduling class, CPUs and memory locking, restored on drop
 /// (a case that changes them for itself must not leak them into the next).
-struct SchedGuard {
-    policy: i32,
-    param: libc::sched_param,
-    cpus: libc::cpu_set_t,
-}
+struct SchedGuard(nm_runtime::SchedState);
 
 impl SchedGuard {
     /// Save this process's state, then pin it to `cpus` for the case.
     fn pin(cpus: &[usize]) -> anyhow::Result<Self> {
-        let saved = Self::save();
+        let saved = Self(nm_runtime::SchedState::save().context("cannot save the scheduling state")?);
         nm_runtime::set_affinity(cpus).map_err(anyhow::Error::msg)?;
         Ok(saved)
-    }
-
-    fn save() -> Self {
-        // SAFETY: plain queries on this process into structs we own.
-        unsafe {
-            let mut param: libc::sched_param = std::mem::zeroed();
-            libc::sched_getparam(0, &mut param);
-            let mut cpus: libc::cpu_set_t = std::mem::zeroed();
-            libc::sched_getaffinity(0, std::mem::size_of::<libc::cpu_set_t>(), &mut cpus);
-            Self { policy: libc::sched_getscheduler(0), param, cpus }
-        }
     }
 }
 
 impl Drop for SchedGuard {
     fn drop(&mut self) {
-        // SAFETY: restoring what `save` read, on this process.
-        unsafe {
-            libc::sched_setscheduler(0, self.policy, &self.param);
-            libc::sched_setaffinity(0, std::mem::size_of::<libc::cpu_set_t>(), &self.cpus);
-            libc::munlockall();
-        }
+        let _ = self.0.restore();
+        let _ = nm_runtime::unlock_memory();
     }
 }
 
@@ -306,9 +285,7 @@ pub struct PeerArgs {
 pub fn peer(args: &PeerArgs) -> anyhow::Result<()> {
     if args.hog {
         // An ordinary process, whatever its parent was running as.
-        let param = libc::sched_param { sched_priority: 0 };
-        // SAFETY: plain syscall on this process.
-        unsafe { libc::sched_setscheduler(0, libc::SCHED_OTHER, &param) };
+        let _ = nm_runtime::set_normal_scheduling();
         let mut x = 0u64;
         loop {
             x = std::hint::black_box(x.wrapping_mul(6364136223846793005).wrapping_add(1));

@@ -1,6 +1,5 @@
 //! Starting, watching and stopping the mesh's processes.
 
-use std::os::unix::process::CommandExt;
 use std::path::Path;
 use std::process::{Child, Command, ExitStatus, Stdio};
 use std::time::{Duration, Instant};
@@ -35,14 +34,7 @@ pub fn spawn_program(name: &str, program: &Path, args: &[String]) -> anyhow::Res
 
 fn start(name: &str, mut cmd: Command) -> anyhow::Result<MeshChild> {
     cmd.stdin(Stdio::null());
-    // SAFETY: only async-signal-safe calls between fork and exec.
-    unsafe {
-        cmd.pre_exec(|| {
-            libc::setpgid(0, 0);
-            libc::prctl(libc::PR_SET_PDEATHSIG, libc::SIGTERM as libc::c_ulong, 0, 0, 0);
-            Ok(())
-        });
-    }
+    nm_runtime::in_own_group_with_pdeathsig(&mut cmd);
     let child = cmd.spawn().with_context(|| format!("cannot start the {name} process"))?;
     Ok(MeshChild { name: name.to_string(), child, exited: None })
 }
@@ -62,8 +54,8 @@ impl MeshChild {
 
     /// Send a signal to the process (if it has not been reaped yet).
     pub fn signal(&self, sig: libc::c_int) {
-        // SAFETY: signalling our own child by pid.
-        unsafe { libc::kill(self.child.id() as libc::pid_t, sig) };
+        // The only failure for our own child's pid: it has exited already.
+        let _ = nm_runtime::send_signal(self.child.id(), sig);
     }
 }
 

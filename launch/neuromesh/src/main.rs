@@ -3,6 +3,9 @@
 //! `cargo build` gives every process, and a launcher can never start a child
 //! built from another version of the wire types.
 
+// Every OS call that needs unsafe is behind a safe function of nm-runtime.
+#![forbid(unsafe_code)]
+
 mod bench;
 mod children;
 mod ctl;

@@ -4,6 +4,8 @@
 //! Parsing is pure (text in, values or errors out); reading the file is the
 //! caller's job, and every error names the file, the joint and the key.
 
+#![forbid(unsafe_code)]
+
 mod launch;
 mod published;
 pub mod robot;

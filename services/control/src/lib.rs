@@ -4,6 +4,8 @@
 //! the reference window and the sample period. Everything else the arm does to
 //! it (coupling, gravity, friction) is learned on-line.
 
+#![forbid(unsafe_code)]
+
 // `!(x > 0.0)` is deliberate throughout: it is true for NaN, so a NaN is refused.
 #![allow(clippy::neg_cmp_op_on_partial_ord)]
 

@@ -18,6 +18,8 @@
 //! No clock, no files, no environment: time and the sample period are
 //! arguments.
 
+#![forbid(unsafe_code)]
+
 // `!(x > 0.0)` is deliberate throughout: it is true for NaN, so a NaN is refused.
 #![allow(clippy::neg_cmp_op_on_partial_ord)]
 

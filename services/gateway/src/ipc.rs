@@ -18,7 +18,8 @@ pub struct JointPorts {
 pub struct Ports {
     pub joints: Vec<JointPorts>,
     pub commands_in: Listener<Ipc>,
-    /// `commands_in`'s descriptor, for precise waits.
+    /// `commands_in`'s descriptor, for precise waits: open as long as
+    /// `commands_in`, which lives as long as `Ports`.
     commands_fd: std::os::fd::RawFd,
     pub plant: Publisher<Ipc, PlantState, ()>,
     pub plant_tick: Notifier<Ipc>,
@@ -41,11 +42,7 @@ impl Ports {
         let joints = (1..=joints as u32).map(|j| joint_ports(mesh, j)).collect::<anyhow::Result<_>>()?;
         let ctx = "gateway: mesh services";
         let commands_in: Listener<Ipc> = mesh.gateway_wake()?.listener_builder().create().context(ctx)?;
-        // SAFETY: the listener owns the descriptor for its whole life (as long as Ports); we only poll it.
-        let commands_fd = unsafe {
-            use ipc_types::iceoryx2::prelude::FileDescriptorBased;
-            commands_in.file_descriptor().native_handle()
-        };
+        let commands_fd = std::os::fd::AsRawFd::as_raw_fd(&ipc_types::mesh::listener_fd(&commands_in));
         Ok(Self {
             joints,
             commands_in,

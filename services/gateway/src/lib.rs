@@ -2,6 +2,8 @@
 //! joint's measured state, waits for every joint's command (or the deadline),
 //! applies them and steps the plant (docs/ARCHITECTURE.md, "The tick").
 
+#![forbid(unsafe_code)]
+
 pub mod anat;
 pub mod core;
 mod ipc;

@@ -2,6 +2,8 @@
 //! services (`joint/<i>/…`), the gateway's wake-up event and the mesh's event
 //! log, so it physically cannot see another joint's state.
 
+#![forbid(unsafe_code)]
+
 mod ipc;
 pub mod snapshot;
 pub mod step;

@@ -16,6 +16,8 @@
 //! tick go into the recording in column batches (`--batch` ticks); the 3D
 //! arm at a display rate (`--arm-rate`).
 
+#![forbid(unsafe_code)]
+
 use std::path::PathBuf;
 use std::time::{Duration, Instant};
 

@@ -18,6 +18,8 @@
 //! [`logistic`]) never allocate and never panic. No clock, no files, no
 //! environment, no IPC.
 
+#![forbid(unsafe_code)]
+
 mod activation;
 mod ekf;
 mod terms;

@@ -3,6 +3,8 @@
 //! per-tick critical path. It follows the plant's progress on `plant/tick`
 //! and tops the windows up in chunks, waking the controllers once per chunk.
 
+#![forbid(unsafe_code)]
+
 use anyhow::Context;
 use ipc_types::iceoryx2::port::update_connections::UpdateConnections;
 use ipc_types::iceoryx2::port::{notifier::Notifier, publisher::Publisher};

@@ -2,10 +2,16 @@
 //! arguments, loading the launch file, signals, the monotonic clock, process names.
 //!
 //! Not a pure library (it touches signals, files and the clock): services use
-//! it, pure libraries never do.
+//! it, pure libraries never do. It is the OS layer: the workspace's `unsafe`
+//! calls are here, behind safe functions, each with its SAFETY note (the one
+//! exception: `ipc_types::mesh::listener_fd`, iceoryx2's descriptor accessor,
+//! which only ipc-types can call; tests aside). The other crates forbid
+//! unsafe code, ipc-types denies it but there.
 
+mod process;
 mod pty;
 
+pub use process::{context_switches, in_own_group_with_pdeathsig, send_signal, set_normal_scheduling, unlock_memory, SchedState, UsageOf};
 pub use pty::{open_raw_pty, RawPty};
 
 use std::path::PathBuf;
@@ -54,17 +60,39 @@ extern "C" fn on_signal(_: libc::c_int) {
 
 /// Install SIGINT/SIGTERM handlers that set the stop flag (no SA_RESTART, so a
 /// blocking wait returns early). iceoryx2's own handling is disabled in
-/// `ipc_types::Mesh::join`.
+/// `ipc_types::Mesh::join`. A handler that cannot be installed is reported on
+/// stderr, naming the signal and the call; the process goes on (that signal
+/// then ends it at once, without a clean stop, which the launcher sees as an exit).
 pub fn install_stop_handler() {
-    for sig in [libc::SIGINT, libc::SIGTERM] {
-        // SAFETY: the handler only stores to an atomic, which is async-signal-safe.
-        unsafe {
-            let mut sa: libc::sigaction = std::mem::zeroed();
-            sa.sa_sigaction = on_signal as extern "C" fn(libc::c_int) as usize;
-            libc::sigemptyset(&mut sa.sa_mask);
-            libc::sigaction(sig, &sa, std::ptr::null_mut());
+    for (sig, name) in [(libc::SIGINT, "SIGINT"), (libc::SIGTERM, "SIGTERM")] {
+        if let Err(e) = set_stop_handler(sig) {
+            eprintln!("{}: warning: sigaction({name}) failed ({e}); {name} ends this process without a clean stop", process_label());
         }
     }
+}
+
+fn set_stop_handler(sig: libc::c_int) -> std::io::Result<()> {
+    // SAFETY: sigaction is plain data (all-zero is valid: no flags, so no
+    // SA_RESTART); the handler only stores to an atomic, which is
+    // async-signal-safe; both calls write only into the struct we own.
+    let rc = unsafe {
+        let mut sa: libc::sigaction = std::mem::zeroed();
+        sa.sa_sigaction = on_signal as extern "C" fn(libc::c_int) as usize;
+        libc::sigemptyset(&mut sa.sa_mask);
+        libc::sigaction(sig, &sa, std::ptr::null_mut())
+    };
+    if rc == 0 {
+        Ok(())
+    } else {
+        Err(std::io::Error::last_os_error())
+    }
+}
+
+/// The executable's name and the pid, for a warning printed before the process has named itself.
+fn process_label() -> String {
+    let exe = std::env::args().next().unwrap_or_default();
+    let exe = std::path::Path::new(&exe).file_name().map_or("neuromesh".into(), |f| f.to_string_lossy().into_owned());
+    format!("{exe} (pid {})", std::process::id())
 }
 
 /// Whether SIGINT or SIGTERM has arrived.
@@ -74,15 +102,23 @@ pub fn stop_requested() -> bool {
 
 /// Name the process (what `ps -o comm` and `top` show), e.g. "nm-joint-1",
 /// and ask the kernel to send SIGTERM if the launcher dies, so no mesh process
-/// outlives its launcher.
+/// outlives its launcher. Either `prctl` failing is reported on stderr, naming
+/// the call and what it means; the process goes on (the name is cosmetic; a
+/// process without the death signal is still stopped by the launcher's SIGTERM
+/// when the launcher ends in order).
 pub fn set_process_identity(name: &str) {
     let mut buf = [0u8; 16];
     let n = name.len().min(15);
     buf[..n].copy_from_slice(&name.as_bytes()[..n]);
-    // SAFETY: PR_SET_NAME reads a NUL-terminated buffer of at most 16 bytes.
-    unsafe {
-        libc::prctl(libc::PR_SET_NAME, buf.as_ptr() as libc::c_ulong, 0, 0, 0);
-        libc::prctl(libc::PR_SET_PDEATHSIG, libc::SIGTERM as libc::c_ulong, 0, 0, 0);
+    // SAFETY: PR_SET_NAME reads a NUL-terminated buffer of at most 16 bytes:
+    // ours has 16, the last always NUL.
+    if unsafe { libc::prctl(libc::PR_SET_NAME, buf.as_ptr() as libc::c_ulong, 0, 0, 0) } != 0 {
+        eprintln!("{name}: warning: prctl(PR_SET_NAME) failed ({}); ps shows another name", std::io::Error::last_os_error());
+    }
+    // SAFETY: PR_SET_PDEATHSIG takes a signal number only.
+    if unsafe { libc::prctl(libc::PR_SET_PDEATHSIG, libc::SIGTERM as libc::c_ulong, 0, 0, 0) } != 0 {
+        let e = std::io::Error::last_os_error();
+        eprintln!("{name}: warning: prctl(PR_SET_PDEATHSIG) failed ({e}); this process may outlive its launcher if the launcher is killed");
     }
 }
 

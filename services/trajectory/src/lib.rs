@@ -2,6 +2,8 @@
 //!
 //! Time is an argument (t = k T, s); nothing here reads a clock.
 
+#![forbid(unsafe_code)]
+
 use core::f64::consts::PI;
 
 /// One joint's reference shape.
