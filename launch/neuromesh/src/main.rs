@@ -3,7 +3,9 @@
 //! `cargo build` gives every process, and a launcher can never start a child
 //! built from another version of the wire types.
 
-mod device;
+// Every OS call that needs unsafe is behind a safe function of nm-runtime.
+#![forbid(unsafe_code)]
+
 mod mesh;
 mod tools;
 
@@ -30,7 +32,7 @@ enum Command {
     /// A run's results as PNG figures: per joint tracking, error and torque (no viewer needed).
     Plot(plot::PlotArgs),
     /// A virtual ANAT robot on a pseudo-terminal, answering the RS-485 protocol (prints its tty).
-    AnatDevice(device::DeviceArgs),
+    AnatDevice(nm_anat_device::DeviceArgs),
     /// Measure the mesh beside the OS wake-up floor, a Unix-socket mesh and the in-process bound
     /// (performance.json; runs `nm-bench`: `cargo build --release -p nm-bench`).
     Bench(bench::BenchArgs),
@@ -49,7 +51,7 @@ fn main() -> std::process::ExitCode {
         Command::Sim(a) => ("neuromesh sim", sim::sim(a)),
         Command::Ctl(a) => ("neuromesh ctl", ctl::ctl(a)),
         Command::Bench(a) => ("neuromesh bench", bench::bench(a)),
-        Command::AnatDevice(a) => ("anat device", device::device(a)),
+        Command::AnatDevice(a) => ("anat device", nm_anat_device::run(a)),
         Command::Plot(a) => ("neuromesh plot", plot::plot(a)),
         Command::Gateway(a) => ("gateway", nm_gateway::run(a)),
         Command::Joint(a) => ("joint", nm_joint::run(a)),

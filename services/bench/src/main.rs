@@ -4,6 +4,9 @@
 //! `neuromesh bench`, which starts this program beside itself; it runs the
 //! mesh and `sim` through the `neuromesh` executable beside it.
 
+// Every OS call that needs unsafe is behind a safe function of nm-runtime.
+#![forbid(unsafe_code)]
+
 mod bench;
 mod uds;
 
