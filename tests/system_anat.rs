@@ -46,10 +46,17 @@ fn serial_tracking_matches_the_simulated_plant_and_survives_corrupted_replies() 
     println!("MSE over the serial link {serial:?}\nMSE of the simulated plant {simulated:?}");
     println!("bad replies, clean run: {:?}", bad_replies(&clean));
     for j in 0..5 {
-        assert!(serial[j] <= 2.0 * simulated[j], "joint {}: serial MSE {} > 2 x simulated {}", j + 1, serial[j], simulated[j]);
+        assert!(
+            serial[j] <= 2.0 * simulated[j],
+            "joint {}: serial MSE {} > 2 x simulated {}",
+            j + 1,
+            serial[j],
+            simulated[j]
+        );
     }
     // 1 % of the replies corrupted by the device.
-    let corrupt = launch_edit(SERIAL, "corrupt", &[(NO_FAULTS, "faults = { rate = 0.01, kinds = [\"corrupt\"], seed = 3 }")], "");
+    let corrupt =
+        launch_edit(SERIAL, "corrupt", &[(NO_FAULTS, "faults = { rate = 0.01, kinds = [\"corrupt\"], seed = 3 }")], "");
     let (results, ended) = complete(corrupt.to_str().unwrap(), "corrupt", &[]);
     let device = json(&ended.out, "device.json");
     let injected = device["injected"].as_str().unwrap().to_string();
@@ -103,7 +110,13 @@ fn a_tripped_limit_switch_stops_the_motors_and_names_the_joint() {
     let trip = launch_edit(
         SERIAL,
         "trip",
-        &[("line_rate = true ", "line_rate = false"), ("# inject = [{ at = 5.0, fault = { trip = { joint = 3, upper = true } } }]", "inject = [{ at = 2.0, fault = { trip = { joint = 3, upper = true } } }]")],
+        &[
+            ("line_rate = true ", "line_rate = false"),
+            (
+                "# inject = [{ at = 5.0, fault = { trip = { joint = 3, upper = true } } }]",
+                "inject = [{ at = 2.0, fault = { trip = { joint = 3, upper = true } } }]",
+            ),
+        ],
         "",
     );
     let run = MeshRun::start(trip.to_str().unwrap(), "trip", &["--clock", "lockstep"], Duration::from_secs(60));

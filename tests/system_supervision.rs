@@ -32,7 +32,10 @@ fn series(out: &std::path::Path, joints: usize) -> Series {
 /// Plant time of the first events.log line containing `what` after time `after`.
 fn event_time(out: &std::path::Path, what: &str, after: f64) -> Option<f64> {
     let log = std::fs::read_to_string(out.join("events.log")).unwrap();
-    log.lines().filter(|l| l.contains(what)).filter_map(|l| l.trim_start_matches("t =").trim_start().split(' ').next()?.parse().ok()).find(|&t| t > after)
+    log.lines()
+        .filter(|l| l.contains(what))
+        .filter_map(|l| l.trim_start_matches("t =").trim_start().split(' ').next()?.parse().ok())
+        .find(|&t| t > after)
 }
 
 fn mse(results: &serde_json::Value, j: usize) -> f64 {
@@ -42,7 +45,12 @@ fn mse(results: &serde_json::Value, j: usize) -> f64 {
 /// A realtime run of the 2-DOF arm for `secs`; with `kill_at`, joint 2's
 /// controller is SIGKILLed at that plant time through `neuromesh ctl`.
 fn realtime_run(launch: &str, tag: &str, secs: f64, kill_at: Option<f64>) -> Ended {
-    let mut run = MeshRun::start(launch, tag, &["--clock", "realtime", "--duration", &secs.to_string()], Duration::from_secs_f64(secs + 30.0));
+    let mut run = MeshRun::start(
+        launch,
+        tag,
+        &["--clock", "realtime", "--duration", &secs.to_string()],
+        Duration::from_secs_f64(secs + 30.0),
+    );
     run.wait_line("running:");
     if let Some(at) = kill_at {
         std::thread::sleep(Duration::from_secs_f64(at));
@@ -60,7 +68,9 @@ fn realtime_run(launch: &str, tag: &str, secs: f64, kill_at: Option<f64>) -> End
 fn recovery(s: &Series, j: usize, from: f64, bound: f64) -> Option<f64> {
     let start = s.t.iter().position(|&t| t >= from)?;
     let window = s.t.iter().take_while(|&&t| t < s.t[start] + 0.25).count() - start;
-    (start..s.t.len().saturating_sub(window)).find(|&i| s.err[j][i..i + window].iter().all(|e| e.abs() < bound)).map(|i| s.t[i] - from)
+    (start..s.t.len().saturating_sub(window))
+        .find(|&i| s.err[j][i..i + window].iter().all(|e| e.abs() < bound))
+        .map(|i| s.t[i] - from)
 }
 
 struct Outage {
@@ -74,7 +84,12 @@ struct Outage {
 fn outage(e: &Ended, bound: f64) -> Outage {
     let s = series(&e.out, 2);
     let kill = event_time(&e.out, "ctl: joint 2", 0.0).expect("the kill is logged");
-    let first = s.t.iter().zip(&s.mode[1]).find(|(t, m)| **t >= kill - 0.01 && **m != 0).map(|(t, _)| *t).expect("a fallback tick");
+    let first =
+        s.t.iter()
+            .zip(&s.mode[1])
+            .find(|(t, m)| **t >= kill - 0.01 && **m != 0)
+            .map(|(t, _)| *t)
+            .expect("a fallback tick");
     let restored = event_time(&e.out, "joint 2: control handed back", kill).expect("control came back");
     let restarted = event_time(&e.out, "joint 2 restarted", kill).expect("a restart");
     let rec = recovery(&s, 1, restarted, bound).expect("joint 2 recovered before the run ended");
@@ -103,7 +118,11 @@ fn three_runs() -> Vec<(String, Ended, Outage)> {
         );
         out.push((name.to_string(), e, o));
     }
-    out.push(("undisturbed".to_string(), base, Outage { kill: 0.0, first_fallback: 0.0, restored: 0.0, restarted: 0.0, recovered_after_restart: 0.0 }));
+    out.push((
+        "undisturbed".to_string(),
+        base,
+        Outage { kill: 0.0, first_fallback: 0.0, restored: 0.0, restarted: 0.0, recovered_after_restart: 0.0 },
+    ));
     out
 }
 
@@ -115,9 +134,17 @@ fn killing_a_joint_controller_mid_run_leaves_the_others_tracking_and_it_comes_ba
     let period = 0.0025;
     for (name, e, o) in &runs[..2] {
         let r = json(&e.out, "results.json");
-        assert!(o.first_fallback - o.kill <= 2.0 * period + 1e-9, "{name}: fallback engaged {} s after the kill", o.first_fallback - o.kill);
+        assert!(
+            o.first_fallback - o.kill <= 2.0 * period + 1e-9,
+            "{name}: fallback engaged {} s after the kill",
+            o.first_fallback - o.kill
+        );
         assert!(o.restored - o.kill <= 0.5, "{name}: control back {} s after the kill", o.restored - o.kill);
-        assert!(o.recovered_after_restart <= 1.0, "{name}: joint 2 recovered {} s after the restart", o.recovered_after_restart);
+        assert!(
+            o.recovered_after_restart <= 1.0,
+            "{name}: joint 2 recovered {} s after the restart",
+            o.recovered_after_restart
+        );
         let ratio = mse(&r, 0) / mse(&undisturbed, 0);
         assert!((ratio - 1.0).abs() <= 0.10, "{name}: joint 1 MSE changed by {:.1} %", 100.0 * (ratio - 1.0));
         assert_eq!(r[1]["restarts"].as_u64(), Some(1));
@@ -158,8 +185,17 @@ fn status_pids(status: &str) -> Vec<u32> {
 #[test]
 fn fifty_kill_restart_cycles_leak_nothing_and_every_joint_still_tracks() {
     let _slot = realtime_slot();
-    let launch = launch_variant("launch/two_dof.toml", "cycles", "[supervise]\njoints = { policy = \"on-failure\", backoff = 0.05, max_backoff = 0.2, limit = 100 }");
-    let mut run = MeshRun::start(launch.to_str().unwrap(), "cycles", &["--clock", "realtime", "--duration", "120"], Duration::from_secs(150));
+    let launch = launch_variant(
+        "launch/two_dof.toml",
+        "cycles",
+        "[supervise]\njoints = { policy = \"on-failure\", backoff = 0.05, max_backoff = 0.2, limit = 100 }",
+    );
+    let mut run = MeshRun::start(
+        launch.to_str().unwrap(),
+        "cycles",
+        &["--clock", "realtime", "--duration", "120"],
+        Duration::from_secs(150),
+    );
     run.wait_line("running:");
     let mesh = run.mesh.clone();
     let mut seed = std::time::SystemTime::now().duration_since(std::time::UNIX_EPOCH).unwrap().as_nanos() as u64 | 1;
@@ -207,7 +243,8 @@ fn fifty_kill_restart_cycles_leak_nothing_and_every_joint_still_tracks() {
     // Every process the mesh ever had: the first four and one per restart.
     let mut all: std::collections::BTreeSet<u32> = process_pids(&e);
     for l in e.stdout.lines().filter(|l| l.contains(" restarted (pid ")) {
-        let pid = l.split("(pid ").nth(1).and_then(|r| r.split(',').next()).and_then(|p| p.parse().ok()).expect("a pid");
+        let pid =
+            l.split("(pid ").nth(1).and_then(|r| r.split(',').next()).and_then(|p| p.parse().ok()).expect("a pid");
         all.insert(pid);
     }
     assert_eq!(all.len(), 4 + 50, "distinct processes over the run");
@@ -224,7 +261,10 @@ fn fifty_kill_restart_cycles_leak_nothing_and_every_joint_still_tracks() {
     for j in 0..2 {
         let controlled = s.mode[j][last.clone()].iter().filter(|&&m| m == 0).count();
         let mse_last: f64 = s.err[j][last.clone()].iter().map(|e| e * e).sum::<f64>() / 400.0;
-        eprintln!("joint {}: MSE over the last second {mse_last:e}, under its controller {controlled} of 400 ticks", j + 1);
+        eprintln!(
+            "joint {}: MSE over the last second {mse_last:e}, under its controller {controlled} of 400 ticks",
+            j + 1
+        );
         assert!(controlled >= 396, "joint {} not under its controller at the end", j + 1);
         assert!(mse_last < [8.3325e-6, 1.5e-3][j], "joint {} not tracking at the end: {mse_last:e}", j + 1);
     }
@@ -238,7 +278,12 @@ fn ctl_names_a_missing_mesh_and_refuses_to_kill_a_joint_that_does_not_exist() {
     let _slot = realtime_slot();
     let (ok, out) = ctl("no-such-mesh-here", &["status"]);
     assert!(!ok && out.contains("no mesh named"), "{out}");
-    let mut run = MeshRun::start("launch/two_dof.toml", "ctlerr", &["--clock", "realtime", "--duration", "30"], Duration::from_secs(60));
+    let mut run = MeshRun::start(
+        "launch/two_dof.toml",
+        "ctlerr",
+        &["--clock", "realtime", "--duration", "30"],
+        Duration::from_secs(60),
+    );
     run.wait_line("running:");
     let mesh = run.mesh.clone();
     let (ok, out) = ctl(&mesh, &["kill", "7"]);
@@ -257,7 +302,12 @@ fn ctl_names_a_missing_mesh_and_refuses_to_kill_a_joint_that_does_not_exist() {
 fn sigint_or_sigterm_to_the_launcher_ends_every_process_and_leaves_nothing() {
     let _slot = realtime_slot();
     for sig in [libc::SIGINT, libc::SIGTERM] {
-        let mut run = MeshRun::start("launch/pa10_dnbc.toml", "signal", &["--clock", "realtime", "--duration", "60"], Duration::from_secs(60));
+        let mut run = MeshRun::start(
+            "launch/pa10_dnbc.toml",
+            "signal",
+            &["--clock", "realtime", "--duration", "60"],
+            Duration::from_secs(60),
+        );
         let procs = run.processes();
         run.wait_line("running:");
         std::thread::sleep(Duration::from_millis(500));

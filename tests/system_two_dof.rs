@@ -69,7 +69,11 @@ fn every_process_is_separate_and_a_dead_joint_without_restart_policy_stops_the_m
     unsafe { libc::kill(joint1 as libc::pid_t, libc::SIGKILL) };
     let ended = run.wait();
     assert!(!ended.success, "the launcher must fail when a joint dies");
-    assert!(ended.stderr.contains("joint 1") && ended.stderr.contains("signal 9") && ended.stderr.contains("policy never"), "stderr: {}", ended.stderr);
+    assert!(
+        ended.stderr.contains("joint 1") && ended.stderr.contains("signal 9") && ended.stderr.contains("policy never"),
+        "stderr: {}",
+        ended.stderr
+    );
     for (name, pid) in &procs {
         assert!(!alive(*pid), "{name} (pid {pid}) outlived the mesh");
     }
@@ -101,7 +105,10 @@ fn a_bad_launch_file_is_refused_naming_file_joint_and_key() {
         .unwrap();
     let stderr = String::from_utf8_lossy(&out.stderr);
     assert!(!out.status.success());
-    assert!(stderr.contains("bad.toml") && stderr.contains("joint 2") && stderr.contains("dnbc.k1"), "stderr: {stderr}");
+    assert!(
+        stderr.contains("bad.toml") && stderr.contains("joint 2") && stderr.contains("dnbc.k1"),
+        "stderr: {stderr}"
+    );
     assert!(!dir.join("out").exists(), "nothing may start from a refused file");
     let _ = std::fs::remove_dir_all(&dir);
 }
@@ -116,7 +123,10 @@ fn a_run_becomes_one_png_figure_per_joint() {
         let png = std::fs::read(out.join(format!("figures/joint{j}.png"))).expect("a figure per joint");
         assert_eq!(&png[..8], b"\x89PNG\r\n\x1a\n", "joint {j}: not a PNG");
         // 1200 x 900 by default (IHDR width and height, big-endian).
-        assert_eq!((u32::from_be_bytes(png[16..20].try_into().unwrap()), u32::from_be_bytes(png[20..24].try_into().unwrap())), (1200, 900));
+        assert_eq!(
+            (u32::from_be_bytes(png[16..20].try_into().unwrap()), u32::from_be_bytes(png[20..24].try_into().unwrap())),
+            (1200, 900)
+        );
         assert!(png.len() > 50_000, "joint {j}: a {} byte image has no plot in it", png.len());
     }
     // A folder that is not a run is refused with its name.

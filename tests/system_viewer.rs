@@ -19,7 +19,11 @@ fn repo() -> PathBuf {
 
 fn neuromesh() -> PathBuf {
     let exe = PathBuf::from(env!("CARGO_BIN_EXE_nm-logger")).with_file_name("neuromesh");
-    assert!(exe.exists(), "{} is not built: run `cargo test --release --workspace` (or build -p neuromesh first)", exe.display());
+    assert!(
+        exe.exists(),
+        "{} is not built: run `cargo test --release --workspace` (or build -p neuromesh first)",
+        exe.display()
+    );
     exe
 }
 
@@ -115,7 +119,8 @@ fn rows_per_entity(rrd: &std::path::Path) -> HashMap<String, usize> {
 #[test]
 fn a_run_recorded_to_rrd_has_every_joint_every_tick() {
     let rrd = std::env::temp_dir().join(format!("{}.rrd", unique("rrd")));
-    let mut run = Run::start("rrd", &["--duration", "2", "--save", &rrd.display().to_string()], Duration::from_secs(120));
+    let mut run =
+        Run::start("rrd", &["--duration", "2", "--save", &rrd.display().to_string()], Duration::from_secs(120));
     let (ok, stdout) = run.wait(|_| {});
     assert!(ok, "run failed:\n{stdout}");
     assert!(stdout.contains("nm-logger: done, 800 ticks logged, 0 lost"), "{stdout}");

@@ -71,10 +71,8 @@ pub fn setup_config(mesh: &str) -> Result<&'static Config, MeshError> {
     std::fs::write(&tmp, body)
         .and_then(|_| std::fs::rename(&tmp, &path))
         .map_err(|e| err(path.display().to_string(), e))?;
-    let file = FilePath::new(path.to_string_lossy().as_bytes())
-        .map_err(|e| err(path.display().to_string(), e))?;
-    let cfg = Config::setup_global_config_from_file(&file)
-        .map_err(|e| err(path.display().to_string(), e))?;
+    let file = FilePath::new(path.to_string_lossy().as_bytes()).map_err(|e| err(path.display().to_string(), e))?;
+    let cfg = Config::setup_global_config_from_file(&file).map_err(|e| err(path.display().to_string(), e))?;
     let want = iceoryx2_prefix(mesh);
     if cfg.global.prefix.to_string() != want {
         return Err(err("config", format!("global config already set with prefix {}", cfg.global.prefix)));
@@ -265,10 +263,7 @@ pub fn remove_mesh_files(mesh: &str) -> usize {
 /// Count the files of `mesh` still present under /dev/shm and /tmp/iceoryx2.
 pub fn count_mesh_files(mesh: &str) -> usize {
     let prefix = iceoryx2_prefix(mesh);
-    ["/dev/shm", "/tmp/iceoryx2"]
-        .iter()
-        .map(|d| walk(std::path::Path::new(d), &prefix, &mut |_| {}))
-        .sum()
+    ["/dev/shm", "/tmp/iceoryx2"].iter().map(|d| walk(std::path::Path::new(d), &prefix, &mut |_| {})).sum()
 }
 
 fn remove_prefixed(dir: &std::path::Path, prefix: &str) -> usize {

@@ -52,9 +52,7 @@ pub fn service_name(mesh: &str, id: ServiceId) -> String {
 /// Whether `mesh` is a usable mesh name: 1–48 characters of `[A-Za-z0-9_-]`
 /// (it becomes part of file names under /dev/shm).
 pub fn valid_mesh_name(mesh: &str) -> bool {
-    !mesh.is_empty()
-        && mesh.len() <= 48
-        && mesh.bytes().all(|b| b.is_ascii_alphanumeric() || b == b'_' || b == b'-')
+    !mesh.is_empty() && mesh.len() <= 48 && mesh.bytes().all(|b| b.is_ascii_alphanumeric() || b == b'_' || b == b'-')
 }
 
 /// The iceoryx2 file prefix of a mesh: every file it creates under /dev/shm and

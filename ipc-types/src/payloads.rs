@@ -108,7 +108,19 @@ impl JointCommand {
     /// transport without them (the bench's socket baseline) hands the gateway.
     pub fn torque(tick: u64, joint: u32, u: f64) -> Self {
         let nan = f64::NAN;
-        Self { tick, u, chi1: nan, chi2: nan, tracking_error: nan, ident_error: nan, surface: nan, trace_p: nan, weight_norm: nan, joint, status: command_status::OK }
+        Self {
+            tick,
+            u,
+            chi1: nan,
+            chi2: nan,
+            tracking_error: nan,
+            ident_error: nan,
+            surface: nan,
+            trace_p: nan,
+            weight_norm: nan,
+            joint,
+            status: command_status::OK,
+        }
     }
 }
 
@@ -368,5 +380,6 @@ pub fn get_str(b: &[u8]) -> String {
 }
 
 impl ProcessStatus {
-    pub const EMPTY: Self = Self { name: [0; 16], state: 0, pid: 0, restarts: 0, joint: 0, fallback_ticks: 0, last_fault: [0; 96] };
+    pub const EMPTY: Self =
+        Self { name: [0; 16], state: 0, pid: 0, restarts: 0, joint: 0, fallback_ticks: 0, last_fault: [0; 96] };
 }

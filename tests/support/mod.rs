@@ -181,7 +181,12 @@ pub fn check_complete_run(out: &std::path::Path, schemes: &[&str], ticks: u64) -
         let who = format!("joint {} ({})", j + 1, schemes[j]);
         assert_eq!(r["joint"].as_u64(), Some(j as u64 + 1));
         assert_eq!(r["scheme"].as_str(), Some(schemes[j]), "{who}");
-        assert!(f("mse") <= f("published_mse") && f("mse") > 0.0, "{who}: mse {} vs published {}", f("mse"), f("published_mse"));
+        assert!(
+            f("mse") <= f("published_mse") && f("mse") > 0.0,
+            "{who}: mse {} vs published {}",
+            f("mse"),
+            f("published_mse")
+        );
         assert!(f("max_abs_torque") <= f("torque_limit"), "{who}: |tau| {}", f("max_abs_torque"));
         assert_eq!(r["deadline_misses"].as_u64(), Some(0), "{who}");
         assert!(f("saturated_fraction") <= 0.01, "{who}: saturated {}", f("saturated_fraction"));
@@ -198,7 +203,8 @@ pub fn check_complete_run(out: &std::path::Path, schemes: &[&str], ticks: u64) -
 
 /// Run `neuromesh sim` (one process, no IPC) on a launch file.
 pub fn sim(launch: &str, out: &std::path::Path) {
-    let o = Command::new(NEUROMESH).current_dir(repo()).args(["sim", launch, "--out"]).arg(out).output().expect("run sim");
+    let o =
+        Command::new(NEUROMESH).current_dir(repo()).args(["sim", launch, "--out"]).arg(out).output().expect("run sim");
     assert!(o.status.success(), "sim failed: {}", String::from_utf8_lossy(&o.stderr));
 }
 
@@ -216,7 +222,10 @@ pub fn lockstep_run(launch: &str, tag: &str) -> (Ended, String) {
 /// The process names of the launcher's "processes:" line of a finished run.
 pub fn process_names(ended: &Ended) -> Vec<String> {
     let line = ended.stdout.lines().find(|l| l.starts_with("processes:")).expect("a processes: line");
-    line["processes:".len()..].split(',').filter_map(|p| p.trim().rsplit_once(' ').map(|(n, _)| n.to_string())).collect()
+    line["processes:".len()..]
+        .split(',')
+        .filter_map(|p| p.trim().rsplit_once(' ').map(|(n, _)| n.to_string()))
+        .collect()
 }
 
 /// A copy of a repository launch file with `extra` TOML appended (and the

@@ -15,7 +15,11 @@ use tools::{bench, plot, sim};
 use clap::{Parser, Subcommand};
 
 #[derive(Parser)]
-#[command(name = "neuromesh", version, about = "Decentralized neural control of robot arms: one process per joint over iceoryx2 shared memory")]
+#[command(
+    name = "neuromesh",
+    version,
+    about = "Decentralized neural control of robot arms: one process per joint over iceoryx2 shared memory"
+)]
 struct Cli {
     #[command(subcommand)]
     command: Command,

@@ -9,7 +9,8 @@ use nm_anat::Fault;
 /// `start-byte`, `trip J [upper|lower]`, `stuck J FRAMES`.
 pub fn parse_command(line: &str) -> Result<Fault, String> {
     let words: Vec<&str> = line.split_whitespace().collect();
-    let joint = |i: usize| words.get(i).and_then(|w| w.parse::<usize>().ok()).ok_or_else(|| format!("{line:?}: which joint?"));
+    let joint =
+        |i: usize| words.get(i).and_then(|w| w.parse::<usize>().ok()).ok_or_else(|| format!("{line:?}: which joint?"));
     match words.first().copied() {
         Some("drop") => Ok(Fault::Drop),
         Some("corrupt") => Ok(Fault::Corrupt),
@@ -20,7 +21,9 @@ pub fn parse_command(line: &str) -> Result<Fault, String> {
             let frames = words.get(2).and_then(|w| w.parse().ok()).unwrap_or(200);
             Ok(Fault::Stuck { joint: joint(1)?, frames })
         }
-        _ => Err(format!("{line:?}: commands are drop, corrupt, late, start-byte, trip J [upper|lower], stuck J FRAMES")),
+        _ => {
+            Err(format!("{line:?}: commands are drop, corrupt, late, start-byte, trip J [upper|lower], stuck J FRAMES"))
+        }
     }
 }
 

@@ -58,7 +58,8 @@ pub fn run(args: &DeviceArgs) -> anyhow::Result<()> {
         bail!("{file}: the virtual ANAT needs backend = \"anat\" and a [plant.serial] section");
     };
     let virt = launch.plant.virtual_device.clone().unwrap_or_default();
-    let dev = virtual_anat(&launch, device_faults(&virt, args.fault_rate, launch.run.period)?).with_context(|| file.to_string())?;
+    let dev = virtual_anat(&launch, device_faults(&virt, args.fault_rate, launch.run.period)?)
+        .with_context(|| file.to_string())?;
     let n = launch.robot().joints();
     let pty = Pty::open().context("cannot open a pseudo-terminal")?;
     publish_path(&pty, args.path_file.as_deref())?;
@@ -66,7 +67,13 @@ pub fn run(args: &DeviceArgs) -> anyhow::Result<()> {
     // gateway reads the same key to know how soon a reply can come.
     let pace = virt.line_rate;
     let period = launch.run.period;
-    eprintln!("anat device: {} cards on {} ({} baud{}), T = {period} s", n, pty.path.display(), serial.baud, if pace { "" } else { ", no line pacing" });
+    eprintln!(
+        "anat device: {} cards on {} ({} baud{}), T = {period} s",
+        n,
+        pty.path.display(),
+        serial.baud,
+        if pace { "" } else { ", no line pacing" }
+    );
     let commands = commands::stdin_commands();
     // The device stands for hardware that is always on time: it runs at the
     // mesh's real-time priority when the mesh does.
@@ -120,7 +127,8 @@ fn publish_path(pty: &Pty, path_file: Option<&Path>) -> anyhow::Result<()> {
     std::io::stdout().flush()?;
     if let Some(p) = path_file {
         let tmp = p.with_extension("tmp");
-        std::fs::write(&tmp, pty.path.display().to_string()).with_context(|| format!("cannot write {}", tmp.display()))?;
+        std::fs::write(&tmp, pty.path.display().to_string())
+            .with_context(|| format!("cannot write {}", tmp.display()))?;
         std::fs::rename(&tmp, p).with_context(|| format!("cannot write {}", p.display()))?;
     }
     Ok(())

@@ -5,8 +5,7 @@
 
 use crate::filter::{Svf, SvfConfig};
 use crate::wire::{
-    check_cards, decode_card, prismatic_position, rotative_position, JointKind, JointWire,
-    WireError, CARD_BYTES,
+    check_cards, decode_card, prismatic_position, rotative_position, JointKind, JointWire, WireError, CARD_BYTES,
 };
 use serde::{Deserialize, Serialize};
 use std::fmt;
@@ -30,12 +29,7 @@ pub struct DecoderConfig {
 
 impl Default for DecoderConfig {
     fn default() -> Self {
-        Self {
-            svf: SvfConfig::default(),
-            stuck_periods: 200,
-            stuck_pwm: 0.3,
-            switch_periods: 2,
-        }
+        Self { svf: SvfConfig::default(), stuck_periods: 200, stuck_pwm: 0.3, switch_periods: 2 }
     }
 }
 
@@ -117,25 +111,17 @@ impl PeriodOutcome {
     /// The faults of this period, most serious first (no allocation).
     pub fn faults(&self, n: usize) -> impl Iterator<Item = LinkFault> + '_ {
         let link = [
-            (!self.length_ok).then_some(LinkFault::WrongLength {
-                expected: CARD_BYTES * n,
-                got: self.got,
-            }),
+            (!self.length_ok).then_some(LinkFault::WrongLength { expected: CARD_BYTES * n, got: self.got }),
             (!self.period_ok).then_some(LinkFault::BadPeriod),
         ];
         let bit = |m: u8, j: usize| m & (1 << j) != 0;
         let cards = (0..n.min(8)).flat_map(move |j| {
             let joint = j + 1;
             [
-                (self.length_ok && self.period_ok && bit(self.bad_cards, j))
-                    .then_some(LinkFault::BadCard { joint }),
+                (self.length_ok && self.period_ok && bit(self.bad_cards, j)).then_some(LinkFault::BadCard { joint }),
                 bit(self.stuck, j).then_some(LinkFault::EncoderStuck { joint }),
-                bit(self.lower_switches, j).then_some(LinkFault::LimitSwitch {
-                    joint,
-                    upper: false,
-                }),
-                bit(self.upper_switches, j)
-                    .then_some(LinkFault::LimitSwitch { joint, upper: true }),
+                bit(self.lower_switches, j).then_some(LinkFault::LimitSwitch { joint, upper: false }),
+                bit(self.upper_switches, j).then_some(LinkFault::LimitSwitch { joint, upper: true }),
             ]
         });
         link.into_iter().chain(cards).flatten()
@@ -191,15 +177,10 @@ impl ReplyDecoder {
             w.validate(j + 1)?;
         }
         if !(cfg.stuck_pwm.is_finite() && cfg.stuck_pwm >= 0.0) {
-            return Err(WireError::Config {
-                joint: 0,
-                what: "stuck_pwm must be finite and >= 0",
-            });
+            return Err(WireError::Config { joint: 0, what: "stuck_pwm must be finite and >= 0" });
         }
-        let svf = Svf::new(&cfg.svf, period).ok_or(WireError::Config {
-            joint: 0,
-            what: "SVF bandwidth, damping and period must be finite and > 0",
-        })?;
+        let svf = Svf::new(&cfg.svf, period)
+            .ok_or(WireError::Config { joint: 0, what: "SVF bandwidth, damping and period must be finite and > 0" })?;
         let svf: Vec<Svf> = wires
             .iter()
             .map(|w| {
@@ -252,15 +233,9 @@ impl ReplyDecoder {
     /// bad reading holds its position and its SVF runs open-loop.
     pub fn decode(&mut self, reply: &[u8], period: f64) -> PeriodOutcome {
         let n = self.wires.len();
-        let period_ok =
-            period.is_finite() && period > 0.0 && self.svf.iter_mut().all(|f| f.set_period(period));
+        let period_ok = period.is_finite() && period > 0.0 && self.svf.iter_mut().all(|f| f.set_period(period));
         let length_ok = reply.len() == CARD_BYTES * n;
-        let mut out = PeriodOutcome {
-            got: reply.len(),
-            length_ok,
-            period_ok,
-            ..Default::default()
-        };
+        let mut out = PeriodOutcome { got: reply.len(), length_ok, period_ok, ..Default::default() };
         for j in 0..n {
             let ok = period_ok && length_ok && {
                 let mut b = [0u8; CARD_BYTES];
@@ -292,19 +267,14 @@ impl ReplyDecoder {
     /// the wrong length; `length_ok` is false whatever `got` is.
     pub fn record_wrong_length(&mut self, got: usize, period: f64) -> PeriodOutcome {
         let n = self.wires.len();
-        let period_ok =
-            period.is_finite() && period > 0.0 && self.svf.iter_mut().all(|f| f.set_period(period));
+        let period_ok = period.is_finite() && period > 0.0 && self.svf.iter_mut().all(|f| f.set_period(period));
         for j in 0..n {
             self.hold(j, period_ok.then_some(period));
         }
         self.periods += 1;
         self.bad_periods += 1;
         self.consecutive_bad += 1;
-        let bits = |v: &[bool]| {
-            v.iter()
-                .enumerate()
-                .fold(0u8, |m, (j, &b)| m | (b as u8) << j)
-        };
+        let bits = |v: &[bool]| v.iter().enumerate().fold(0u8, |m, (j, &b)| m | (b as u8) << j);
         PeriodOutcome {
             got,
             length_ok: false,
@@ -379,13 +349,8 @@ impl ReplyDecoder {
         if self.has_good[j] && !((pos - self.q_good[j]).abs() <= w.max_step(period) * elapsed) {
             return false;
         }
-        let stuck_candidate =
-            self.last_raw[j] == Some(r.count_raw) && self.pwm_frac[j] >= self.cfg.stuck_pwm;
-        self.stuck_run[j] = if stuck_candidate {
-            self.stuck_run[j].saturating_add(1)
-        } else {
-            0
-        };
+        let stuck_candidate = self.last_raw[j] == Some(r.count_raw) && self.pwm_frac[j] >= self.cfg.stuck_pwm;
+        self.stuck_run[j] = if stuck_candidate { self.stuck_run[j].saturating_add(1) } else { 0 };
         if self.cfg.stuck_periods > 0 && self.stuck_run[j] >= self.cfg.stuck_periods {
             self.stuck[j] = true;
         }
@@ -480,22 +445,12 @@ mod tests {
     fn wires() -> Vec<JointWire> {
         vec![
             JointWire::for_joint(true, 1e-5, 500.0, (0.57, 1.27), 0.5, 0.9),
-            JointWire::for_joint(
-                false,
-                std::f64::consts::TAU / 409600.0,
-                60.0,
-                (-1.6, 1.6),
-                2.0,
-                0.0,
-            ),
+            JointWire::for_joint(false, std::f64::consts::TAU / 409600.0, 60.0, (-1.6, 1.6), 2.0, 0.0),
         ]
     }
 
     fn reply(ws: &[JointWire], q: &[f64]) -> Vec<u8> {
-        ws.iter()
-            .zip(q)
-            .flat_map(|(w, &q)| encode_card(w, q, 0.0, false, false))
-            .collect()
+        ws.iter().zip(q).flat_map(|(w, &q)| encode_card(w, q, 0.0, false, false)).collect()
     }
 
     #[test]
@@ -510,20 +465,11 @@ mod tests {
         let t1 = v / a;
         for k in 0..150 {
             let tk = t * k as f64;
-            let s = if tk < t1 {
-                0.5 * a * tk * tk
-            } else {
-                0.5 * a * t1 * t1 + v * (tk - t1)
-            };
+            let s = if tk < t1 { 0.5 * a * tk * tk } else { 0.5 * a * t1 * t1 + v * (tk - t1) };
             let q = [0.9 + s, 0.1];
             let o = d.decode(&reply(&ws, &q), t);
             assert!(o.is_good(), "period {k}: {o:?}");
-            assert!(
-                (d.q()[0] - q[0]).abs() <= 1e-5 + 1e-12,
-                "{} vs {}",
-                d.q()[0],
-                q[0]
-            );
+            assert!((d.q()[0] - q[0]).abs() <= 1e-5 + 1e-12, "{} vs {}", d.q()[0], q[0]);
         }
         assert!(d.turns()[0] > 60, "{}", d.turns()[0]);
         assert!((d.dq()[0] - v).abs() < 0.01, "{}", d.dq()[0]);
@@ -569,10 +515,7 @@ mod tests {
     #[test]
     fn stuck_detector() {
         let ws = wires();
-        let cfg = DecoderConfig {
-            stuck_periods: 10,
-            ..Default::default()
-        };
+        let cfg = DecoderConfig { stuck_periods: 10, ..Default::default() };
         let mut d = ReplyDecoder::new(ws.clone(), cfg, 0.005).unwrap();
         let r = reply(&ws, &[0.9, 0.1]);
         for _ in 0..20 {
@@ -586,8 +529,6 @@ mod tests {
         }
         let o = d.decode(&r, 0.005);
         assert_eq!(d.stuck(), &[false, true]);
-        assert!(o
-            .faults(2)
-            .any(|f| f == LinkFault::EncoderStuck { joint: 2 }));
+        assert!(o.faults(2).any(|f| f == LinkFault::EncoderStuck { joint: 2 }));
     }
 }

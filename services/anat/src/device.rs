@@ -2,9 +2,7 @@
 //! injection, plus a byte-level [`Framer`] for the device's input. Pure: no
 //! I/O, no clock (delays are returned to the caller as seconds).
 
-use crate::wire::{
-    check_cards, decode_pwm, encode_card, JointWire, WireError, CARD_BYTES, START_BYTE,
-};
+use crate::wire::{check_cards, decode_pwm, encode_card, JointWire, WireError, CARD_BYTES, START_BYTE};
 use nm_dynamics::{ArmSimulator, Dynamics};
 use serde::{Deserialize, Serialize};
 
@@ -172,11 +170,7 @@ impl<D: Dynamics> VirtualAnat<D> {
         let n = wires.len();
         check_cards(n)?;
         if sim.model.dof() != n {
-            return Err(WireError::Length {
-                what: "wires (one per model joint)",
-                expected: sim.model.dof(),
-                got: n,
-            });
+            return Err(WireError::Length { what: "wires (one per model joint)", expected: sim.model.dof(), got: n });
         }
         for (j, w) in wires.iter().enumerate() {
             w.validate(j + 1)?;
@@ -202,10 +196,7 @@ impl<D: Dynamics> VirtualAnat<D> {
             })
             .collect();
         Ok(Self {
-            switches: wires
-                .iter()
-                .map(|w| (w.position_limits.0 - 0.01, w.position_limits.1 + 0.01))
-                .collect(),
+            switches: wires.iter().map(|w| (w.position_limits.0 - 0.01, w.position_limits.1 + 0.01)).collect(),
             latched: vec![(false, false); n],
             rng: SplitMix64(cfg.seed),
             pending: Vec::with_capacity(8),
@@ -256,11 +247,7 @@ impl<D: Dynamics> VirtualAnat<D> {
             return FrameAction::Ignored;
         }
         self.collect_faults();
-        for (u, (w, &b)) in self
-            .torque
-            .iter_mut()
-            .zip(self.wires.iter().zip(&frame[1..]))
-        {
+        for (u, (w, &b)) in self.torque.iter_mut().zip(self.wires.iter().zip(&frame[1..])) {
             *u = decode_pwm(w, b);
         }
         if !self.sim.step(&self.torque, self.period) {
@@ -359,11 +346,7 @@ impl<D: Dynamics> VirtualAnat<D> {
         let first = self.rng.below(reply.len());
         let count = 1 + self.rng.below(2);
         for i in 0..count {
-            let at = if i == 0 {
-                first
-            } else {
-                (first + 1 + self.rng.below(reply.len().max(2) - 1)) % reply.len()
-            };
+            let at = if i == 0 { first } else { (first + 1 + self.rng.below(reply.len().max(2) - 1)) % reply.len() };
             let bits = 1 + self.rng.below(3) as u32;
             let mut m = 0u8;
             while m.count_ones() < bits {
@@ -423,12 +406,7 @@ pub struct Framer {
 impl Framer {
     /// A framer for frames of `1 + n` bytes.
     pub fn new(n: usize) -> Self {
-        Self {
-            len: 1 + n,
-            buf: Vec::with_capacity(1 + n),
-            discarded: 0,
-            frames: 0,
-        }
+        Self { len: 1 + n, buf: Vec::with_capacity(1 + n), discarded: 0, frames: 0 }
     }
 
     /// Feeds `chunk`, calling `on_frame` with each complete frame in order.

@@ -42,10 +42,7 @@ pub struct SvfConfig {
 
 impl Default for SvfConfig {
     fn default() -> Self {
-        Self {
-            bandwidth_hz: 200.0,
-            damping: 0.9,
-        }
+        Self { bandwidth_hz: 200.0, damping: 0.9 }
     }
 }
 
@@ -63,10 +60,7 @@ pub fn discretize(omega: f64, zeta: f64, period: f64) -> Option<Discrete> {
     let z = delta * t * t;
     let (ech, esh) = if z.abs() < 1e-6 {
         let e = (s * t).exp();
-        (
-            e * (1.0 + z / 2.0 + z * z / 24.0),
-            e * t * (1.0 + z / 6.0 + z * z / 120.0),
-        )
+        (e * (1.0 + z / 2.0 + z * z / 24.0), e * t * (1.0 + z / 6.0 + z * z / 120.0))
     } else if delta > 0.0 {
         // e^{sT} cosh(rT) and e^{sT} sinh(rT)/r without overflow (s + r <= 0).
         let r = delta.sqrt();
@@ -79,16 +73,11 @@ pub fn discretize(omega: f64, zeta: f64, period: f64) -> Option<Discrete> {
         (e * (r * t).cos(), e * (r * t).sin() / r)
     };
     let zw = zeta * omega;
-    let phi = [
-        [ech + esh * zw, esh],
-        [-esh * omega * omega, ech - esh * zw],
-    ];
+    let phi = [[ech + esh * zw, esh], [-esh * omega * omega, ech - esh * zw]];
     let g0 = [1.0 - phi[0][0], -phi[1][0]];
     let c = [2.0 * zeta / omega, -1.0];
-    let g1 = [
-        1.0 + ((phi[0][0] - 1.0) * c[0] + phi[0][1] * c[1]) / t,
-        (phi[1][0] * c[0] + (phi[1][1] - 1.0) * c[1]) / t,
-    ];
+    let g1 =
+        [1.0 + ((phi[0][0] - 1.0) * c[0] + phi[0][1] * c[1]) / t, (phi[1][0] * c[0] + (phi[1][1] - 1.0) * c[1]) / t];
     Some(Discrete { phi, g0, g1 })
 }
 
@@ -131,14 +120,7 @@ impl Svf {
     pub fn new(cfg: &SvfConfig, period: f64) -> Option<Self> {
         let omega = std::f64::consts::TAU * cfg.bandwidth_hz;
         let d = discretize(omega, cfg.damping, period)?;
-        Some(Self {
-            omega,
-            zeta: cfg.damping,
-            period,
-            d,
-            x: [0.0; 2],
-            input: 0.0,
-        })
+        Some(Self { omega, zeta: cfg.damping, period, d, x: [0.0; 2], input: 0.0 })
     }
 
     /// Re-discretizes for a new period (s) if it differs; false (unchanged)
@@ -199,14 +181,7 @@ mod tests {
     use super::*;
 
     /// RK4 of the ODE with the input linear from q0 to q1 over [0, t].
-    fn rk4(
-        omega: f64,
-        zeta: f64,
-        x: [f64; 2],
-        (q0, q1): (f64, f64),
-        t: f64,
-        steps: usize,
-    ) -> [f64; 2] {
+    fn rk4(omega: f64, zeta: f64, x: [f64; 2], (q0, q1): (f64, f64), t: f64, steps: usize) -> [f64; 2] {
         let f = |s: f64, x: [f64; 2]| {
             let q = q0 + (q1 - q0) * s / t;
             [x[1], omega * omega * (q - x[0]) - 2.0 * zeta * omega * x[1]]
@@ -216,14 +191,8 @@ mod tests {
         for i in 0..steps {
             let s = i as f64 * h;
             let k1 = f(s, x);
-            let k2 = f(
-                s + h / 2.0,
-                [x[0] + h / 2.0 * k1[0], x[1] + h / 2.0 * k1[1]],
-            );
-            let k3 = f(
-                s + h / 2.0,
-                [x[0] + h / 2.0 * k2[0], x[1] + h / 2.0 * k2[1]],
-            );
+            let k2 = f(s + h / 2.0, [x[0] + h / 2.0 * k1[0], x[1] + h / 2.0 * k1[1]]);
+            let k3 = f(s + h / 2.0, [x[0] + h / 2.0 * k2[0], x[1] + h / 2.0 * k2[1]]);
             let k4 = f(s + h, [x[0] + h * k3[0], x[1] + h * k3[1]]);
             for i in 0..2 {
                 x[i] += h / 6.0 * (k1[i] + 2.0 * k2[i] + 2.0 * k3[i] + k4[i]);
@@ -242,14 +211,8 @@ mod tests {
                 for q in [(1.2, 1.2), (1.2, -0.7)] {
                     let exact = rk4(omega, zeta, x0, q, t, 20_000);
                     let d = dis.step(x0, q.0, q.1);
-                    assert!(
-                        (d[0] - exact[0]).abs() < 1e-6,
-                        "ζ={zeta} ωT={wt}: {d:?} vs {exact:?}"
-                    );
-                    assert!(
-                        (d[1] - exact[1]).abs() < 1e-6,
-                        "ζ={zeta} ωT={wt}: {d:?} vs {exact:?}"
-                    );
+                    assert!((d[0] - exact[0]).abs() < 1e-6, "ζ={zeta} ωT={wt}: {d:?} vs {exact:?}");
+                    assert!((d[1] - exact[1]).abs() < 1e-6, "ζ={zeta} ωT={wt}: {d:?} vs {exact:?}");
                 }
             }
         }
@@ -263,11 +226,7 @@ mod tests {
         for k in 0..400 {
             f.update(v * k as f64 * t);
         }
-        assert!(
-            (f.velocity() - v).abs() < 1e-9 * v + 1e-12,
-            "{}",
-            f.velocity()
-        );
+        assert!((f.velocity() - v).abs() < 1e-9 * v + 1e-12, "{}", f.velocity());
     }
 
     #[test]
@@ -289,16 +248,8 @@ mod tests {
                 }
             }
         }
-        let lag = if lag > std::f64::consts::PI {
-            lag - std::f64::consts::TAU
-        } else {
-            lag
-        };
-        assert!(
-            (peak / (a * w) - 1.0).abs() < 0.02,
-            "gain {}",
-            peak / (a * w)
-        );
+        let lag = if lag > std::f64::consts::PI { lag - std::f64::consts::TAU } else { lag };
+        assert!((peak / (a * w) - 1.0).abs() < 0.02, "gain {}", peak / (a * w));
         assert!(lag > 0.0 && lag < 0.1, "phase lag {lag} rad");
     }
 
@@ -306,22 +257,13 @@ mod tests {
     fn stable_up_to_omega_t_10() {
         for wt in [0.1, 1.0, 3.0, 6.0, 10.0] {
             for zeta in [0.2, 0.9, 1.0, 3.0] {
-                let mut f = Svf::new(
-                    &SvfConfig {
-                        bandwidth_hz: wt / std::f64::consts::TAU,
-                        damping: zeta,
-                    },
-                    1.0,
-                )
-                .unwrap();
+                let mut f =
+                    Svf::new(&SvfConfig { bandwidth_hz: wt / std::f64::consts::TAU, damping: zeta }, 1.0).unwrap();
                 f.reset(5.0);
                 for _ in 0..2000 {
                     f.update(1.0);
                 }
-                assert!(
-                    (f.position() - 1.0).abs() < 1e-6 && f.velocity().abs() < 1e-6,
-                    "ωT={wt} ζ={zeta}"
-                );
+                assert!((f.position() - 1.0).abs() < 1e-6 && f.velocity().abs() < 1e-6, "ωT={wt} ζ={zeta}");
                 let p = f.discrete().phi;
                 let (tr, det) = (p[0][0] + p[1][1], p[0][0] * p[1][1] - p[0][1] * p[1][0]);
                 assert!(det < 1.0 && tr.abs() < 1.0 + det, "Jury: ωT={wt} ζ={zeta}");

@@ -61,7 +61,6 @@ pub use decoder::{DecoderConfig, LinkFault, PeriodOutcome, ReplyDecoder};
 pub use device::{exchange_time, line_time, Fault, FaultConfig, FrameAction, Framer, InjectedCounts, VirtualAnat};
 pub use filter::{Discrete, Svf, SvfConfig};
 pub use wire::{
-    decode_card, decode_pwm, encode_card, encode_command, encode_pwm, ByteOrder, CardReading,
-    JointKind, JointWire, JointWireOverrides, PwmMapping, WireError, CARD_BYTES, MAX_CARDS,
-    START_BYTE,
+    decode_card, decode_pwm, encode_card, encode_command, encode_pwm, ByteOrder, CardReading, JointKind, JointWire,
+    JointWireOverrides, PwmMapping, WireError, CARD_BYTES, MAX_CARDS, START_BYTE,
 };

@@ -114,14 +114,7 @@ impl JointWireOverrides {
         macro_rules! set {
             ($($f:ident),*) => { $(if let Some(v) = self.$f { w.$f = v; })* };
         }
-        set!(
-            kind,
-            encoder_order,
-            resolution,
-            counts_per_turn,
-            zero,
-            current_order
-        );
+        set!(kind, encoder_order, resolution, counts_per_turn, zero, current_order);
         set!(amps_per_count, pwm, torque_per_amp);
         if self.max_step.is_some() {
             w.max_step = self.max_step;
@@ -166,18 +159,11 @@ impl fmt::Display for WireError {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
         match *self {
             Self::CardCount { n } => write!(f, "ANAT link: {n} cards, need 1..={MAX_CARDS}"),
-            Self::Length {
-                what,
-                expected,
-                got,
-            } => {
+            Self::Length { what, expected, got } => {
                 write!(f, "ANAT link: {what} has length {got}, need {expected}")
             }
             Self::NonFiniteTorque { joint, value } => {
-                write!(
-                    f,
-                    "ANAT joint {joint}: torque {value} is not finite, not encoded"
-                )
+                write!(f, "ANAT joint {joint}: torque {value} is not finite, not encoded")
             }
             Self::Config { joint: 0, what } => write!(f, "ANAT link: {what}"),
             Self::Config { joint, what } => write!(f, "ANAT joint {joint}: {what}"),
@@ -215,11 +201,7 @@ impl JointWire {
         zero: f64,
     ) -> Self {
         Self {
-            kind: if prismatic {
-                JointKind::Prismatic
-            } else {
-                JointKind::Rotative
-            },
+            kind: if prismatic { JointKind::Prismatic } else { JointKind::Rotative },
             encoder_order: ByteOrder::Big,
             resolution,
             counts_per_turn: 500,
@@ -266,8 +248,7 @@ impl JointWire {
     /// Largest plausible change in one period `period` (s):
     /// `max_step`, or `3 · velocity_limit · period + 10 · resolution`.
     pub fn max_step(&self, period: f64) -> f64 {
-        self.max_step
-            .unwrap_or(3.0 * self.velocity_limit * period + 10.0 * self.resolution)
+        self.max_step.unwrap_or(3.0 * self.velocity_limit * period + 10.0 * self.resolution)
     }
 
     /// Plausible positions: the limits widened by 20 % of the range each side.
@@ -286,9 +267,7 @@ pub fn encode_pwm(w: &JointWire, u: f64) -> Option<u8> {
         return None;
     }
     let e = w.effort_limit;
-    let p = (u.clamp(-e, e) / e * PWM_FULL)
-        .round()
-        .clamp(-PWM_FULL, PWM_FULL) as i32;
+    let p = (u.clamp(-e, e) / e * PWM_FULL).round().clamp(-PWM_FULL, PWM_FULL) as i32;
     Some(match w.pwm {
         PwmMapping::Signed => p as i8 as u8,
         PwmMapping::Offset => (p + 128) as u8,
@@ -311,33 +290,18 @@ pub fn decode_pwm(w: &JointWire, b: u8) -> f64 {
 /// Fails if `n = wires.len()` is not in 1..=8, `torques.len() != n`,
 /// `out.len() < 1 + n`, or a torque is not finite (naming the joint; the
 /// contents of `out` are then unspecified and must not be sent).
-pub fn encode_command(
-    wires: &[JointWire],
-    torques: &[f64],
-    out: &mut [u8],
-) -> Result<usize, WireError> {
+pub fn encode_command(wires: &[JointWire], torques: &[f64], out: &mut [u8]) -> Result<usize, WireError> {
     let n = wires.len();
     check_cards(n)?;
     if torques.len() != n {
-        return Err(WireError::Length {
-            what: "torques",
-            expected: n,
-            got: torques.len(),
-        });
+        return Err(WireError::Length { what: "torques", expected: n, got: torques.len() });
     }
     if out.len() < n + 1 {
-        return Err(WireError::Length {
-            what: "command buffer",
-            expected: n + 1,
-            got: out.len(),
-        });
+        return Err(WireError::Length { what: "command buffer", expected: n + 1, got: out.len() });
     }
     out[0] = START_BYTE;
     for (j, (w, &u)) in wires.iter().zip(torques).enumerate() {
-        out[1 + j] = encode_pwm(w, u).ok_or(WireError::NonFiniteTorque {
-            joint: j + 1,
-            value: u,
-        })?;
+        out[1 + j] = encode_pwm(w, u).ok_or(WireError::NonFiniteTorque { joint: j + 1, value: u })?;
     }
     Ok(n + 1)
 }
@@ -409,24 +373,14 @@ pub fn total_counts(w: &JointWire, q: f64) -> i64 {
 /// modulo `counts_per_turn`, the rotative one saturated to 24 bits signed),
 /// current `current_a` (A, rounded to the ADC and clamped to 12 bits) and
 /// the switch bits. No turn state is needed: the device knows `q`.
-pub fn encode_card(
-    w: &JointWire,
-    q: f64,
-    current_a: f64,
-    lower: bool,
-    upper: bool,
-) -> [u8; CARD_BYTES] {
+pub fn encode_card(w: &JointWire, q: f64, current_a: f64, lower: bool, upper: bool) -> [u8; CARD_BYTES] {
     let k = total_counts(w, q);
     let raw = match w.kind {
         JointKind::Rotative => (k as f64).clamp(I24_MIN, I24_MAX) as i32 as u32 & COUNT_MASK,
         JointKind::Prismatic => k.rem_euclid(w.counts_per_turn.max(1) as i64) as u32 & COUNT_MASK,
     };
     let adc = (current_a / w.amps_per_count).round();
-    let adc = if adc.is_finite() {
-        (adc as i64 + CURRENT_ZERO as i64).clamp(0, 4095)
-    } else {
-        2048
-    };
+    let adc = if adc.is_finite() { (adc as i64 + CURRENT_ZERO as i64).clamp(0, 4095) } else { 2048 };
     let word = adc as u16 | (lower as u16) << 14 | (upper as u16) << 15;
     let e = match w.encoder_order {
         ByteOrder::Big => {
@@ -489,10 +443,7 @@ mod tests {
         w.kind = JointKind::Rotative;
         let b = encode_card(&w, w.zero - 3.0 * w.resolution, 1.5, false, true);
         let r = decode_card(&w, b);
-        assert_eq!(
-            rotative_position(&w, r.count_raw),
-            w.zero - 3.0 * w.resolution
-        );
+        assert_eq!(rotative_position(&w, r.count_raw), w.zero - 3.0 * w.resolution);
         assert!((r.current_a - 1.5).abs() < 1e-9 && r.upper_switch && !r.lower_switch);
         assert!(!r.reserved_bits);
         let r = decode_card(&w, [0, 0, 0, 0x00, 0x30]);
@@ -505,14 +456,10 @@ mod tests {
     #[test]
     fn overrides_apply_and_refuse_unknown_fields() {
         let o: JointWireOverrides =
-            toml::from_str("encoder_order = \"little\"\npwm = \"offset\"\ncounts_per_turn = 1000")
-                .unwrap();
+            toml::from_str("encoder_order = \"little\"\npwm = \"offset\"\ncounts_per_turn = 1000").unwrap();
         let mut w = lift();
         o.apply(&mut w);
-        assert_eq!(
-            (w.encoder_order, w.pwm, w.counts_per_turn),
-            (ByteOrder::Little, PwmMapping::Offset, 1000)
-        );
+        assert_eq!((w.encoder_order, w.pwm, w.counts_per_turn), (ByteOrder::Little, PwmMapping::Offset, 1000));
         assert_eq!(w.current_order, ByteOrder::Little);
         assert!(toml::from_str::<JointWireOverrides>("bogus = 1").is_err());
         assert!(toml::from_str::<JointWireOverrides>("").is_ok());

@@ -30,10 +30,7 @@ fn reply_is_the_state_after_one_period() {
     let mut bad = cmd(&u);
     bad[0] = b'?';
     assert_eq!(dev.on_frame(&bad, &mut reply), FrameAction::Ignored);
-    assert_eq!(
-        dev.on_frame(&cmd(&u)[..5], &mut reply),
-        FrameAction::Ignored
-    );
+    assert_eq!(dev.on_frame(&cmd(&u)[..5], &mut reply), FrameAction::Ignored);
     assert_eq!(dev.frames(), 1);
 }
 
@@ -44,39 +41,20 @@ fn scheduled_faults_are_detected() {
             (3, Fault::Drop),
             (5, Fault::StartByte),
             (7, Fault::Late),
-            (
-                9,
-                Fault::Trip {
-                    joint: 2,
-                    upper: true,
-                },
-            ),
-            (
-                20,
-                Fault::Stuck {
-                    joint: 3,
-                    frames: 30,
-                },
-            ),
+            (9, Fault::Trip { joint: 2, upper: true }),
+            (20, Fault::Stuck { joint: 3, frames: 30 }),
         ],
         ..Default::default()
     };
     let mut dev = device(faults);
-    let cfg = DecoderConfig {
-        stuck_periods: 20,
-        ..Default::default()
-    };
+    let cfg = DecoderConfig { stuck_periods: 20, ..Default::default() };
     let mut dec = ReplyDecoder::new(anat_wires(), cfg, T).unwrap();
     let mut reply = Vec::new();
     let u = [0.0, 0.0, 20.0, 0.0, 0.0]; // 0.5 of full scale on joint 3
     for k in 0..60u64 {
         let a = dev.on_frame(&cmd(&u), &mut reply);
         dec.commanded(&u);
-        let r: &[u8] = if a == FrameAction::NoReply {
-            &[]
-        } else {
-            &reply
-        };
+        let r: &[u8] = if a == FrameAction::NoReply { &[] } else { &reply };
         let o = dec.decode(r, T);
         match k {
             3 => assert_eq!(a, FrameAction::NoReply),
@@ -84,11 +62,7 @@ fn scheduled_faults_are_detected() {
             7 => assert_eq!(a, FrameAction::ReplyAfter(1.5 * T)),
             // The switch counts as tripped on its second reading in a row.
             9 => assert!(!o.faults(5).any(|f| matches!(f, LinkFault::LimitSwitch { .. }))),
-            10 => assert!(o.faults(5).any(|f| f
-                == LinkFault::LimitSwitch {
-                    joint: 2,
-                    upper: true
-                })),
+            10 => assert!(o.faults(5).any(|f| f == LinkFault::LimitSwitch { joint: 2, upper: true })),
             _ => {}
         }
         if k == 45 {
@@ -102,10 +76,7 @@ fn scheduled_faults_are_detected() {
     assert_eq!(dec.bad_periods(), 2 + after_release);
     assert!((dec.q()[2] - dev.sim().q()[2]).abs() < 1e-4);
     let i = dev.injected();
-    assert_eq!(
-        (i.drop, i.start_byte, i.late, i.trip, i.stuck),
-        (1, 1, 1, 1, 1)
-    );
+    assert_eq!((i.drop, i.start_byte, i.late, i.trip, i.stuck), (1, 1, 1, 1, 1));
 }
 
 #[test]
@@ -122,14 +93,7 @@ fn random_faults_are_deterministic_and_counted() {
         let mut reply = Vec::new();
         for _ in 0..2000 {
             let a = dev.on_frame(&cmd(&[0.0; 5]), &mut reply);
-            dec.decode(
-                if a == FrameAction::NoReply {
-                    &[]
-                } else {
-                    &reply
-                },
-                T,
-            );
+            dec.decode(if a == FrameAction::NoReply { &[] } else { &reply }, T);
         }
         (dev.injected(), dec.bad_periods(), dev.sim().q().to_vec())
     };
@@ -139,14 +103,8 @@ fn random_faults_are_deterministic_and_counted() {
     assert!((300..500).contains(&total), "{a:?}");
     // Drops and stray bytes are always caught; some bit flips are not (e.g. in
     // a current's low bits or an encoder's LSB) — they are plausible readings.
-    assert!(
-        bad >= a.drop + a.start_byte && bad <= total,
-        "bad {bad}, {a:?}"
-    );
-    assert!(
-        bad > a.drop + a.start_byte + a.corrupt / 4,
-        "bad {bad}, {a:?}"
-    );
+    assert!(bad >= a.drop + a.start_byte && bad <= total, "bad {bad}, {a:?}");
+    assert!(bad > a.drop + a.start_byte + a.corrupt / 4, "bad {bad}, {a:?}");
 }
 
 #[test]
@@ -160,29 +118,11 @@ fn fault_config_from_toml() {
         "#,
     )
     .unwrap();
-    assert_eq!(
-        c.kinds[2],
-        Fault::Stuck {
-            joint: 2,
-            frames: 10
-        }
-    );
-    assert_eq!(
-        c.schedule[1],
-        (
-            7,
-            Fault::Trip {
-                joint: 1,
-                upper: true
-            }
-        )
-    );
+    assert_eq!(c.kinds[2], Fault::Stuck { joint: 2, frames: 10 });
+    assert_eq!(c.schedule[1], (7, Fault::Trip { joint: 1, upper: true }));
     assert!(toml::from_str::<FaultConfig>("rates = 1").is_err());
     let d: DecoderConfig = toml::from_str("[svf]\nbandwidth_hz = 40").unwrap();
-    assert_eq!(
-        (d.svf.bandwidth_hz, d.svf.damping, d.stuck_periods),
-        (40.0, 0.9, 200)
-    );
+    assert_eq!((d.svf.bandwidth_hz, d.svf.damping, d.stuck_periods), (40.0, 0.9, 200));
 }
 
 #[test]

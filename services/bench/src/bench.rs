@@ -68,7 +68,15 @@ pub struct Case {
 impl Case {
     /// A case with no figures yet.
     #[allow(clippy::too_many_arguments)]
-    fn new(case: String, transport: &'static str, joints: usize, mode: &'static str, period: f64, load: &'static str, knobs: &'static str) -> Self {
+    fn new(
+        case: String,
+        transport: &'static str,
+        joints: usize,
+        mode: &'static str,
+        period: f64,
+        load: &'static str,
+        knobs: &'static str,
+    ) -> Self {
         Self {
             case,
             transport,
@@ -115,7 +123,8 @@ pub struct Knobs {
 }
 
 /// What the shipped launch files run with.
-pub const DEFAULT_KNOBS: Knobs = Knobs { name: "default", rt_priority: 20, affinity: &[], mlockall: false, spin_us: 0.0 };
+pub const DEFAULT_KNOBS: Knobs =
+    Knobs { name: "default", rt_priority: 20, affinity: &[], mlockall: false, spin_us: 0.0 };
 
 /// Each knob alone against the default, and the two that change the most together.
 const KNOB_SETS: [Knobs; 6] = [
@@ -228,7 +237,9 @@ pub fn bench(args: &BenchArgs) -> anyhow::Result<()> {
     }
     // Per-step compute of each scheme on each robot.
     for (launch, n, period) in ROBOTS {
-        for scheme_launch in [launch.to_string(), launch.replace("dnbc", "dnbs").replace("two_dof.toml", "two_dof_dnbs.toml")] {
+        for scheme_launch in
+            [launch.to_string(), launch.replace("dnbc", "dnbs").replace("two_dof.toml", "two_dof_dnbs.toml")]
+        {
             cases.extend(step_compute(&args.out, &scheme_launch, n, period, if args.quick { 1.0 } else { 5.0 })?);
         }
     }
@@ -236,7 +247,8 @@ pub fn bench(args: &BenchArgs) -> anyhow::Result<()> {
     let long = if args.quick { 5.0 } else { 60.0 };
     cases.push(mesh(&args.out, pa10, n7, p7, long, "idle", "realtime", Knobs { name: "default, long run", ..d })?);
     let path = args.out.join("performance.json");
-    std::fs::write(&path, serde_json::to_string_pretty(&cases)? + "\n").with_context(|| format!("cannot write {}", path.display()))?;
+    std::fs::write(&path, serde_json::to_string_pretty(&cases)? + "\n")
+        .with_context(|| format!("cannot write {}", path.display()))?;
     print_table(&cases);
     println!("written: {}", path.display());
     Ok(())
@@ -256,9 +268,21 @@ fn print_table(cases: &[Case]) {
     for c in cases {
         println!(
             "| {} | {} | {} | {} | {} | {:.0} | {} | {} | {} | {} | {} | {} | {} | {} | {} |",
-            c.case, c.transport, c.knobs, c.joints, c.mode, c.period_us, c.load, opt(c.p50_us), opt(c.p99_us), opt(c.p999_us),
-            opt(c.max_us), opt(c.ticks_per_s), c.deadline_misses.map_or("-".into(), |m| m.to_string()),
-            opt(c.wakeups_per_tick), opt(c.preemptions_per_tick)
+            c.case,
+            c.transport,
+            c.knobs,
+            c.joints,
+            c.mode,
+            c.period_us,
+            c.load,
+            opt(c.p50_us),
+            opt(c.p99_us),
+            opt(c.p999_us),
+            opt(c.max_us),
+            opt(c.ticks_per_s),
+            c.deadline_misses.map_or("-".into(), |m| m.to_string()),
+            opt(c.wakeups_per_tick),
+            opt(c.preemptions_per_tick)
         );
     }
 }
@@ -269,7 +293,12 @@ struct Hog(Child);
 impl Hog {
     fn start() -> anyhow::Result<Self> {
         let exe = std::env::current_exe()?;
-        Ok(Hog(Command::new(exe).arg("peer").arg("--hog").stdin(Stdio::null()).spawn().context("cannot start the CPU hog")?))
+        Ok(Hog(Command::new(exe)
+            .arg("peer")
+            .arg("--hog")
+            .stdin(Stdio::null())
+            .spawn()
+            .context("cannot start the CPU hog")?))
     }
 }
 
@@ -319,50 +348,65 @@ pub fn peer(args: &PeerArgs) -> anyhow::Result<()> {
 /// `secs`, under the case's knobs (priority, CPUs) like the mesh.
 fn os_floor(n: usize, period: f64, secs: f64, load: &'static str, knobs: Knobs) -> anyhow::Result<Case> {
     let ticks = (secs / period) as u64;
-    counted(|_| ticks as f64, || {
-        let _restore = SchedGuard::pin(knobs.affinity)?;
-        let exe = std::env::current_exe()?;
-        let mut peers: Vec<Child> = (0..n)
-            .map(|_| {
-                Command::new(&exe).args(["peer", "--priority", &knobs.rt_priority.to_string()]).stdin(Stdio::piped()).stdout(Stdio::piped()).spawn()
-            })
-            .collect::<Result<_, _>>()
-            .context("cannot start the ping-pong peers")?;
-        let mut ins: Vec<_> = peers.iter_mut().map(|p| p.stdin.take().unwrap()).collect();
-        let mut outs: Vec<_> = peers.iter_mut().map(|p| p.stdout.take().unwrap()).collect();
-        if knobs.rt_priority > 0 {
-            let _ = nm_runtime::set_realtime_priority(knobs.rt_priority as i32);
-        }
-        let mut h = Histogram::new();
-        let period_ns = (period * 1e9) as u64;
-        let mut misses = 0;
-        let start = nm_runtime::monotonic_ns();
-        for k in 0..ticks {
-            let due = start + k * period_ns;
-            nm_runtime::sleep_until_ns(due);
-            let t0 = nm_runtime::monotonic_ns();
-            for i in ins.iter_mut() {
-                i.write_all(&[1])?;
+    counted(
+        |_| ticks as f64,
+        || {
+            let _restore = SchedGuard::pin(knobs.affinity)?;
+            let exe = std::env::current_exe()?;
+            let mut peers: Vec<Child> = (0..n)
+                .map(|_| {
+                    Command::new(&exe)
+                        .args(["peer", "--priority", &knobs.rt_priority.to_string()])
+                        .stdin(Stdio::piped())
+                        .stdout(Stdio::piped())
+                        .spawn()
+                })
+                .collect::<Result<_, _>>()
+                .context("cannot start the ping-pong peers")?;
+            let mut ins: Vec<_> = peers.iter_mut().map(|p| p.stdin.take().unwrap()).collect();
+            let mut outs: Vec<_> = peers.iter_mut().map(|p| p.stdout.take().unwrap()).collect();
+            if knobs.rt_priority > 0 {
+                let _ = nm_runtime::set_realtime_priority(knobs.rt_priority as i32);
             }
-            let mut b = [0u8; 1];
-            for o in outs.iter_mut() {
-                o.read_exact(&mut b)?;
+            let mut h = Histogram::new();
+            let period_ns = (period * 1e9) as u64;
+            let mut misses = 0;
+            let start = nm_runtime::monotonic_ns();
+            for k in 0..ticks {
+                let due = start + k * period_ns;
+                nm_runtime::sleep_until_ns(due);
+                let t0 = nm_runtime::monotonic_ns();
+                for i in ins.iter_mut() {
+                    i.write_all(&[1])?;
+                }
+                let mut b = [0u8; 1];
+                for o in outs.iter_mut() {
+                    o.read_exact(&mut b)?;
+                }
+                let rtt = nm_runtime::monotonic_ns() - t0;
+                misses += u64::from(nm_runtime::monotonic_ns() > due + period_ns * 8 / 10);
+                h.add(rtt);
             }
-            let rtt = nm_runtime::monotonic_ns() - t0;
-            misses += u64::from(nm_runtime::monotonic_ns() > due + period_ns * 8 / 10);
-            h.add(rtt);
-        }
-        drop(ins);
-        for mut p in peers {
-            let _ = p.wait();
-        }
-        let case = Case::new(format!("round trip, {n} peers"), "os-floor", n, "realtime", period, load, knobs.name).with_latency(&h);
-        Ok(Case { deadline_misses: Some(misses), ..case })
-    })
+            drop(ins);
+            for mut p in peers {
+                let _ = p.wait();
+            }
+            let case = Case::new(format!("round trip, {n} peers"), "os-floor", n, "realtime", period, load, knobs.name)
+                .with_latency(&h);
+            Ok(Case { deadline_misses: Some(misses), ..case })
+        },
+    )
 }
 
 /// A launch file with the case's settings, written into `dir` (robot inline).
-fn variant(launch: &str, dir: &Path, mode: &str, period: f64, secs: f64, knobs: Knobs) -> anyhow::Result<(nm_config::Launch, PathBuf)> {
+fn variant(
+    launch: &str,
+    dir: &Path,
+    mode: &str,
+    period: f64,
+    secs: f64,
+    knobs: Knobs,
+) -> anyhow::Result<(nm_config::Launch, PathBuf)> {
     let mut l = nm_runtime::load_launch(Path::new(launch))?;
     l.run.clock = if mode == "lockstep" { nm_config::ClockMode::Lockstep } else { nm_config::ClockMode::Realtime };
     (l.run.duration, l.run.period) = (secs, period);
@@ -379,7 +423,8 @@ fn ticks_of(c: &Case, secs: f64) -> f64 {
 }
 
 fn run_json(dir: &Path) -> anyhow::Result<serde_json::Value> {
-    let text = std::fs::read_to_string(dir.join("run.json")).with_context(|| format!("no run.json in {}", dir.display()))?;
+    let text =
+        std::fs::read_to_string(dir.join("run.json")).with_context(|| format!("no run.json in {}", dir.display()))?;
     Ok(serde_json::from_str(&text)?)
 }
 
@@ -396,41 +441,70 @@ fn case_dir(out: &Path, what: &str, n: usize, period: f64, mode: &str, load: &st
 
 /// The real mesh on a launch file, its own process tree, parsed from run.json.
 #[allow(clippy::too_many_arguments)]
-fn mesh(out: &Path, launch: &str, n: usize, period: f64, secs: f64, load: &'static str, mode: &'static str, knobs: Knobs) -> anyhow::Result<Case> {
+fn mesh(
+    out: &Path,
+    launch: &str,
+    n: usize,
+    period: f64,
+    secs: f64,
+    load: &'static str,
+    mode: &'static str,
+    knobs: Knobs,
+) -> anyhow::Result<Case> {
     let dir = case_dir(out, "mesh", n, period, mode, load, knobs);
     let (_, file) = variant(launch, &dir, mode, period, secs, knobs)?;
-    counted(|c| ticks_of(c, secs), || {
-        let o = Command::new(neuromesh()?).args(["run", "--quiet", "--out"]).arg(dir.join("run")).arg(&file).output().context("cannot run the mesh")?;
-        // A 10 kHz run of gains tuned for 1 ms may track badly; only its timing is read here.
-        let run = run_json(&dir.join("run"))?;
-        if run["ticks_received"].as_u64().unwrap_or(0) == 0 {
-            bail!("mesh {launch} ({mode}, {period} s) ran no tick: {}", String::from_utf8_lossy(&o.stderr));
-        }
-        let rt = &run["round_trip_us"];
-        Ok(Case {
-            p50_us: rt["p50"].as_f64(),
-            p99_us: rt["p99"].as_f64(),
-            p999_us: rt["p999"].as_f64(),
-            max_us: rt["max"].as_f64(),
-            ticks_per_s: run["ticks_per_second"].as_f64(),
-            deadline_misses: Some(misses_of(&dir.join("run"))?),
-            ..Case::new(mesh_case_name(n, mode), "iceoryx2", n, mode, period, load, knobs.name)
-        })
-    })
+    counted(
+        |c| ticks_of(c, secs),
+        || {
+            let o = Command::new(neuromesh()?)
+                .args(["run", "--quiet", "--out"])
+                .arg(dir.join("run"))
+                .arg(&file)
+                .output()
+                .context("cannot run the mesh")?;
+            // A 10 kHz run of gains tuned for 1 ms may track badly; only its timing is read here.
+            let run = run_json(&dir.join("run"))?;
+            if run["ticks_received"].as_u64().unwrap_or(0) == 0 {
+                bail!("mesh {launch} ({mode}, {period} s) ran no tick: {}", String::from_utf8_lossy(&o.stderr));
+            }
+            let rt = &run["round_trip_us"];
+            Ok(Case {
+                p50_us: rt["p50"].as_f64(),
+                p99_us: rt["p99"].as_f64(),
+                p999_us: rt["p999"].as_f64(),
+                max_us: rt["max"].as_f64(),
+                ticks_per_s: run["ticks_per_second"].as_f64(),
+                deadline_misses: Some(misses_of(&dir.join("run"))?),
+                ..Case::new(mesh_case_name(n, mode), "iceoryx2", n, mode, period, load, knobs.name)
+            })
+        },
+    )
 }
 
 /// The same launch file over plain Unix-domain sockets (`crate::uds`).
 #[allow(clippy::too_many_arguments)]
-fn uds_mesh(out: &Path, launch: &str, n: usize, period: f64, secs: f64, load: &'static str, mode: &'static str, knobs: Knobs) -> anyhow::Result<Case> {
+fn uds_mesh(
+    out: &Path,
+    launch: &str,
+    n: usize,
+    period: f64,
+    secs: f64,
+    load: &'static str,
+    mode: &'static str,
+    knobs: Knobs,
+) -> anyhow::Result<Case> {
     let dir = case_dir(out, "uds", n, period, mode, load, knobs);
     let (l, file) = variant(launch, &dir, mode, period, secs, knobs)?;
-    counted(|c| ticks_of(c, secs), || {
-        // The UDS gateway is this process: it takes the knobs for the case only.
-        let _restore = SchedGuard::pin(knobs.affinity)?;
-        let (h, tps, misses) = crate::uds::run(&l, &file, &dir.join("sockets"))?;
-        let case = Case::new(mesh_case_name(n, mode), "uds", n, mode, period, load, knobs.name).with_latency(&h);
-        Ok(Case { ticks_per_s: Some(tps), deadline_misses: Some(misses), ..case })
-    })
+    counted(
+        |c| ticks_of(c, secs),
+        || {
+            // The UDS gateway is this process: it takes the knobs for the case only.
+            let _restore = SchedGuard::pin(knobs.affinity)?;
+            let (h, tps, misses) = crate::uds::run(&l, &file, &dir.join("sockets"))?;
+            let case = Case::new(mesh_case_name(n, mode), "uds", n, mode, period, load, knobs.name).with_latency(&h);
+            Ok(Case { ticks_per_s: Some(tps), deadline_misses: Some(misses), ..case })
+        },
+    )
 }
 
 /// Per-step compute of one launch file's plant and controllers, ns
@@ -438,11 +512,16 @@ fn uds_mesh(out: &Path, launch: &str, n: usize, period: f64, secs: f64, load: &'
 fn step_compute(out: &Path, launch: &str, n: usize, period: f64, secs: f64) -> anyhow::Result<Vec<Case>> {
     let stem = Path::new(launch).file_stem().map_or("x".into(), |s| s.to_string_lossy().to_string());
     let dir = out.join(format!("steps-{stem}"));
-    let o = Command::new(neuromesh()?).args(["sim", launch, "--time-steps", "--duration", &secs.to_string(), "--out"]).arg(&dir).output().context("cannot run sim")?;
+    let o = Command::new(neuromesh()?)
+        .args(["sim", launch, "--time-steps", "--duration", &secs.to_string(), "--out"])
+        .arg(&dir)
+        .output()
+        .context("cannot run sim")?;
     if !o.status.success() {
         bail!("sim {launch}: {}", String::from_utf8_lossy(&o.stderr));
     }
-    let text = std::fs::read_to_string(dir.join("step_ns.json")).with_context(|| format!("no step_ns.json in {}", dir.display()))?;
+    let text = std::fs::read_to_string(dir.join("step_ns.json"))
+        .with_context(|| format!("no step_ns.json in {}", dir.display()))?;
     let t: serde_json::Value = serde_json::from_str(&text)?;
     let case = |what: String, q: &serde_json::Value| Case {
         p50_us: q["p50"].as_f64().map(|v| v / 1e3),
@@ -465,5 +544,8 @@ fn in_process(out: &Path, launch: &str, n: usize, period: f64) -> anyhow::Result
         bail!("sim {launch}: {}", String::from_utf8_lossy(&o.stderr));
     }
     let run = run_json(&dir)?;
-    Ok(Case { ticks_per_s: run["ticks_per_second"].as_f64(), ..Case::new(format!("throughput {n} joints"), "inprocess", n, "lockstep", period, "idle", "-") })
+    Ok(Case {
+        ticks_per_s: run["ticks_per_second"].as_f64(),
+        ..Case::new(format!("throughput {n} joints"), "inprocess", n, "lockstep", period, "idle", "-")
+    })
 }

@@ -157,7 +157,11 @@ impl Exchange for Sockets<'_> {
     }
 
     fn collect(&mut self, k: u64, got: &mut [Option<JointCommand>]) -> anyhow::Result<()> {
-        let limit = if self.realtime { (self.due + self.deadline_ns).max(self.t0 + self.deadline_ns / 2) } else { self.t0 + 2_000_000_000 };
+        let limit = if self.realtime {
+            (self.due + self.deadline_ns).max(self.t0 + self.deadline_ns / 2)
+        } else {
+            self.t0 + 2_000_000_000
+        };
         if collect(self.gw, k, limit, got)? {
             self.latency.add(monotonic_ns() - self.t0);
         } else if !self.realtime {

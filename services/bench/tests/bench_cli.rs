@@ -9,7 +9,11 @@ use std::process::Command;
 /// both for `cargo test --workspace`).
 fn neuromesh() -> PathBuf {
     let exe = PathBuf::from(env!("CARGO_BIN_EXE_nm-bench")).with_file_name("neuromesh");
-    assert!(exe.exists(), "{} is missing: `cargo build --release -p neuromesh` (or run the workspace's tests)", exe.display());
+    assert!(
+        exe.exists(),
+        "{} is missing: `cargo build --release -p neuromesh` (or run the workspace's tests)",
+        exe.display()
+    );
     exe
 }
 

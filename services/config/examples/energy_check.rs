@@ -5,7 +5,8 @@ fn main() {
     let robot = nm_config::RobotFile::parse(&std::fs::read_to_string(&path).unwrap(), &path).unwrap();
     let chain = robot.chain().unwrap().without_armature_and_friction();
     let n = chain.dof();
-    let mut q: Vec<f64> = (0..n).map(|j| if j == 0 && robot.link[0].position_limits[0] > 0.0 { 0.9 } else { 0.3 }).collect();
+    let mut q: Vec<f64> =
+        (0..n).map(|j| if j == 0 && robot.link[0].position_limits[0] > 0.0 { 0.9 } else { 0.3 }).collect();
     let mut dq = vec![0.0; n];
     let mut rk = Rk4::new(n);
     let e0 = chain.energy(&q, &dq);

@@ -8,7 +8,11 @@ fn main() {
     let path = std::env::args().nth(1).expect("usage: inertia_range <launch file>");
     let text = std::fs::read_to_string(&path).expect("read launch file");
     let dir = std::path::Path::new(&path).parent().unwrap().to_path_buf();
-    let load = |rel: &str| std::fs::read_to_string(dir.join(rel)).map(|t| (t, rel.to_string())).map_err(|error| nm_config::RobotReadError { file: rel.to_string(), error });
+    let load = |rel: &str| {
+        std::fs::read_to_string(dir.join(rel))
+            .map(|t| (t, rel.to_string()))
+            .map_err(|error| nm_config::RobotReadError { file: rel.to_string(), error })
+    };
     let launch = nm_config::Launch::parse(&text, &path, &load).unwrap_or_else(|e| panic!("{e}"));
     let chain = launch.robot().chain().unwrap();
     let n = chain.dof();
@@ -21,7 +25,8 @@ fn main() {
     let (mut lo, mut hi) = (vec![f64::INFINITY; n], vec![0.0f64; n]);
     let (mut elo, mut ehi) = (vec![f64::INFINITY; n], vec![0.0f64; n]);
     let mut rho_max: f64 = 0.0;
-    let chosen: Vec<f64> = std::env::args().nth(2).map(|s| s.split(',').map(|v| v.parse().unwrap()).collect()).unwrap_or_default();
+    let chosen: Vec<f64> =
+        std::env::args().nth(2).map(|s| s.split(',').map(|v| v.parse().unwrap()).collect()).unwrap_or_default();
     let mut m = vec![0.0; n * n];
     for k in 0..2000 {
         let t = k as f64 * 0.01;
@@ -45,7 +50,14 @@ fn main() {
         }
     }
     for j in 0..n {
-        println!("joint {}: M_jj in [{:.5}, {:.5}]   1/(M^-1)_jj in [{:.5}, {:.5}]", j + 1, lo[j], hi[j], elo[j], ehi[j]);
+        println!(
+            "joint {}: M_jj in [{:.5}, {:.5}]   1/(M^-1)_jj in [{:.5}, {:.5}]",
+            j + 1,
+            lo[j],
+            hi[j],
+            elo[j],
+            ehi[j]
+        );
     }
     if chosen.len() == n {
         println!("spectral radius of M^-1 diag(chosen) along the reference: max {rho_max:.3}");

@@ -141,7 +141,12 @@ fn default_limit() -> u32 {
 
 impl Default for Restart {
     fn default() -> Self {
-        Self { policy: RestartPolicy::OnFailure, backoff: default_backoff(), max_backoff: default_max_backoff(), limit: default_limit() }
+        Self {
+            policy: RestartPolicy::OnFailure,
+            backoff: default_backoff(),
+            max_backoff: default_max_backoff(),
+            limit: default_limit(),
+        }
     }
 }
 
@@ -613,7 +618,14 @@ impl Launch {
                 // Robot files without an encoder: 10 µm, or 409,600 counts per turn.
                 let fallback = if prismatic { 1e-5 } else { std::f64::consts::TAU / 409_600.0 };
                 let [lo, hi] = l.position_limits;
-                let mut w = nm_anat::JointWire::for_joint(prismatic, resolutions[j].unwrap_or(fallback), l.effort_limit, (lo, hi), l.velocity_limit, q0[j]);
+                let mut w = nm_anat::JointWire::for_joint(
+                    prismatic,
+                    resolutions[j].unwrap_or(fallback),
+                    l.effort_limit,
+                    (lo, hi),
+                    l.velocity_limit,
+                    q0[j],
+                );
                 if let Some(o) = overrides.get(j) {
                     o.apply(&mut w);
                 }
@@ -632,7 +644,6 @@ impl Launch {
         let limit = self.robot().link[j].effort_limit;
         self.joint[j].u0.unwrap_or(limit)
     }
-
 
     /// The DNBS configuration of joint `j` (0-based), or [`MissingGains`] if
     /// it has no `[joint.dnbs]` section.

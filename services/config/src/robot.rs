@@ -160,7 +160,9 @@ impl RobotFile {
     /// Check everything a chain needs, and the encoder settings.
     pub fn validate(&self, file: &str) -> Result<(), RobotError> {
         self.chain().map_err(|e| match e {
-            ChainError::Link { index, name, problem } => RobotError { file: file.into(), link: Some((index + 1, name)), message: problem },
+            ChainError::Link { index, name, problem } => {
+                RobotError { file: file.into(), link: Some((index + 1, name)), message: problem }
+            }
             other => RobotError { file: file.into(), link: None, message: other.to_string() },
         })?;
         for (i, l) in self.link.iter().enumerate() {
@@ -277,8 +279,8 @@ mod tests {
         let (head, tail) = PA10.split_at(i);
         let with = |from: &str, to: &str| format!("{head}{}", tail.replacen(from, to, 1));
         let cases = [
-            with("mass = 5.64\n", ""),                                          // missing field
-            with("joint = \"revolute\"", "joint = \"spherical\""),              // unknown joint type
+            with("mass = 5.64\n", ""),                             // missing field
+            with("joint = \"revolute\"", "joint = \"spherical\""), // unknown joint type
             with("inertia = [0.008124, 0.008124, 0.00572413]", "inertia = [0.008124, -0.008124, 0.00572413]"), // not positive definite
             with("inertia = [0.008124, 0.008124, 0.00572413]", "inertia = [0.001, 0.001, 0.05]"), // triangle inequality
             with("mass = 5.64", "mass = 0.0"),

@@ -34,7 +34,8 @@ fn summarize(case: &str, mut ns: Vec<u64>) -> Row {
 /// Run the closed loop for STEPS ticks, timing every controller step (per
 /// joint) and every plant step.
 fn closed_loop(mut ctl: Vec<Box<dyn JointController>>) -> ([Vec<u64>; 2], Vec<u64>) {
-    let mut sim = ArmSimulator::new(TwoDofArm::new(TwoDofParams::dissertation()), &[0.0; 2], &[0.0; 2], &TWO_DOF_ENCODERS, 10);
+    let mut sim =
+        ArmSimulator::new(TwoDofArm::new(TwoDofParams::dissertation()), &[0.0; 2], &[0.0; 2], &TWO_DOF_ENCODERS, 10);
     let tr = Trajectory::two_dof();
     let (mut qm, mut dqm) = ([0.0; 2], [0.0; 2]);
     let mut t_ctl = [Vec::with_capacity(STEPS as usize), Vec::with_capacity(STEPS as usize)];
@@ -82,7 +83,12 @@ fn main() {
     }
     let json: Vec<String> = rows
         .iter()
-        .map(|r| format!("  {{\"case\": \"{}\", \"median_ns\": {}, \"p99_ns\": {}, \"samples\": {}}}", r.case, r.median_ns, r.p99_ns, r.samples))
+        .map(|r| {
+            format!(
+                "  {{\"case\": \"{}\", \"median_ns\": {}, \"p99_ns\": {}, \"samples\": {}}}",
+                r.case, r.median_ns, r.p99_ns, r.samples
+            )
+        })
         .collect();
     let dir = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../../results/bench");
     let path = dir.join("controller_step.json");

@@ -146,9 +146,7 @@ impl DnbcConfig {
             return Err(DnbcConfigError::NotPositive("chi1_0"));
         }
         for (name, s, len) in [("ekf1", &self.ekf1, Z1_LEN), ("ekf2", &self.ekf2, Z2_LEN)] {
-            EkfConfig::uniform(len, s.p0, s.q, s.r, s.eta)
-                .validate()
-                .map_err(|e| DnbcConfigError::Ekf(name, e))?;
+            EkfConfig::uniform(len, s.p0, s.q, s.r, s.eta).validate().map_err(|e| DnbcConfigError::Ekf(name, e))?;
         }
         Ok(())
     }
@@ -159,13 +157,10 @@ impl Dnbc {
     pub fn new(cfg: DnbcConfig) -> Result<Self, DnbcConfigError> {
         cfg.validate()?;
         let bias = vec![];
-        let terms1 = HighOrderTerms::new(1, vec![bias.clone(), vec![(0, 1)], vec![(0, 2)]])
-            .expect("static z1 terms are valid");
-        let terms2 = HighOrderTerms::new(
-            2,
-            vec![bias, vec![(0, 1)], vec![(0, 2)], vec![(1, 1)], vec![(0, 1), (1, 1)]],
-        )
-        .expect("static z2 terms are valid");
+        let terms1 =
+            HighOrderTerms::new(1, vec![bias.clone(), vec![(0, 1)], vec![(0, 2)]]).expect("static z1 terms are valid");
+        let terms2 = HighOrderTerms::new(2, vec![bias, vec![(0, 1)], vec![(0, 2)], vec![(1, 1)], vec![(0, 1), (1, 1)]])
+            .expect("static z2 terms are valid");
         Ok(Self {
             ekf1: ekf(Z1_LEN, &cfg.ekf1, "ekf1")?,
             ekf2: ekf(Z2_LEN, &cfg.ekf2, "ekf2")?,
@@ -274,15 +269,7 @@ impl JointController for Dnbc {
         self.z2_prev = z2;
         self.u_prev = u;
         self.started = true;
-        Output {
-            u,
-            chi1,
-            chi2,
-            tracking_error: x1 - x1d0,
-            ident_error: e1,
-            surface,
-            status: Status::Ok,
-        }
+        Output { u, chi1, chi2, tracking_error: x1 - x1d0, ident_error: e1, surface, status: Status::Ok }
     }
 
     fn resync(&mut self) {

@@ -287,4 +287,3 @@ impl JointController for Dnbs {
         self.net1.resets() + self.net2.resets()
     }
 }
-

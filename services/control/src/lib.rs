@@ -5,7 +5,6 @@
 //! it (coupling, gravity, friction) is learned on-line.
 
 #![forbid(unsafe_code)]
-
 // `!(x > 0.0)` is deliberate throughout: it is true for NaN, so a NaN is refused.
 #![allow(clippy::neg_cmp_op_on_partial_ord)]
 
@@ -127,7 +126,9 @@ pub enum RestoreError {
 impl core::fmt::Display for RestoreError {
     fn fmt(&self, f: &mut core::fmt::Formatter<'_>) -> core::fmt::Result {
         match self {
-            Self::Scheme { found, expected } => write!(f, "snapshot is of scheme {found}, this controller is {expected}"),
+            Self::Scheme { found, expected } => {
+                write!(f, "snapshot is of scheme {found}, this controller is {expected}")
+            }
             Self::Shape { nets, memory, expected_nets, expected_memory } => {
                 write!(f, "snapshot has {nets} networks and {memory} memory values, expected {expected_nets} and {expected_memory}")
             }
@@ -147,7 +148,12 @@ pub fn check_shape(s: &LearnedState, scheme: &str, nets: usize, memory: usize) -
         return Err(RestoreError::Scheme { found: s.scheme.clone(), expected: scheme.to_string() });
     }
     if s.nets.len() != nets || s.memory.len() != memory {
-        return Err(RestoreError::Shape { nets: s.nets.len(), memory: s.memory.len(), expected_nets: nets, expected_memory: memory });
+        return Err(RestoreError::Shape {
+            nets: s.nets.len(),
+            memory: s.memory.len(),
+            expected_nets: nets,
+            expected_memory: memory,
+        });
     }
     Ok(())
 }
@@ -157,12 +163,19 @@ pub fn check_shape(s: &LearnedState, scheme: &str, nets: usize, memory: usize) -
 /// trainers only if every one took them. Fails with the first
 /// [`check_shape`] violation or the first network that refused (see
 /// [`nm_neural::EkfTrainer::set_covariance`]). Allocates.
-pub fn restore_nets(s: &LearnedState, scheme: &str, nets: &mut [&mut nm_neural::EkfTrainer], memory: usize) -> Result<(), RestoreError> {
+pub fn restore_nets(
+    s: &LearnedState,
+    scheme: &str,
+    nets: &mut [&mut nm_neural::EkfTrainer],
+    memory: usize,
+) -> Result<(), RestoreError> {
     check_shape(s, scheme, nets.len(), memory)?;
     let mut staged = Vec::with_capacity(nets.len());
     for (i, (net, (w, p))) in nets.iter().zip(&s.nets).enumerate() {
         let mut copy = (**net).clone();
-        copy.set_weights(w).and_then(|_| copy.set_covariance(p)).map_err(|error| RestoreError::Net { net: i + 1, error })?;
+        copy.set_weights(w)
+            .and_then(|_| copy.set_covariance(p))
+            .map_err(|error| RestoreError::Net { net: i + 1, error })?;
         staged.push(copy);
     }
     for (net, copy) in nets.iter_mut().zip(staged) {

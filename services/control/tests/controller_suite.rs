@@ -42,14 +42,19 @@ fn output_never_exceeds_u0_on_any_input() {
             let mut hit_limit = false;
             for k in 0..20_000 {
                 // Mostly plausible wild values, now and then a special one.
-                let mut v = |scale: f64| if k % 97 == 0 { specials[(k / 97) % specials.len()] } else { scale * rng.next() };
+                let mut v =
+                    |scale: f64| if k % 97 == 0 { specials[(k / 97) % specials.len()] } else { scale * rng.next() };
                 let m = Measurement { q: v(8.0), dq: v(40.0), applied: v(200.0) };
                 let r = Reference([v(5.0), v(5.0), v(5.0)]);
                 let u = c.step(m, r, PERIOD).u;
                 assert!(u.is_finite() && u.abs() <= c.u0(), "{name} joint {}: u = {u} at step {k}", j + 1);
                 hit_limit |= u.abs() == c.u0();
             }
-            assert!(hit_limit, "{name} joint {}: wild inputs never reached the bound: the test did not exercise it", j + 1);
+            assert!(
+                hit_limit,
+                "{name} joint {}: wild inputs never reached the bound: the test did not exercise it",
+                j + 1
+            );
         }
     }
 }
@@ -145,7 +150,13 @@ fn ekf_covariance_stays_symmetric_positive_definite_over_a_long_run() {
     use nm_trajectory::Trajectory;
     for (name, make) in SCHEMES {
         let mut ctl: Vec<_> = (0..2).map(make).collect();
-        let mut sim = ArmSimulator::new(TwoDofArm::new(TwoDofParams::dissertation()), &[0.0; 2], &[0.0; 2], &TWO_DOF_ENCODERS, 10);
+        let mut sim = ArmSimulator::new(
+            TwoDofArm::new(TwoDofParams::dissertation()),
+            &[0.0; 2],
+            &[0.0; 2],
+            &TWO_DOF_ENCODERS,
+            10,
+        );
         let tr = Trajectory::two_dof();
         let (mut qm, mut dqm) = ([0.0; 2], [0.0; 2]);
         // 200 s of closed loop: 80,000 EKF updates per network.
@@ -160,7 +171,11 @@ fn ekf_covariance_stays_symmetric_positive_definite_over_a_long_run() {
             if k % 20_000 == 19_999 {
                 for (j, c) in ctl.iter().enumerate() {
                     let h = c.covariance_health();
-                    assert!(h.min_eigenvalue > 0.0, "{name} joint {}: P not positive definite at tick {k}: {h:?}", j + 1);
+                    assert!(
+                        h.min_eigenvalue > 0.0,
+                        "{name} joint {}: P not positive definite at tick {k}: {h:?}",
+                        j + 1
+                    );
                     assert!(h.max_asymmetry < 1e-12, "{name} joint {}: P asymmetric at tick {k}: {h:?}", j + 1);
                 }
             }
@@ -198,7 +213,10 @@ fn a_restored_snapshot_resumes_as_if_never_stopped() {
         let on_f = run_on(&mut plant.clone(), &mut learned, 10.0, 0.25);
         for j in 0..2 {
             let (w, u, c) = (warm_f[j].mse, on_f[j].mse, cold_f[j].mse);
-            eprintln!("{name} joint {}: 0.25 s after a restart at 10 s: warm {w:e}, uninterrupted {u:e}, cold {c:e}", j + 1);
+            eprintln!(
+                "{name} joint {}: 0.25 s after a restart at 10 s: warm {w:e}, uninterrupted {u:e}, cold {c:e}",
+                j + 1
+            );
             assert!((w - u).abs() <= 0.05 * u, "{name} joint {}: warm {w:e} vs uninterrupted {u:e}", j + 1);
         }
     }
@@ -213,20 +231,32 @@ fn a_mismatched_or_corrupt_snapshot_is_refused_and_changes_nothing() {
         c.step(Measurement::new(0.01, 0.1), Reference([0.0; 3]), PERIOD);
         let before = c.snapshot();
         let other = if name == "dnbc" { good_dnbs.clone() } else { good_dnbc.clone() };
-        assert!(matches!(c.restore(&other), Err(RestoreError::Scheme { .. })), "{name}: took another scheme's snapshot");
+        assert!(
+            matches!(c.restore(&other), Err(RestoreError::Scheme { .. })),
+            "{name}: took another scheme's snapshot"
+        );
         let mut short = before.clone();
         short.nets[0].0.pop();
         let e = c.restore(&short);
-        assert!(matches!(e, Err(RestoreError::Net { net: 1, error: StateError::Length { .. } })), "{name}: took a short weight vector: {e:?}");
+        assert!(
+            matches!(e, Err(RestoreError::Net { net: 1, error: StateError::Length { .. } })),
+            "{name}: took a short weight vector: {e:?}"
+        );
         let mut nan = before.clone();
         nan.nets[1].0[0] = f64::NAN;
         let e = c.restore(&nan);
-        assert!(matches!(e, Err(RestoreError::Net { net: 2, error: StateError::NonFinite { index: 0, .. } })), "{name}: took a NaN weight: {e:?}");
+        assert!(
+            matches!(e, Err(RestoreError::Net { net: 2, error: StateError::NonFinite { index: 0, .. } })),
+            "{name}: took a NaN weight: {e:?}"
+        );
         let mut indefinite = before.clone();
         let l = (indefinite.nets[1].1.len() as f64).sqrt() as usize;
         indefinite.nets[1].1[l + 1] = -1.0; // P[1][1] < 0
         let e = c.restore(&indefinite);
-        assert!(matches!(e, Err(RestoreError::Net { net: 2, error: StateError::NotPositiveDefinite })), "{name}: took an indefinite P: {e:?}");
+        assert!(
+            matches!(e, Err(RestoreError::Net { net: 2, error: StateError::NotPositiveDefinite })),
+            "{name}: took an indefinite P: {e:?}"
+        );
         assert_eq!(c.snapshot(), before, "{name}: a refused snapshot changed the controller");
     }
 }

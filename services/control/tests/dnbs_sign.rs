@@ -12,7 +12,7 @@ fn one_update_raises_the_virtual_control_when_the_joint_lags() {
     let mut c = Dnbs::new(dnbs_config(0)).unwrap();
     let still = Measurement::new(0.0, 0.0);
     let ahead = Reference([0.01, 0.01, 0.01]); // the joint lags its reference by 0.01 rad
-    // surface = x2 - alpha1, and x2 = 0: alpha1 = -surface.
+                                               // surface = x2 - alpha1, and x2 = 0: alpha1 = -surface.
     let alpha_before = -c.step(still, ahead, PERIOD).surface;
     let alpha_after = -c.step(still, ahead, PERIOD).surface;
     assert!(alpha_before > 0.0, "the nominal law already asks for velocity: {alpha_before}");

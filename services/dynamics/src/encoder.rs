@@ -11,14 +11,8 @@ pub struct Encoder {
 }
 
 /// Encoders of the 2-DOF arm (SPEC §6): 1,024,000 and 655,300 counts/rev.
-pub const TWO_DOF_ENCODERS: [Encoder; 2] = [
-    Encoder {
-        counts_per_rev: 1_024_000.0,
-    },
-    Encoder {
-        counts_per_rev: 655_300.0,
-    },
-];
+pub const TWO_DOF_ENCODERS: [Encoder; 2] =
+    [Encoder { counts_per_rev: 1_024_000.0 }, Encoder { counts_per_rev: 655_300.0 }];
 
 impl Encoder {
     /// An encoder of the given resolution (rad or m per count; for a prismatic
@@ -72,10 +66,7 @@ pub struct DifferentiatingEncoder {
 impl DifferentiatingEncoder {
     /// A differentiator with no previous sample.
     pub fn new(encoder: Encoder) -> Self {
-        Self {
-            encoder,
-            last: None,
-        }
+        Self { encoder, last: None }
     }
 
     /// Samples the true position `q_true` (rad) with sample period `period`

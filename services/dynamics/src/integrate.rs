@@ -32,16 +32,7 @@ impl Rk4 {
     /// Integrator for models with `n` joints (allocates 7 n floats once).
     pub fn new(n: usize) -> Self {
         let z = || vec![0.0; n];
-        Self {
-            n,
-            qs: z(),
-            vs: z(),
-            acc: z(),
-            qsum: z(),
-            vsum: z(),
-            bq: z(),
-            bv: z(),
-        }
+        Self { n, qs: z(), vs: z(), acc: z(), qsum: z(), vsum: z(), bq: z(), bv: z() }
     }
 
     /// Number of joints this integrator was sized for.

@@ -19,7 +19,6 @@
 //! arguments.
 
 #![forbid(unsafe_code)]
-
 // `!(x > 0.0)` is deliberate throughout: it is true for NaN, so a NaN is refused.
 #![allow(clippy::neg_cmp_op_on_partial_ord)]
 

@@ -78,8 +78,7 @@ impl<D: Dynamics> ArmSimulator<D> {
     /// the state untouched, if `tau.len() != dof()`, `period` is not finite
     /// and positive, or integration failed (see [`Rk4::advance`]).
     pub fn step(&mut self, tau: &[f64], period: f64) -> bool {
-        self.rk4
-            .advance(&self.model, &mut self.q, &mut self.dq, tau, period, self.substeps)
+        self.rk4.advance(&self.model, &mut self.q, &mut self.dq, tau, period, self.substeps)
     }
 
     /// Resets the true state to `(q, dq)` and forgets the encoders' previous

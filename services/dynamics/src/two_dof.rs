@@ -53,11 +53,7 @@ impl TwoDofParams {
 
     /// The same parameters without friction (`fv = fc = 0`; `eps` kept).
     pub fn frictionless(self) -> Self {
-        Self {
-            fv: [0.0; 2],
-            fc: [0.0; 2],
-            ..self
-        }
+        Self { fv: [0.0; 2], fc: [0.0; 2], ..self }
     }
 }
 
@@ -116,10 +112,7 @@ impl TwoDofArm {
         let p = &self.params;
         let c2 = q2.cos();
         let lc2sq = p.lc2 * p.lc2;
-        let m11 = p.m1 * p.lc1 * p.lc1
-            + p.m2 * (p.l1 * p.l1 + lc2sq + 2.0 * p.l1 * p.lc2 * c2)
-            + p.i1
-            + p.i2;
+        let m11 = p.m1 * p.lc1 * p.lc1 + p.m2 * (p.l1 * p.l1 + lc2sq + 2.0 * p.l1 * p.lc2 * c2) + p.i1 + p.i2;
         let m12 = p.m2 * (lc2sq + p.l1 * p.lc2 * c2) + p.i2;
         let m22 = p.m2 * lc2sq + p.i2;
         [m11, m12, m22]
@@ -195,10 +188,9 @@ impl Dynamics for TwoDofArm {
     fn energy(&self, q: &[f64], dq: &[f64]) -> f64 {
         let p = &self.params;
         let [m11, m12, m22] = self.mass_terms(q[1]);
-        let kinetic =
-            0.5 * (m11 * dq[0] * dq[0] + 2.0 * m12 * dq[0] * dq[1] + m22 * dq[1] * dq[1]);
-        let potential = (p.m1 * p.lc1 + p.m2 * p.l1) * p.g * (1.0 - q[0].cos())
-            + p.m2 * p.lc2 * p.g * (1.0 - (q[0] + q[1]).cos());
+        let kinetic = 0.5 * (m11 * dq[0] * dq[0] + 2.0 * m12 * dq[0] * dq[1] + m22 * dq[1] * dq[1]);
+        let potential =
+            (p.m1 * p.lc1 + p.m2 * p.l1) * p.g * (1.0 - q[0].cos()) + p.m2 * p.lc2 * p.g * (1.0 - (q[0] + q[1]).cos());
         kinetic + potential
     }
 }

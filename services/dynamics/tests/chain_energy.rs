@@ -24,7 +24,14 @@ fn frictionless_pa10() -> SerialChain {
 
 /// Runs `steps` RK4 steps of `h` from `(Q0, dq0)` with constant `tau`,
 /// calling `visit(q, dq)` after each.
-fn run(chain: &SerialChain, dq0: [f64; 7], tau: &[f64; 7], h: f64, steps: usize, mut visit: impl FnMut(&[f64; 7], &[f64; 7])) {
+fn run(
+    chain: &SerialChain,
+    dq0: [f64; 7],
+    tau: &[f64; 7],
+    h: f64,
+    steps: usize,
+    mut visit: impl FnMut(&[f64; 7], &[f64; 7]),
+) {
     let (mut q, mut dq) = (Q0, dq0);
     let mut rk4 = Rk4::new(7);
     for k in 0..steps {

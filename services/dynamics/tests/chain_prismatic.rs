@@ -56,7 +56,8 @@ const P: PrLinks = PrLinks { m1: 2.0, arm1: 0.3, m2: 1.2, lc: 0.25, cz: 0.03, iz
 
 fn pr_links(p: &PrLinks) -> Vec<LinkSpec> {
     let s = slider(p.m1, p.arm1);
-    let mut r = link("hinge", JointType::Revolute, [FRAC_PI_2, p.a, 0.0, 0.0], p.m2, [p.lc, 0.0, p.cz], [0.015, 0.03, p.izz]);
+    let mut r =
+        link("hinge", JointType::Revolute, [FRAC_PI_2, p.a, 0.0, 0.0], p.m2, [p.lc, 0.0, p.cz], [0.015, 0.03, p.izz]);
     r.armature = p.arm2;
     vec![s, r]
 }
@@ -72,10 +73,8 @@ fn closed_form(p: &PrLinks, q: &[f64; 2], dq: &[f64; 2], ddq: &[f64; 2]) -> ([f6
     let m12 = p.m2 * p.lc * c2;
     let m = [p.m1 + p.m2 + p.arm1, m12, m12, p.m2 * p.lc * p.lc + p.izz + p.arm2];
     let g = [(p.m1 + p.m2) * G, p.m2 * G * p.lc * c2];
-    let tau = [
-        m[0] * ddq[0] + m[1] * ddq[1] - p.m2 * p.lc * s2 * dq[1] * dq[1] + g[0],
-        m[2] * ddq[0] + m[3] * ddq[1] + g[1],
-    ];
+    let tau =
+        [m[0] * ddq[0] + m[1] * ddq[1] - p.m2 * p.lc * s2 * dq[1] * dq[1] + g[0], m[2] * ddq[0] + m[3] * ddq[1] + g[1]];
     (m, g, tau)
 }
 

@@ -145,10 +145,13 @@ fn mdot_minus_two_c_is_skew_symmetric() {
                     let nij = mdot[i * n + j] - 2.0 * c[i * n + j];
                     let nji = mdot[j * n + i] - 2.0 * c[j * n + i];
                     assert!((nij + nji).abs() <= tol, "{label} case {k}: N[{i}][{j}] + N[{j}][{i}] = {}", nij + nji);
-                    let chr: f64 = (0..n)
-                        .map(|l| 0.5 * (dm[l][i * n + j] + dm[j][i * n + l] - dm[i][j * n + l]) * dq[l])
-                        .sum();
-                    assert!((chr - c[i * n + j]).abs() <= tol, "{label} case {k}: C[{i}][{j}] {chr} vs {}", c[i * n + j]);
+                    let chr: f64 =
+                        (0..n).map(|l| 0.5 * (dm[l][i * n + j] + dm[j][i * n + l] - dm[i][j * n + l]) * dq[l]).sum();
+                    assert!(
+                        (chr - c[i * n + j]).abs() <= tol,
+                        "{label} case {k}: C[{i}][{j}] {chr} vs {}",
+                        c[i * n + j]
+                    );
                     power += dq[i] * nij * dq[j];
                 }
             }

@@ -71,12 +71,14 @@ impl AnatPlant {
     /// Open `port` (the launch file's, or the virtual device's tty), and read
     /// the arm's start position with one zero-PWM frame.
     pub fn open(launch: &Launch, port: &str) -> anyhow::Result<Self> {
-        let serial = launch.plant.serial.as_ref().ok_or_else(|| anyhow::anyhow!("backend \"anat\" needs [plant.serial]"))?;
+        let serial =
+            launch.plant.serial.as_ref().ok_or_else(|| anyhow::anyhow!("backend \"anat\" needs [plant.serial]"))?;
         let robot = launch.robot();
         let wires = launch.anat_wires();
         let n = wires.len();
         let period = launch.run.period;
-        let decoder = ReplyDecoder::new(wires.clone(), serial.decoder, period).map_err(|e| anyhow::anyhow!("[plant.serial]: {e}"))?;
+        let decoder = ReplyDecoder::new(wires.clone(), serial.decoder, period)
+            .map_err(|e| anyhow::anyhow!("[plant.serial]: {e}"))?;
         let tty = open_serial(port, serial.baud, Duration::from_millis(10))?;
         let model = robot.chain().map_err(|e| anyhow::anyhow!("robot {}: {e}", robot.name))?;
         let mut zero_frame = vec![0u8; 1 + n];
@@ -106,7 +108,9 @@ impl AnatPlant {
             match plant.exchange(&zero, period) {
                 Ok(true) => break,
                 Ok(false) if tries < 10 => tries += 1,
-                Ok(false) => anyhow::bail!("ANAT on {port}: no good reply to 10 start-up frames (is the robot powered and on this port?)"),
+                Ok(false) => anyhow::bail!(
+                    "ANAT on {port}: no good reply to 10 start-up frames (is the robot powered and on this port?)"
+                ),
                 Err(f) => anyhow::bail!("ANAT on {port}: {f}"),
             }
         }
@@ -121,7 +125,9 @@ impl AnatPlant {
     fn trip(&mut self, joint: u32, code: u32, what: String) -> PlantFault {
         let stopped = match self.link.transact(&self.zero_frame, &mut self.reply, self.reply_timeout, 0.0) {
             Ok(_) => "motors stopped (zero PWM sent)".to_string(),
-            Err(e) => format!("zero PWM could not be sent ({e}): the cards hold their last PWM unless their own watchdog stops them"),
+            Err(e) => format!(
+                "zero PWM could not be sent ({e}): the cards hold their last PWM unless their own watchdog stops them"
+            ),
         };
         let f = PlantFault { joint, code, message: format!("ANAT on {}: {what}; {stopped}", self.port) };
         self.fault = Some(f.clone());
@@ -132,7 +138,9 @@ impl AnatPlant {
     fn exchange(&mut self, u: &[f64], period: f64) -> Result<bool, PlantFault> {
         if let Err(e) = nm_anat::encode_command(&self.wires, u, &mut self.frame) {
             let joint = match e {
-                nm_anat::WireError::NonFiniteTorque { joint, .. } | nm_anat::WireError::Config { joint, .. } => joint as u32,
+                nm_anat::WireError::NonFiniteTorque { joint, .. } | nm_anat::WireError::Config { joint, .. } => {
+                    joint as u32
+                }
                 _ => 0,
             };
             return Err(self.trip(joint, plant_fault::NON_FINITE_COMMAND, format!("command refused: {e}")));
@@ -148,7 +156,11 @@ impl AnatPlant {
             Ok(o) => o,
             Err(e) => {
                 let since = self.decoder.consecutive_bad_periods() + 1;
-                return Err(self.trip(0, plant_fault::LINK_LOST, format!("device lost: {e} ({since} periods after the last good reply)")));
+                return Err(self.trip(
+                    0,
+                    plant_fault::LINK_LOST,
+                    format!("device lost: {e} ({since} periods after the last good reply)"),
+                ));
             }
         };
         let expected = self.reply.len();
@@ -166,7 +178,8 @@ impl AnatPlant {
                     return Err(self.trip(joint as u32, plant_fault::LIMIT_SWITCH, what));
                 }
                 LinkFault::EncoderStuck { joint } => {
-                    let what = format!("{}: encoder stuck (no count change under a large command)", self.joint_name(joint));
+                    let what =
+                        format!("{}: encoder stuck (no count change under a large command)", self.joint_name(joint));
                     return Err(self.trip(joint as u32, plant_fault::ENCODER_STUCK, what));
                 }
                 _ => {}
@@ -177,7 +190,11 @@ impl AnatPlant {
             for (j, w) in self.wires.iter().enumerate() {
                 let (lo, hi) = w.position_limits;
                 if !(lo..=hi).contains(&q[j]) {
-                    let what = format!("{}: position {:.4} outside its workspace [{lo:.4}, {hi:.4}]", self.joint_name(j + 1), q[j]);
+                    let what = format!(
+                        "{}: position {:.4} outside its workspace [{lo:.4}, {hi:.4}]",
+                        self.joint_name(j + 1),
+                        q[j]
+                    );
                     return Err(self.trip(j as u32 + 1, plant_fault::WORKSPACE, what));
                 }
             }
@@ -188,13 +205,22 @@ impl AnatPlant {
             let total = self.decoder.bad_periods();
             if total <= 5 || total.is_multiple_of(100) {
                 let why = period_outcome.faults(self.wires.len()).next().map_or("?".to_string(), |f| format!("{f:?}"));
-                let why = if early { "a reply sooner than the line allows: a late answer to an earlier frame".to_string() } else { why };
-                eprintln!("gateway: ANAT bad period #{total}: {why} ({} of {expected} bytes{})", outcome.got, if outcome.extra { " and more" } else { "" });
+                let why = if early {
+                    "a reply sooner than the line allows: a late answer to an earlier frame".to_string()
+                } else {
+                    why
+                };
+                eprintln!(
+                    "gateway: ANAT bad period #{total}: {why} ({} of {expected} bytes{})",
+                    outcome.got,
+                    if outcome.extra { " and more" } else { "" }
+                );
             }
         }
         let bad = self.decoder.consecutive_bad_periods();
         if bad >= self.max_bad {
-            let last = period_outcome.faults(self.wires.len()).next().map_or("bad replies".to_string(), |f| format!("{f:?}"));
+            let last =
+                period_outcome.faults(self.wires.len()).next().map_or("bad replies".to_string(), |f| format!("{f:?}"));
             let what = format!("{bad} consecutive bad periods (last: {last}; got {} of {expected} bytes)", outcome.got);
             return Err(self.trip(0, plant_fault::BAD_PERIODS, what));
         }

@@ -163,14 +163,23 @@ impl CommandMixer {
         use ipc_types::joint_mode::{CONTROLLER, FALLBACK, HANDOVER};
         let (mode, transition, u, code) = match (self.mode[j], command) {
             (Mode::Controller, Some(c)) | (Mode::Grace { .. }, Some(c)) => {
-                let t = if matches!(self.mode[j], Mode::Grace { .. }) { Transition::ControlRestored } else { Transition::None };
+                let t = if matches!(self.mode[j], Mode::Grace { .. }) {
+                    Transition::ControlRestored
+                } else {
+                    Transition::None
+                };
                 (Mode::Controller, t, c, CONTROLLER)
             }
-            (Mode::Controller, None) if self.grace > 0 => (Mode::Grace { missed: 1 }, Transition::FallbackEngaged, last, FALLBACK),
-            (Mode::Grace { missed }, None) if missed < self.grace => (Mode::Grace { missed: missed + 1 }, Transition::None, last, FALLBACK),
+            (Mode::Controller, None) if self.grace > 0 => {
+                (Mode::Grace { missed: 1 }, Transition::FallbackEngaged, last, FALLBACK)
+            }
+            (Mode::Grace { missed }, None) if missed < self.grace => {
+                (Mode::Grace { missed: missed + 1 }, Transition::None, last, FALLBACK)
+            }
             (Mode::Controller, None) | (Mode::Handover, None) | (Mode::Grace { .. }, None) => {
                 let m = Mode::Fallback { q_hold: q, u_bias: last, valid: 0 };
-                let engaged = if self.mode[j] == Mode::Controller { Transition::FallbackEngaged } else { Transition::None };
+                let engaged =
+                    if self.mode[j] == Mode::Controller { Transition::FallbackEngaged } else { Transition::None };
                 // After the grace, the fallback law starts from the torque held so far.
                 (m, engaged, self.slew(j, self.fallback_torque(j, m, q, dq, gravity)), FALLBACK)
             }
@@ -184,7 +193,11 @@ impl CommandMixer {
             (Mode::Handover, Some(c)) => {
                 let u = self.slew(j, c);
                 let done = u == c;
-                let (next, t) = if done { (Mode::Controller, Transition::ControlRestored) } else { (Mode::Handover, Transition::None) };
+                let (next, t) = if done {
+                    (Mode::Controller, Transition::ControlRestored)
+                } else {
+                    (Mode::Handover, Transition::None)
+                };
                 (next, t, u, HANDOVER)
             }
         };
@@ -207,7 +220,11 @@ impl CommandMixer {
             Fallback::Gravity => u_bias + pd,
             Fallback::Zero => 0.0,
         };
-        if u.is_finite() { u.clamp(-d.limit, d.limit) } else { u_bias }
+        if u.is_finite() {
+            u.clamp(-d.limit, d.limit)
+        } else {
+            u_bias
+        }
     }
 
     /// Move from the last applied torque toward `target` by at most step × limit.
@@ -236,7 +253,12 @@ pub fn mixer(launch: &nm_config::Launch) -> CommandMixer {
         .joint
         .iter()
         .zip(limits)
-        .map(|(j, limit)| JointDrive { limit, fallback: j.fallback, kp: j.brake_kp.unwrap_or(0.0), kd: j.brake_kd.unwrap_or(0.0) })
+        .map(|(j, limit)| JointDrive {
+            limit,
+            fallback: j.fallback,
+            kp: j.brake_kp.unwrap_or(0.0),
+            kd: j.brake_kd.unwrap_or(0.0),
+        })
         .collect();
     CommandMixer::new(&drives, launch.run.grace_ticks, launch.run.handback_ticks, launch.run.handback_step)
 }

@@ -66,7 +66,9 @@ impl Ports {
     /// Take joint j's command for `tick` if it has arrived (older ones are discarded).
     pub fn take_command(&self, j: usize, tick: u64) -> anyhow::Result<Option<JointCommand>> {
         let mut found = None;
-        while let Some(s) = self.joints[j].command.receive().with_context(|| format!("gateway: joint {} command", j + 1))? {
+        while let Some(s) =
+            self.joints[j].command.receive().with_context(|| format!("gateway: joint {} command", j + 1))?
+        {
             if s.tick == tick {
                 found = Some(*s);
             }
@@ -125,7 +127,9 @@ impl Ports {
         let _ = self.ready_in.try_wait(|_| {});
         while let Some(r) = self.ready.receive().context("gateway: mesh/ready")? {
             match r.kind {
-                process_kind::JOINT if (1..=joints.len() as u32).contains(&r.joint) => joints[r.joint as usize - 1] = true,
+                process_kind::JOINT if (1..=joints.len() as u32).contains(&r.joint) => {
+                    joints[r.joint as usize - 1] = true
+                }
                 process_kind::REFERENCE => *reference = true,
                 _ => {}
             }

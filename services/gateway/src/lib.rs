@@ -207,8 +207,13 @@ impl core::Exchange for Gateway<'_> {
             }
         }
         if self.clock == ClockMode::Lockstep && !stop_requested() {
-            let silent: Vec<String> = got.iter().enumerate().filter(|(_, c)| c.is_none()).map(|(j, _)| format!("joint {}", j + 1)).collect();
-            bail!("gateway: lockstep watchdog: no command from {} for tick {k} within {:.1} s", silent.join(", "), self.watchdog_ns as f64 / 1e9);
+            let silent: Vec<String> =
+                got.iter().enumerate().filter(|(_, c)| c.is_none()).map(|(j, _)| format!("joint {}", j + 1)).collect();
+            bail!(
+                "gateway: lockstep watchdog: no command from {} for tick {k} within {:.1} s",
+                silent.join(", "),
+                self.watchdog_ns as f64 / 1e9
+            );
         }
         Ok(())
     }
@@ -223,7 +228,8 @@ impl core::Exchange for Gateway<'_> {
 
     fn publish(&mut self, out: &mut PlantState) -> anyhow::Result<()> {
         out.round_trip_ns = self.rtt;
-        out.publish_late_ns = if self.clock == ClockMode::Realtime { self.sent.saturating_sub(self.tick_start) } else { 0 };
+        out.publish_late_ns =
+            if self.clock == ClockMode::Realtime { self.sent.saturating_sub(self.tick_start) } else { 0 };
         self.ports.publish_plant(*out)
     }
 }

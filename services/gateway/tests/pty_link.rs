@@ -17,11 +17,7 @@ use std::time::{Duration, Instant};
 const BAUD: u32 = 115_200;
 const REPLY_TIMEOUT: f64 = 0.1;
 
-fn run_device(
-    pty: Pty,
-    mut dev: VirtualAnat<DoubleIntegrators>,
-    stop: Arc<AtomicBool>,
-) -> (InjectedCounts, u64) {
+fn run_device(pty: Pty, mut dev: VirtualAnat<DoubleIntegrators>, stop: Arc<AtomicBool>) -> (InjectedCounts, u64) {
     let mut framer = Framer::new(5);
     let (mut buf, mut reply) = ([0u8; 256], Vec::with_capacity(32));
     while !stop.load(Ordering::Relaxed) {
@@ -51,12 +47,7 @@ fn transactions_over_a_pty_then_device_loss() {
     let pty = Pty::open().expect("open pty");
     let path = pty.path.to_string_lossy().into_owned();
     let faults = FaultConfig {
-        schedule: vec![
-            (30, Fault::Drop),
-            (60, Fault::StartByte),
-            (150, Fault::Drop),
-            (160, Fault::StartByte),
-        ],
+        schedule: vec![(30, Fault::Drop), (60, Fault::StartByte), (150, Fault::Drop), (160, Fault::StartByte)],
         ..Default::default()
     };
     let dev = device(faults);
@@ -64,8 +55,7 @@ fn transactions_over_a_pty_then_device_loss() {
     let s2 = stop.clone();
     let device = thread::spawn(move || run_device(pty, dev, s2));
 
-    let port =
-        open_serial(&path, BAUD, Duration::from_millis(100)).expect("open slave with serialport");
+    let port = open_serial(&path, BAUD, Duration::from_millis(100)).expect("open slave with serialport");
     let mut link = Link::new(port);
     let gap = Link::<serialport::TTYPort>::default_quiet_gap(BAUD);
     let wires = anat_wires();
@@ -81,9 +71,7 @@ fn transactions_over_a_pty_then_device_loss() {
         for j in 0..5 {
             accel[j] = decode_pwm(&wires[j], cmd[1 + j]) / MASS[j];
         }
-        let o = link
-            .transact(&cmd, &mut reply, REPLY_TIMEOUT, gap)
-            .expect("transact");
+        let o = link.transact(&cmd, &mut reply, REPLY_TIMEOUT, gap).expect("transact");
         dec.commanded(&u);
         let po = if o.extra {
             extra += 1;
@@ -100,30 +88,16 @@ fn transactions_over_a_pty_then_device_loss() {
         for j in 0..5 {
             let q = Q0[j] + 0.5 * accel[j] * t * t;
             let e = q - dec.q()[j];
-            assert!(
-                e > -1e-9 && e <= wires[j].resolution + 1e-9,
-                "frame {k} joint {}: {} vs {q}",
-                j + 1,
-                dec.q()[j]
-            );
+            assert!(e > -1e-9 && e <= wires[j].resolution + 1e-9, "frame {k} joint {}: {} vs {q}", j + 1, dec.q()[j]);
         }
     }
     // Velocity from the SVF: v = a t, lagging by about a · 2ζ/ω.
     let t = 100.0 * T;
     for (j, a) in accel.iter().enumerate() {
         let v = a * t;
-        assert!(
-            dec.dq()[j] > 0.95 * v && dec.dq()[j] < v,
-            "joint {}: dq {} vs {v}",
-            j + 1,
-            dec.dq()[j]
-        );
+        assert!(dec.dq()[j] > 0.95 * v && dec.dq()[j] < v, "joint {}: dq {} vs {v}", j + 1, dec.dq()[j]);
     }
-    assert_eq!(
-        (short, extra),
-        (2, 2),
-        "two drops (timeouts) and two stray start bytes"
-    );
+    assert_eq!((short, extra), (2, 2), "two drops (timeouts) and two stray start bytes");
     assert_eq!(dec.bad_periods(), 4);
 
     stop.store(true, Ordering::Relaxed);
@@ -144,10 +118,7 @@ fn transactions_over_a_pty_then_device_loss() {
             ),
             Ok(o) => eprintln!("device lost, attempt {attempt}: Ok({o:?}) after {dt:?}"),
         }
-        assert!(
-            r.as_ref().map_or(true, |o| o.got < 25),
-            "a reply from a closed device"
-        );
+        assert!(r.as_ref().map_or(true, |o| o.got < 25), "a reply from a closed device");
         assert!(dt < Duration::from_secs(2));
     }
     // Each step on its own.
@@ -155,9 +126,6 @@ fn transactions_over_a_pty_then_device_loss() {
     eprintln!("  discard_input: {:?}", p.discard_input());
     eprintln!("  write_all:     {:?}", Port::write_all(p, &cmd));
     let t0 = Instant::now();
-    let r = p.read_until(
-        &mut reply,
-        Instant::now() + Duration::from_secs_f64(REPLY_TIMEOUT),
-    );
+    let r = p.read_until(&mut reply, Instant::now() + Duration::from_secs_f64(REPLY_TIMEOUT));
     eprintln!("  read_until:    {r:?} after {:?}", t0.elapsed());
 }

@@ -42,8 +42,8 @@ pub fn run(args: &Args) -> anyhow::Result<()> {
     if j == 0 || j > launch.joint.len() {
         bail!("{}: there is no joint {j} (the file has {})", args.mesh.launch.display(), launch.joint.len());
     }
-    let mut controller = build_controller(&launch, j - 1)
-        .with_context(|| format!("{}: joint {j}", args.mesh.launch.display()))?;
+    let mut controller =
+        build_controller(&launch, j - 1).with_context(|| format!("{}: joint {j}", args.mesh.launch.display()))?;
     let who = Identity {
         mesh: args.mesh.mesh.clone(),
         robot: launch.robot().name.clone(),
@@ -58,7 +58,10 @@ pub fn run(args: &Args) -> anyhow::Result<()> {
     await_references(&ports, &mut refs, args.joint)?;
     let _announcement = mesh.announce(process_kind::JOINT, args.joint)?;
     let writer = match &args.snapshots {
-        Some(dir) => Some(snapshot::Writer::start(dir.clone(), who).with_context(|| format!("joint {j}: snapshots in {}", dir.display()))?),
+        Some(dir) => Some(
+            snapshot::Writer::start(dir.clone(), who)
+                .with_context(|| format!("joint {j}: snapshots in {}", dir.display()))?,
+        ),
         None => None,
     };
     let every = ((launch.run.snapshot_period / launch.run.period).round() as u64).max(1);
@@ -81,7 +84,11 @@ fn warm_start(args: &Args, launch: &Launch, who: &Identity, controller: &mut dyn
     }
     match resume(&path, who, controller) {
         Ok((tick, time)) => {
-            eprintln!("joint {}: warm start from the snapshot of tick {tick} (t = {time:.3} s): {}", who.joint, path.display());
+            eprintln!(
+                "joint {}: warm start from the snapshot of tick {tick} (t = {time:.3} s): {}",
+                who.joint,
+                path.display()
+            );
             (event_kind::WARM_START, tick as f64)
         }
         Err(e) => {
@@ -110,7 +117,9 @@ fn await_references(ports: &Ports, refs: &mut ReferenceRing, joint: u32) -> anyh
     })
     .map_err(|e| match e {
         nm_runtime::WaitEnd::Stopped => anyhow::anyhow!("joint {joint}: stopped during start-up"),
-        nm_runtime::WaitEnd::TimedOut(_) => anyhow::anyhow!("joint {joint}: no reference windows from the reference generator within 30 s"),
+        nm_runtime::WaitEnd::TimedOut(_) => {
+            anyhow::anyhow!("joint {joint}: no reference windows from the reference generator within 30 s")
+        }
         nm_runtime::WaitEnd::Failed(e) => e,
     })
 }
@@ -118,7 +127,12 @@ fn await_references(ports: &Ports, refs: &mut ReferenceRing, joint: u32) -> anyh
 /// The loop: sleep until woken; when the state of a new tick and its reference
 /// are both in, compute and publish the command; now and then, hand a
 /// snapshot to the writer thread (after the command is out).
-fn serve(ports: &Ports, mut refs: ReferenceRing, mut stepper: Stepper, snapshots: Option<(snapshot::Writer, u64)>) -> anyhow::Result<()> {
+fn serve(
+    ports: &Ports,
+    mut refs: ReferenceRing,
+    mut stepper: Stepper,
+    snapshots: Option<(snapshot::Writer, u64)>,
+) -> anyhow::Result<()> {
     let mut pending = None;
     loop {
         if stop_requested() {

@@ -51,7 +51,10 @@ fn fnv1a(bytes: &[u8]) -> u64 {
 }
 
 fn body_of(s: &LearnedState) -> Body {
-    Body { nets: s.nets.iter().map(|(w, p)| Net { weights: w.clone(), covariance: p.clone() }).collect(), memory: s.memory.clone() }
+    Body {
+        nets: s.nets.iter().map(|(w, p)| Net { weights: w.clone(), covariance: p.clone() }).collect(),
+        memory: s.memory.clone(),
+    }
 }
 
 /// Over the values' bits, not their text, so it does not depend on how JSON
@@ -78,7 +81,8 @@ pub fn path(dir: &Path, joint: u32) -> PathBuf {
 /// Serialize a snapshot (exposed for tests that plant bad files).
 pub fn encode(who: &Identity, tick: u64, time: f64, s: &LearnedState) -> String {
     let body = body_of(s);
-    let file = File { format: FORMAT.into(), version: VERSION, who: who.clone(), tick, time, checksum: checksum(&body), body };
+    let file =
+        File { format: FORMAT.into(), version: VERSION, who: who.clone(), tick, time, checksum: checksum(&body), body };
     serde_json::to_string_pretty(&file).unwrap_or_default()
 }
 
@@ -106,7 +110,15 @@ impl std::fmt::Display for SnapshotError {
                 write!(f, "{}: format {format} version {version}, expected {FORMAT} version {VERSION}", path.display())
             }
             Self::NotOurs { path, found: w } => {
-                write!(f, "{}: it is of mesh {} robot {} joint {} scheme {}, not this one's", path.display(), w.mesh, w.robot, w.joint, w.scheme)
+                write!(
+                    f,
+                    "{}: it is of mesh {} robot {} joint {} scheme {}, not this one's",
+                    path.display(),
+                    w.mesh,
+                    w.robot,
+                    w.joint,
+                    w.scheme
+                )
             }
             Self::Checksum { path } => write!(f, "{}: checksum mismatch (damaged file)", path.display()),
         }

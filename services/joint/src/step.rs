@@ -149,7 +149,16 @@ mod tests {
     }
 
     fn state(tick: u64, q: f64) -> JointState {
-        JointState { tick, time: tick as f64 * 0.0025, q, dq: 0.0, u_applied: f64::NAN, period: 0.0025, joint: 1, flags: 0 }
+        JointState {
+            tick,
+            time: tick as f64 * 0.0025,
+            q,
+            dq: 0.0,
+            u_applied: f64::NAN,
+            period: 0.0025,
+            joint: 1,
+            flags: 0,
+        }
     }
 
     #[test]

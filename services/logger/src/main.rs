@@ -28,7 +28,11 @@ use rerun::blueprint::{Blueprint, BlueprintActivation, Grid, Spatial3DView, Text
 use rerun::{RecordingStream, TimeColumn};
 
 #[derive(Debug, Parser)]
-#[command(name = "nm-logger", version, about = "The neuromesh logger: shows a running mesh live in the rerun viewer and records it (started by `neuromesh run`)")]
+#[command(
+    name = "nm-logger",
+    version,
+    about = "The neuromesh logger: shows a running mesh live in the rerun viewer and records it (started by `neuromesh run`)"
+)]
 struct Args {
     /// The mesh to watch.
     #[arg(long)]
@@ -107,9 +111,11 @@ fn open_streams(args: &Args, n: usize, period: f64) -> anyhow::Result<(Vec<Out>,
     let mut live: Vec<Box<dyn rerun::sink::LogSink>> = Vec::new();
     let mut web = None;
     if let Some(port) = args.serve {
-        let memory_limit = rerun::MemoryLimit::parse(&args.server_memory).map_err(|e| anyhow::anyhow!("--server-memory: {e}"))?;
+        let memory_limit =
+            rerun::MemoryLimit::parse(&args.server_memory).map_err(|e| anyhow::anyhow!("--server-memory: {e}"))?;
         let options = rerun::ServerOptions { memory_limit, ..Default::default() };
-        let sink = rerun::grpc_server::GrpcServerSink::new(&args.bind, port, options).with_context(|| format!("cannot serve on {}:{port}", args.bind))?;
+        let sink = rerun::grpc_server::GrpcServerSink::new(&args.bind, port, options)
+            .with_context(|| format!("cannot serve on {}:{port}", args.bind))?;
         let url = format!("rerun+http://{}:{port}/proxy", args.bind);
         live.push(Box::new(sink));
         if args.web_port > 0 {
@@ -120,7 +126,8 @@ fn open_streams(args: &Args, n: usize, period: f64) -> anyhow::Result<(Vec<Out>,
                 open_browser: false,
                 ..Default::default()
             };
-            let server = rerun::serve_web_viewer(config).with_context(|| format!("cannot serve the web viewer on {}:{}", args.bind, args.web_port))?;
+            let server = rerun::serve_web_viewer(config)
+                .with_context(|| format!("cannot serve the web viewer on {}:{}", args.bind, args.web_port))?;
             let encoded = percent_encoding::utf8_percent_encode(&url, percent_encoding::NON_ALPHANUMERIC);
             println!("nm-logger: web viewer: http://{}:{}/?url={encoded}", args.bind, args.web_port);
             web = Some(server);
@@ -133,13 +140,18 @@ fn open_streams(args: &Args, n: usize, period: f64) -> anyhow::Result<(Vec<Out>,
     }
     if args.spawn {
         let opts = rerun::SpawnOptions::default();
-        rerun::spawn(&opts).context("cannot start a local viewer (is the `rerun` executable on PATH? pip install rerun-sdk==0.36.3)")?;
+        rerun::spawn(&opts).context(
+            "cannot start a local viewer (is the `rerun` executable on PATH? pip install rerun-sdk==0.36.3)",
+        )?;
         let url = format!("rerun+http://{}/proxy", opts.connect_addr());
         live.push(Box::new(rerun::sink::GrpcSink::new(url.parse().map_err(|e| anyhow::anyhow!("{url}: {e}"))?)));
     }
     if !live.is_empty() {
         let every = ((1.0 / (period * args.display_rate)).round() as u64).max(1);
-        println!("nm-logger: live viewers get every {every}. tick ({:.0} Hz); the recording gets them all", 1.0 / (period * every as f64));
+        println!(
+            "nm-logger: live viewers get every {every}. tick ({:.0} Hz); the recording gets them all",
+            1.0 / (period * every as f64)
+        );
         outs.push(Out { rec: stream(args, live)?, cols: Columns::new(n, args.batch), every });
     }
     if outs.is_empty() {
@@ -205,7 +217,12 @@ impl Columns {
             return Ok(());
         }
         let rows = self.ticks.len();
-        let index = || [TimeColumn::new_sequence("tick", self.ticks.iter().copied()), TimeColumn::new_duration_secs("sim_time", self.times.iter().copied())];
+        let index = || {
+            [
+                TimeColumn::new_sequence("tick", self.ticks.iter().copied()),
+                TimeColumn::new_duration_secs("sim_time", self.times.iter().copied()),
+            ]
+        };
         let groups: [(&str, &mut Vec<Vec<f64>>, usize); 6] = [
             ("position", &mut self.position, 3),
             ("error", &mut self.error, 2),
@@ -292,7 +309,9 @@ fn describe_event(e: &ipc_types::MeshEvent) -> Option<(String, &'static str)> {
         event_kind::PROCESS_RESTARTED => (format!("joint {j}: controller restarted (restart {})", e.value), "INFO"),
         event_kind::WARM_START => (format!("joint {j}: controller warm-started from tick {}", e.value), "INFO"),
         event_kind::COLD_START => (format!("joint {j}: controller started cold"), "INFO"),
-        event_kind::PLANT_FAULT => (format!("joint {j}: {}; motors stopped", plant_fault::describe(e.value as u32)), "CRITICAL"),
+        event_kind::PLANT_FAULT => {
+            (format!("joint {j}: {}; motors stopped", plant_fault::describe(e.value as u32)), "CRITICAL")
+        }
         _ => return None,
     })
 }
@@ -334,7 +353,11 @@ fn run(args: &Args) -> anyhow::Result<()> {
             if let Some(expected) = next_tick {
                 if s.tick > expected {
                     lost += s.tick - expected;
-                    let what = format!("logger fell behind: {} ticks lost before tick {} ({lost} so far)", s.tick - expected, s.tick);
+                    let what = format!(
+                        "logger fell behind: {} ticks lost before tick {} ({lost} so far)",
+                        s.tick - expected,
+                        s.tick
+                    );
                     eprintln!("nm-logger: {what}");
                     log_all(&outs, s.tick, s.time, "events", &rerun::TextLog::new(what).with_level("WARN"))?;
                 }
@@ -357,13 +380,27 @@ fn run(args: &Args) -> anyhow::Result<()> {
         if let Some(s) = (last_arm.elapsed() >= arm_every).then(|| latest.take()).flatten() {
             last_arm = Instant::now();
             chain.frame_origins(&s.q[..n], &mut origins);
-            let points: Vec<[f32; 3]> = std::iter::once([0.0f32; 3]).chain(origins.iter().map(|p| [p[0] as f32, p[1] as f32, p[2] as f32])).collect();
-            log_all(&outs, s.tick, s.time, "arm/links", &rerun::LineStrips3D::new([points.clone()]).with_radii([0.015]))?;
+            let points: Vec<[f32; 3]> = std::iter::once([0.0f32; 3])
+                .chain(origins.iter().map(|p| [p[0] as f32, p[1] as f32, p[2] as f32]))
+                .collect();
+            log_all(
+                &outs,
+                s.tick,
+                s.time,
+                "arm/links",
+                &rerun::LineStrips3D::new([points.clone()]).with_radii([0.015]),
+            )?;
             log_all(&outs, s.tick, s.time, "arm/joints", &rerun::Points3D::new(points).with_radii([0.03]))?;
         }
         while let Ok(Some(e)) = events.receive() {
             if let Some((text, level)) = describe_event(&e) {
-                log_all(&outs, e.tick, e.tick as f64 * launch.run.period, "events", &rerun::TextLog::new(text).with_level(level))?;
+                log_all(
+                    &outs,
+                    e.tick,
+                    e.tick as f64 * launch.run.period,
+                    "events",
+                    &rerun::TextLog::new(text).with_level(level),
+                )?;
             }
         }
     }

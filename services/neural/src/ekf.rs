@@ -73,13 +73,7 @@ impl EkfConfig {
     /// `P(0) = p0 I`, `Q = q I` (L = `len`), with the default bound
     /// `p_max = 1e6 * len * p0`. Not validated: see [`validate`](Self::validate).
     pub fn uniform(len: usize, p0: f64, q: f64, r: f64, eta: f64) -> Self {
-        Self {
-            p0: vec![p0; len],
-            q: vec![q; len],
-            r,
-            eta,
-            p_max: P_MAX_FACTOR * len as f64 * p0,
-        }
+        Self { p0: vec![p0; len], q: vec![q; len], r, eta, p_max: P_MAX_FACTOR * len as f64 * p0 }
     }
 
     /// Number of weights L (the length of `p0`).
@@ -174,10 +168,7 @@ impl fmt::Display for EkfConfigError {
             Self::NegativeQ { index } => write!(f, "q[{index}]: must be >= 0"),
             Self::NonPositiveR => write!(f, "r: must be > 0"),
             Self::EtaOutOfRange => write!(f, "eta: must satisfy 0 < eta <= 1"),
-            Self::NonFinite => write!(
-                f,
-                "p0, q, r, eta, p_max or initial weights: NaN or infinite value"
-            ),
+            Self::NonFinite => write!(f, "p0, q, r, eta, p_max or initial weights: NaN or infinite value"),
             Self::PMaxTooSmall => write!(f, "p_max: must exceed trace(P(0)) = sum(p0)"),
         }
     }
@@ -212,10 +203,9 @@ impl fmt::Display for StateError {
                 write!(f, "{what}: {got} values, expected {expected}")
             }
             Self::NonFinite { what, index } => write!(f, "{what}[{index}]: NaN or infinite"),
-            Self::Asymmetric { asymmetry, scale } => write!(
-                f,
-                "covariance: not symmetric (|p_ij - p_ji| up to {asymmetry:e}, largest |p_ij| {scale:e})"
-            ),
+            Self::Asymmetric { asymmetry, scale } => {
+                write!(f, "covariance: not symmetric (|p_ij - p_ji| up to {asymmetry:e}, largest |p_ij| {scale:e})")
+            }
             Self::TraceAboveMax { trace, p_max } => {
                 write!(f, "covariance: trace {trace:e} above p_max = {p_max:e}")
             }
@@ -399,9 +389,7 @@ impl EkfTrainer {
     /// Divergence guard: non-finite entry, trace > p_max, or not positive
     /// definite.
     fn p_diverged(&mut self) -> bool {
-        !all_finite(self.p.as_slice())
-            || self.trace_p() > self.cfg.p_max
-            || !cholesky_in_place(&self.p, &mut self.chol)
+        !all_finite(self.p.as_slice()) || self.trace_p() > self.cfg.p_max || !cholesky_in_place(&self.p, &mut self.chol)
     }
 
     /// `P = P(0)`, counted.
@@ -484,8 +472,7 @@ impl EkfTrainer {
     /// O(L^3): not for the per-step path. NaN if the decomposition fails to
     /// converge.
     pub fn min_eigenvalue_p(&self) -> f64 {
-        SymmetricEigen::try_new(self.p.clone(), f64::EPSILON, 10_000)
-            .map_or(f64::NAN, |eig| eig.eigenvalues.min())
+        SymmetricEigen::try_new(self.p.clone(), f64::EPSILON, 10_000).map_or(f64::NAN, |eig| eig.eigenvalues.min())
     }
 }
 

@@ -26,14 +26,12 @@ impl fmt::Display for TermsError {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
         match self {
             Self::NoTerms => write!(f, "terms: the list of high-order terms is empty"),
-            Self::IndexOutOfRange { term, index, n_inputs } => write!(
-                f,
-                "terms[{term}]: input index {index} out of range (n_inputs = {n_inputs})"
-            ),
-            Self::ZeroPower { term, index } => write!(
-                f,
-                "terms[{term}]: input {index} has power 0 (use the empty product for a bias)"
-            ),
+            Self::IndexOutOfRange { term, index, n_inputs } => {
+                write!(f, "terms[{term}]: input index {index} out of range (n_inputs = {n_inputs})")
+            }
+            Self::ZeroPower { term, index } => {
+                write!(f, "terms[{term}]: input {index} has power 0 (use the empty product for a bias)")
+            }
             Self::PowerTooLarge { term, index } => {
                 write!(f, "terms[{term}]: power of input {index} exceeds i32::MAX")
             }

@@ -177,8 +177,7 @@ fn covariance_stays_positive_definite_where_textbook_update_fails() {
     let mut cfg = EkfConfig::uniform(n, p0, q, r, 1.0);
     cfg.p_max = f64::INFINITY;
     let mut ekf = EkfTrainer::new(&vec![0.0; n], cfg).unwrap();
-    let mut naive: Vec<Vec<f64>> =
-        (0..n).map(|i| (0..n).map(|j| if i == j { p0 } else { 0.0 }).collect()).collect();
+    let mut naive: Vec<Vec<f64>> = (0..n).map(|i| (0..n).map(|j| if i == j { p0 } else { 0.0 }).collect()).collect();
     let mut rng = Rng::new(7);
     let w_true = rng.vec_range(n, -1.0, 1.0);
     let mut z = vec![0.0; n];
@@ -268,8 +267,8 @@ fn non_finite_or_malformed_sample_is_rejected_and_changes_nothing() {
         (&[1.0, 0.0, f64::INFINITY], 0.5),
         (&[1.0, 0.0, 0.0], f64::NAN),
         (&[1.0, 0.0, 0.0], f64::NEG_INFINITY),
-        (&[1.0, 0.0], 0.5),             // wrong length
-        (&[1e200, 1e200, 1.0], 0.5),    // H^T P H overflows
+        (&[1.0, 0.0], 0.5),          // wrong length
+        (&[1e200, 1e200, 1.0], 0.5), // H^T P H overflows
     ];
     for (z, e) in bad {
         assert_eq!(t.update(z, e), UpdateOutcome::Rejected, "z = {z:?}, e = {e}");
@@ -310,7 +309,14 @@ fn config_validation_rejects_each_bad_field() {
     check(&|c| c.p0[2] = -2.0, EkfConfigError::NonPositiveP0 { index: 2 }, "p0[2]");
     check(&|c| c.q[0] = -1e-12, EkfConfigError::NegativeQ { index: 0 }, "q[0]");
     check(&|c| c.q.truncate(2), EkfConfigError::LengthMismatch, "q");
-    check(&|c| { c.p0.clear(); c.q.clear() }, EkfConfigError::Empty, "p0");
+    check(
+        &|c| {
+            c.p0.clear();
+            c.q.clear()
+        },
+        EkfConfigError::Empty,
+        "p0",
+    );
     check(&|c| c.r = f64::NAN, EkfConfigError::NonFinite, "r");
     check(&|c| c.eta = f64::NAN, EkfConfigError::NonFinite, "eta");
     check(&|c| c.p0[0] = f64::INFINITY, EkfConfigError::NonFinite, "p0");
@@ -350,12 +356,12 @@ fn set_weights_and_set_covariance_refuse_bad_input() {
     let (indefinite, nan) = (StateError::NotPositiveDefinite, StateError::NonFinite { what: "covariance", index: 3 });
     let trace = StateError::TraceAboveMax { trace: 4e6, p_max: 2e6 };
     for (bad, why) in [
-        (vec![1.0, 0.0, 0.0], length),                     // wrong length
-        (vec![1.0, 0.1, 0.2, 1.0], asymmetric),            // not symmetric
-        (vec![1.0, 2.0, 2.0, 1.0], indefinite.clone()),    // symmetric, indefinite (eigenvalues 3, -1)
-        (vec![1.0, 0.0, 0.0, 0.0], indefinite),            // singular
-        (vec![1.0, 0.0, 0.0, f64::NAN], nan),              // non-finite
-        (vec![2e6, 0.0, 0.0, 2e6], trace),                 // trace above p_max = 2e6
+        (vec![1.0, 0.0, 0.0], length),                  // wrong length
+        (vec![1.0, 0.1, 0.2, 1.0], asymmetric),         // not symmetric
+        (vec![1.0, 2.0, 2.0, 1.0], indefinite.clone()), // symmetric, indefinite (eigenvalues 3, -1)
+        (vec![1.0, 0.0, 0.0, 0.0], indefinite),         // singular
+        (vec![1.0, 0.0, 0.0, f64::NAN], nan),           // non-finite
+        (vec![2e6, 0.0, 0.0, 2e6], trace),              // trace above p_max = 2e6
     ] {
         assert_eq!(t.set_covariance(&bad), Err(why), "accepted {bad:?}");
         assert_eq!(t.covariance(), &p);

@@ -12,9 +12,7 @@ type Mat = Vec<Vec<f64>>;
 
 fn diag(d: &[f64]) -> Mat {
     let n = d.len();
-    (0..n)
-        .map(|i| (0..n).map(|j| if i == j { d[i] } else { 0.0 }).collect())
-        .collect()
+    (0..n).map(|i| (0..n).map(|j| if i == j { d[i] } else { 0.0 }).collect()).collect()
 }
 
 fn mat_vec(a: &Mat, x: &[f64]) -> Vec<f64> {
@@ -23,9 +21,7 @@ fn mat_vec(a: &Mat, x: &[f64]) -> Vec<f64> {
 
 fn mat_mul(a: &Mat, b: &Mat) -> Mat {
     let n = a.len();
-    (0..n)
-        .map(|i| (0..n).map(|j| (0..n).map(|k| a[i][k] * b[k][j]).sum()).collect())
-        .collect()
+    (0..n).map(|i| (0..n).map(|j| (0..n).map(|k| a[i][k] * b[k][j]).sum()).collect()).collect()
 }
 
 /// Row-major copy of the trainer's P, scaled by `s`.
@@ -116,9 +112,7 @@ impl Kf {
         for i in 0..n {
             self.x[i] += k[i] * innov;
         }
-        let a: Mat = (0..n)
-            .map(|i| (0..n).map(|j| f64::from(u8::from(i == j)) - k[i] * h[j]).collect())
-            .collect();
+        let a: Mat = (0..n).map(|i| (0..n).map(|j| f64::from(u8::from(i == j)) - k[i] * h[j]).collect()).collect();
         self.p = mat_mul(&a, &self.p);
         for i in 0..n {
             self.p[i][i] += self.q[i];

@@ -5,11 +5,9 @@ use nm_neural::{logistic, HighOrderTerms, TermsError};
 
 #[test]
 fn eval_matches_hand_computed_products() {
-    let t = HighOrderTerms::new(
-        3,
-        vec![vec![(0, 1)], vec![(0, 2)], vec![(0, 1), (1, 1)], vec![], vec![(2, 3), (1, 2)]],
-    )
-    .unwrap();
+    let t =
+        HighOrderTerms::new(3, vec![vec![(0, 1)], vec![(0, 2)], vec![(0, 1), (1, 1)], vec![], vec![(2, 3), (1, 2)]])
+            .unwrap();
     assert_eq!((t.len(), t.n_inputs(), t.is_empty()), (5, 3, false));
     let mut out = [0.0; 5];
     t.eval(&[0.5, 2.0, -3.0], &mut out);
@@ -50,14 +48,8 @@ fn bad_terms_are_refused() {
         TermsError::IndexOutOfRange { term: 1, index: 2, n_inputs: 2 }
     );
     assert_eq!(err(2, vec![vec![(1, 0)]]), TermsError::ZeroPower { term: 0, index: 1 });
-    assert_eq!(
-        err(2, vec![vec![(1, 1 << 31)]]),
-        TermsError::PowerTooLarge { term: 0, index: 1 }
-    );
-    assert_eq!(
-        err(2, vec![vec![(0, 1), (1, 1), (0, 2)]]),
-        TermsError::RepeatedInput { term: 0, index: 0 }
-    );
+    assert_eq!(err(2, vec![vec![(1, 1 << 31)]]), TermsError::PowerTooLarge { term: 0, index: 1 });
+    assert_eq!(err(2, vec![vec![(0, 1), (1, 1), (0, 2)]]), TermsError::RepeatedInput { term: 0, index: 0 });
     assert_eq!(
         err(2, vec![vec![], vec![(0, 1), (1, 2)], vec![(1, 2), (0, 1)]]),
         TermsError::DuplicateTerm { first: 1, second: 2 }

@@ -46,7 +46,12 @@ pub fn run(args: &Args) -> anyhow::Result<()> {
     let launch = args.mesh.load()?;
     let tr = trajectory(&launch);
     let n = launch.joint.len();
-    anyhow::ensure!(tr.joints() >= n, "{}: trajectory covers {} joints, robot has {n}", args.mesh.launch.display(), tr.joints());
+    anyhow::ensure!(
+        tr.joints() >= n,
+        "{}: trajectory covers {} joints, robot has {n}",
+        args.mesh.launch.display(),
+        tr.joints()
+    );
     let mesh = Mesh::join(&args.mesh.mesh, "reference")?;
     let outs = (1..=n as u32)
         .map(|j| -> anyhow::Result<JointOut> {
@@ -77,16 +82,21 @@ pub fn run(args: &Args) -> anyhow::Result<()> {
 
 /// The plant's latest tick, from plant/state's history (a restart joins a
 /// running mesh; the gateway publishes every tick).
-fn current_tick(plant: &ipc_types::iceoryx2::port::subscriber::Subscriber<Ipc, ipc_types::PlantState, ()>) -> anyhow::Result<u64> {
+fn current_tick(
+    plant: &ipc_types::iceoryx2::port::subscriber::Subscriber<Ipc, ipc_types::PlantState, ()>,
+) -> anyhow::Result<u64> {
     let every = std::time::Duration::from_millis(2);
-    nm_runtime::wait_for(std::time::Duration::from_secs(5), nm_runtime::sleep_for(every), || latest_tick(plant)).map_err(|e| match e {
-        nm_runtime::WaitEnd::Failed(e) => e,
-        _ => anyhow::anyhow!("reference: --resume, but no plant state within 5 s"),
-    })
+    nm_runtime::wait_for(std::time::Duration::from_secs(5), nm_runtime::sleep_for(every), || latest_tick(plant))
+        .map_err(|e| match e {
+            nm_runtime::WaitEnd::Failed(e) => e,
+            _ => anyhow::anyhow!("reference: --resume, but no plant state within 5 s"),
+        })
 }
 
 /// The newest tick on plant/state, if any arrived since the last look.
-fn latest_tick(plant: &ipc_types::iceoryx2::port::subscriber::Subscriber<Ipc, ipc_types::PlantState, ()>) -> anyhow::Result<Option<u64>> {
+fn latest_tick(
+    plant: &ipc_types::iceoryx2::port::subscriber::Subscriber<Ipc, ipc_types::PlantState, ()>,
+) -> anyhow::Result<Option<u64>> {
     let mut latest = None;
     while let Some(s) = plant.receive().context("reference: plant/state")? {
         latest = Some(s.tick);

@@ -11,7 +11,10 @@
 mod process;
 mod pty;
 
-pub use process::{context_switches, in_own_group_with_pdeathsig, send_signal, set_normal_scheduling, unlock_memory, SchedState, UsageOf};
+pub use process::{
+    context_switches, in_own_group_with_pdeathsig, send_signal, set_normal_scheduling, unlock_memory, SchedState,
+    UsageOf,
+};
 pub use pty::{open_raw_pty, RawPty};
 
 mod histogram;
@@ -52,7 +55,9 @@ pub fn load_launch(path: &std::path::Path) -> anyhow::Result<Launch> {
     let load_robot = |rel: &str| -> Result<(String, String), nm_config::RobotReadError> {
         let p = dir.join(rel);
         let shown = p.display().to_string();
-        std::fs::read_to_string(&p).map(|t| (t, shown.clone())).map_err(|error| nm_config::RobotReadError { file: shown, error })
+        std::fs::read_to_string(&p)
+            .map(|t| (t, shown.clone()))
+            .map_err(|error| nm_config::RobotReadError { file: shown, error })
     };
     Ok(Launch::parse(&text, &path.display().to_string(), &load_robot)?)
 }
@@ -71,7 +76,10 @@ extern "C" fn on_signal(_: libc::c_int) {
 pub fn install_stop_handler() {
     for (sig, name) in [(libc::SIGINT, "SIGINT"), (libc::SIGTERM, "SIGTERM")] {
         if let Err(e) = set_stop_handler(sig) {
-            eprintln!("{}: warning: sigaction({name}) failed ({e}); {name} ends this process without a clean stop", process_label());
+            eprintln!(
+                "{}: warning: sigaction({name}) failed ({e}); {name} ends this process without a clean stop",
+                process_label()
+            );
         }
     }
 }
@@ -118,7 +126,10 @@ pub fn set_process_identity(name: &str) {
     // SAFETY: PR_SET_NAME reads a NUL-terminated buffer of at most 16 bytes:
     // ours has 16, the last always NUL.
     if unsafe { libc::prctl(libc::PR_SET_NAME, buf.as_ptr() as libc::c_ulong, 0, 0, 0) } != 0 {
-        eprintln!("{name}: warning: prctl(PR_SET_NAME) failed ({}); ps shows another name", std::io::Error::last_os_error());
+        eprintln!(
+            "{name}: warning: prctl(PR_SET_NAME) failed ({}); ps shows another name",
+            std::io::Error::last_os_error()
+        );
     }
     // SAFETY: PR_SET_PDEATHSIG takes a signal number only.
     if unsafe { libc::prctl(libc::PR_SET_PDEATHSIG, libc::SIGTERM as libc::c_ulong, 0, 0, 0) } != 0 {
@@ -211,7 +222,10 @@ pub fn sleep_until_ns(deadline_ns: u64) {
 /// far too coarse for a 1–2 ms command deadline. Returns true if readable.
 pub fn wait_readable_until(fd: std::os::fd::RawFd, deadline_ns: u64) -> bool {
     let left = deadline_ns.saturating_sub(monotonic_ns());
-    let ts = libc::timespec { tv_sec: (left / 1_000_000_000) as libc::time_t, tv_nsec: (left % 1_000_000_000) as libc::c_long };
+    let ts = libc::timespec {
+        tv_sec: (left / 1_000_000_000) as libc::time_t,
+        tv_nsec: (left % 1_000_000_000) as libc::c_long,
+    };
     let mut pfd = libc::pollfd { fd, events: libc::POLLIN, revents: 0 };
     // SAFETY: one valid pollfd, a valid timespec, no signal mask change.
     let n = unsafe { libc::ppoll(&mut pfd, 1, &ts, std::ptr::null()) };

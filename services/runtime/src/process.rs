@@ -88,7 +88,10 @@ pub struct SchedState {
 
 impl std::fmt::Debug for SchedState {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        f.debug_struct("SchedState").field("policy", &self.policy).field("priority", &self.param.sched_priority).finish_non_exhaustive()
+        f.debug_struct("SchedState")
+            .field("policy", &self.policy)
+            .field("priority", &self.param.sched_priority)
+            .finish_non_exhaustive()
     }
 }
 
@@ -119,7 +122,8 @@ impl SchedState {
     /// process; both are attempted, Err names the first call that failed.
     pub fn restore(&self) -> io::Result<()> {
         // SAFETY: plain syscall on this process with the parameter `save` read.
-        let sched = (unsafe { libc::sched_setscheduler(0, self.policy, &self.param) } != 0).then(|| os_err("sched_setscheduler"));
+        let sched = (unsafe { libc::sched_setscheduler(0, self.policy, &self.param) } != 0)
+            .then(|| os_err("sched_setscheduler"));
         // SAFETY: as above, with the set's true size.
         let affinity = unsafe { libc::sched_setaffinity(0, std::mem::size_of::<libc::cpu_set_t>(), &self.cpus) };
         let affinity = (affinity != 0).then(|| os_err("sched_setaffinity"));

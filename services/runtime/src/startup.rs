@@ -74,7 +74,8 @@ mod tests {
         let r: Result<(), _> = wait_for(Duration::from_millis(20), sleep_for(Duration::from_millis(5)), || Ok(None));
         assert!(matches!(r, Err(WaitEnd::TimedOut(_))), "{r:?}");
         assert!(monotonic_ns() - t0 >= 20_000_000);
-        let r: Result<(), _> = wait_for(Duration::from_secs(5), sleep_for(Duration::from_millis(1)), || anyhow::bail!("broken"));
+        let r: Result<(), _> =
+            wait_for(Duration::from_secs(5), sleep_for(Duration::from_millis(1)), || anyhow::bail!("broken"));
         assert_eq!(r.unwrap_err().to_string(), "broken");
     }
 }

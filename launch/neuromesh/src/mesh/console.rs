@@ -55,7 +55,13 @@ impl Progress {
         let rate = done as f64 / ((now - self.started_ns) as f64 / 1e9);
         if self.tty {
             let filled = (frac * 30.0) as usize;
-            eprint!("\r[{}{}] {:>5.1}%  tick {done}/{}  {rate:.0} ticks/s ", "#".repeat(filled), "-".repeat(30 - filled.min(30)), 100.0 * frac, self.total);
+            eprint!(
+                "\r[{}{}] {:>5.1}%  tick {done}/{}  {rate:.0} ticks/s ",
+                "#".repeat(filled),
+                "-".repeat(30 - filled.min(30)),
+                100.0 * frac,
+                self.total
+            );
         } else {
             eprintln!("progress: {:.1}% (tick {done}/{}, {rate:.0} ticks/s)", 100.0 * frac, self.total);
         }

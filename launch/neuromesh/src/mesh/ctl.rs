@@ -73,6 +73,14 @@ fn print_status(r: &CtlResponse) {
         };
         let pid = if p.pid == 0 { "-".to_string() } else { p.pid.to_string() };
         let fb = if p.joint == 0 { "-".to_string() } else { p.fallback_ticks.to_string() };
-        println!("{:<10} {:<9} {:>8} {:>8} {:>14}  {}", get_str(&p.name), state, pid, p.restarts, fb, get_str(&p.last_fault));
+        println!(
+            "{:<10} {:<9} {:>8} {:>8} {:>14}  {}",
+            get_str(&p.name),
+            state,
+            pid,
+            p.restarts,
+            fb,
+            get_str(&p.last_fault)
+        );
     }
 }

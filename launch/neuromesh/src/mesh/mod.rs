@@ -3,9 +3,9 @@
 //! (`record`), tell the user (`console`), and `neuromesh ctl`, the client of a
 //! running mesh (`ctl`).
 
+mod children;
 mod console;
 pub mod ctl;
-mod children;
 pub mod record;
 pub mod run;
 mod supervise;

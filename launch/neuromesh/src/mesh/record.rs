@@ -173,7 +173,11 @@ impl Recorder {
                 c.controller_late += 1;
             }
             if let Some(joints) = joints {
-                c.first.push(MissRecord { tick: s.tick, joints, gateway_published_late_us: s.publish_late_ns as f64 / 1e3 });
+                c.first.push(MissRecord {
+                    tick: s.tick,
+                    joints,
+                    gateway_published_late_us: s.publish_late_ns as f64 / 1e3,
+                });
             }
         }
         self.bad_replies.copy_from_slice(&s.bad_replies[..self.n]);
@@ -207,7 +211,12 @@ impl Recorder {
     }
 
     /// Finish: per-joint and run figures.
-    pub fn finish(&mut self, launch: &Launch, mesh: &str, restarts: &[u32]) -> anyhow::Result<(Vec<JointResult>, RunResult)> {
+    pub fn finish(
+        &mut self,
+        launch: &Launch,
+        mesh: &str,
+        restarts: &[u32],
+    ) -> anyhow::Result<(Vec<JointResult>, RunResult)> {
         self.csv.flush().context("cannot write timeseries.csv")?;
         let robot = launch.robot();
         let joints = (0..self.n)
@@ -263,7 +272,11 @@ impl Recorder {
             wall_seconds: wall,
             ticks_per_second: if wall > 0.0 { (self.received.saturating_sub(1)) as f64 / wall } else { f64::NAN },
             round_trip_us: latency,
-            round_trips_over_deadline: if launch.run.clock == nm_config::ClockMode::Realtime { self.over_deadline } else { 0 },
+            round_trips_over_deadline: if launch.run.clock == nm_config::ClockMode::Realtime {
+                self.over_deadline
+            } else {
+                0
+            },
             miss_causes: std::mem::take(&mut self.causes),
             mse_of: "true joint positions of the simulated plant against the reference trajectory",
         };
@@ -273,10 +286,9 @@ impl Recorder {
 
 /// Write results.json and run.json into `out`.
 pub fn write_results(out: &Path, joints: &[JointResult], run: &RunResult) -> anyhow::Result<()> {
-    for (name, body) in [
-        ("results.json", serde_json::to_string_pretty(joints)?),
-        ("run.json", serde_json::to_string_pretty(run)?),
-    ] {
+    for (name, body) in
+        [("results.json", serde_json::to_string_pretty(joints)?), ("run.json", serde_json::to_string_pretty(run)?)]
+    {
         let path = out.join(name);
         std::fs::write(&path, body + "\n").with_context(|| format!("cannot write {}", path.display()))?;
     }
@@ -286,26 +298,40 @@ pub fn write_results(out: &Path, joints: &[JointResult], run: &RunResult) -> any
 /// The table printed at the end of a run.
 pub fn table(joints: &[JointResult], run: &RunResult) -> String {
     let serial = run.plant == "anat";
-    let mut s = String::from("joint  scheme  MSE          published     ratio    max|tau| / limit    saturated  mean|du|  misses  in limits");
+    let mut s = String::from(
+        "joint  scheme  MSE          published     ratio    max|tau| / limit    saturated  mean|du|  misses  in limits",
+    );
     s += if serial { "  bad replies\n" } else { "\n" };
     for j in joints {
         let published = j.published_mse.map_or("-".to_string(), |p| format!("{p:.4e}"));
         let ratio = j.published_mse.map_or("-".to_string(), |p| format!("{:.1e}", j.mse / p));
         s += &format!(
             "{:>5}  {:<6}  {:<11.4e}  {:<12}  {:>6}  {:>8.2} / {:<8.1}  {:>8.2}%  {:>7.2}%  {:>6}  {}",
-            j.joint, j.scheme, j.mse, published, ratio, j.max_abs_torque, j.torque_limit,
-            100.0 * j.saturated_fraction, 100.0 * j.mean_abs_du, j.deadline_misses,
+            j.joint,
+            j.scheme,
+            j.mse,
+            published,
+            ratio,
+            j.max_abs_torque,
+            j.torque_limit,
+            100.0 * j.saturated_fraction,
+            100.0 * j.mean_abs_du,
+            j.deadline_misses,
             if j.within_position_limits { "yes" } else { "NO " }
         );
         s += &if serial { format!("  {:>17}\n", j.bad_replies) } else { "\n".to_string() };
     }
     s += "(MSE in rad², m² for a prismatic joint; ratio = ours / published; effort figures after the first second)\n";
-    s += &format!("{} of {} ticks, {} clock, {:.0} ticks/s", run.ticks_received, run.ticks_expected, run.clock, run.ticks_per_second);
+    s += &format!(
+        "{} of {} ticks, {} clock, {:.0} ticks/s",
+        run.ticks_received, run.ticks_expected, run.clock, run.ticks_per_second
+    );
     if let Some(l) = &run.round_trip_us {
         s += &format!(", round trip p50 {:.0} µs p99 {:.0} µs max {:.0} µs", l.p50, l.p99, l.max);
     }
     if run.lost_samples > 0 {
-        s += &format!("\nWARNING: {} plant samples were lost by the launcher: figures are incomplete", run.lost_samples);
+        s +=
+            &format!("\nWARNING: {} plant samples were lost by the launcher: figures are incomplete", run.lost_samples);
     }
     s
 }

@@ -102,7 +102,8 @@ pub fn run(args: &RunArgs) -> anyhow::Result<()> {
     nm_runtime::install_stop_handler();
     let launch = resolve(args)?;
     // Every mesh process inherits the launcher's CPUs (and re-applies them once set up).
-    nm_runtime::set_affinity(&launch.run.affinity).map_err(|e| anyhow::anyhow!("{}: run.affinity: {e}", args.launch.display()))?;
+    nm_runtime::set_affinity(&launch.run.affinity)
+        .map_err(|e| anyhow::anyhow!("{}: run.affinity: {e}", args.launch.display()))?;
     std::fs::create_dir_all(&args.out).with_context(|| format!("cannot create {}", args.out.display()))?;
     let resolved = args.out.join("launch.resolved.toml");
     std::fs::write(&resolved, launch.to_toml()).with_context(|| format!("cannot write {}", resolved.display()))?;
@@ -183,7 +184,13 @@ struct Launcher<'a> {
 impl<'a> Launcher<'a> {
     /// Join the mesh and open the launcher's ports (before any other process
     /// exists, so nothing the plant publishes is missed).
-    fn new(args: &'a RunArgs, launch: &'a Launch, name: &str, resolved: PathBuf, snapshots: PathBuf) -> anyhow::Result<Self> {
+    fn new(
+        args: &'a RunArgs,
+        launch: &'a Launch,
+        name: &str,
+        resolved: PathBuf,
+        snapshots: PathBuf,
+    ) -> anyhow::Result<Self> {
         let mesh = Mesh::join(name, "launcher")?;
         let watch = Watch::open(&mesh)?;
         Ok(Self {
@@ -219,7 +226,12 @@ impl<'a> Launcher<'a> {
         match outcome? {
             End::StoppedByCtl => println!("stopped by `neuromesh ctl stop` at tick {}", run.ticks_received),
             End::Completed if !run.complete => {
-                bail!("run incomplete: {} of {} ticks received, {} lost", run.ticks_received, run.ticks_expected, run.lost_samples)
+                bail!(
+                    "run incomplete: {} of {} ticks received, {} lost",
+                    run.ticks_received,
+                    run.ticks_expected,
+                    run.lost_samples
+                )
             }
             End::Completed => {}
         }
@@ -250,14 +262,21 @@ impl<'a> Launcher<'a> {
     /// for its tty, and point the gateway at it.
     fn start_device(&mut self) -> anyhow::Result<()> {
         let l = self.launch;
-        if l.plant.backend != nm_config::Backend::Anat || l.plant.serial.as_ref().is_none_or(|s| s.port != nm_config::VIRTUAL_PORT) {
+        if l.plant.backend != nm_config::Backend::Anat
+            || l.plant.serial.as_ref().is_none_or(|s| s.port != nm_config::VIRTUAL_PORT)
+        {
             return Ok(());
         }
         let out = &self.args.out;
         let path_file = out.join("device.tty");
         let _ = std::fs::remove_file(&path_file);
         let report = out.join("device.json");
-        let extra = ["--path-file".to_string(), path_file.display().to_string(), "--report".to_string(), report.display().to_string()];
+        let extra = [
+            "--path-file".to_string(),
+            path_file.display().to_string(),
+            "--report".to_string(),
+            report.display().to_string(),
+        ];
         let d = self.device.insert(spawn("anat device", "anat-device", &self.name, &self.resolved, &extra)?);
         let tty = wait_for(Duration::from_secs(10), sleep_for(Duration::from_millis(5)), || {
             if let Ok(tty) = std::fs::read_to_string(&path_file) {
@@ -289,7 +308,8 @@ impl<'a> Launcher<'a> {
         for i in 1..self.sup.procs.len() {
             self.sup.start(i, false)?;
         }
-        let pids: Vec<String> = self.sup.procs.iter().map(|p| format!("{} {}", p.name, p.child.as_ref().map_or(0, |c| c.pid()))).collect();
+        let pids: Vec<String> =
+            self.sup.procs.iter().map(|p| format!("{} {}", p.name, p.child.as_ref().map_or(0, |c| c.pid()))).collect();
         println!("processes: {}", pids.join(", "));
         Ok(())
     }
@@ -305,8 +325,16 @@ impl<'a> Launcher<'a> {
             eprintln!("neuromesh: the logger is not built ({} is missing): `cargo build --release -p nm-logger`; running without a viewer or recording", program.display());
             return Ok(None);
         }
-        let mut a: Vec<String> = vec!["--mesh".into(), self.name.clone(), "--launch".into(), self.resolved.display().to_string()];
-        a.extend(["--batch".into(), v.batch.to_string(), "--arm-rate".into(), v.arm_rate.to_string(), "--bind".into(), v.bind.clone()]);
+        let mut a: Vec<String> =
+            vec!["--mesh".into(), self.name.clone(), "--launch".into(), self.resolved.display().to_string()];
+        a.extend([
+            "--batch".into(),
+            v.batch.to_string(),
+            "--arm-rate".into(),
+            v.arm_rate.to_string(),
+            "--bind".into(),
+            v.bind.clone(),
+        ]);
         a.extend(["--display-rate".into(), v.display_rate.to_string()]);
         if let Some(save) = &v.save {
             a.extend(["--save".into(), self.args.out.join(save).display().to_string()]);
@@ -409,7 +437,8 @@ impl<'a> Launcher<'a> {
             }
             if let Some(st) = self.logger.as_mut().and_then(|l| l.poll().filter(|_| !logger_reported)) {
                 logger_reported = true;
-                self.log.line(self.rec.time(), &format!("logger exited ({}); the run goes on without it", describe(st)));
+                self.log
+                    .line(self.rec.time(), &format!("logger exited ({}); the run goes on without it", describe(st)));
             }
             if exited || monotonic_ns() - last_cleanup > 1_000_000_000 {
                 self.mesh.cleanup_dead_nodes();
@@ -467,9 +496,13 @@ impl<'a> Launcher<'a> {
         while let Ok(Some(e)) = self.watch.events_in.receive() {
             let what = match e.kind {
                 event_kind::FALLBACK_ENGAGED => "fallback engaged (command missed the deadline)".to_string(),
-                event_kind::CONTROL_RESTORED => format!("control handed back to the controller ({} ticks under fallback so far)", e.value),
+                event_kind::CONTROL_RESTORED => {
+                    format!("control handed back to the controller ({} ticks under fallback so far)", e.value)
+                }
                 event_kind::WARM_START => format!("controller warm-started from its snapshot of tick {}", e.value),
-                event_kind::COLD_START if e.value > 0.0 => "controller started cold (its snapshot was refused)".to_string(),
+                event_kind::COLD_START if e.value > 0.0 => {
+                    "controller started cold (its snapshot was refused)".to_string()
+                }
                 event_kind::COLD_START => "controller started cold".to_string(),
                 event_kind::PLANT_FAULT => {
                     let what = ipc_types::plant_fault::describe(e.value as u32);

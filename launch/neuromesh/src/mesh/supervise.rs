@@ -113,7 +113,12 @@ impl Supervisor {
                 match self.start(i, true) {
                     Ok(pid) => {
                         let p = &self.procs[i];
-                        out.push(Happening::Restarted { name: p.name.clone(), joint: p.joint, pid, restarts: p.restarts });
+                        out.push(Happening::Restarted {
+                            name: p.name.clone(),
+                            joint: p.joint,
+                            pid,
+                            restarts: p.restarts,
+                        });
                     }
                     Err(e) => out.push(Happening::Fatal(format!("{}: cannot restart: {e:#}", self.procs[i].name))),
                 }
@@ -145,7 +150,11 @@ impl Supervisor {
         }
         if !wanted || p.restarts >= p.policy.limit {
             p.state = process_state::STOPPED;
-            let why = if wanted { format!("restart limit {} reached", p.policy.limit) } else { "restart policy never".to_string() };
+            let why = if wanted {
+                format!("restart limit {} reached", p.policy.limit)
+            } else {
+                "restart policy never".to_string()
+            };
             return Some(Happening::Fatal(format!("{} stopped ({}): {why}", p.name, p.last_fault)));
         }
         if now.saturating_sub(p.started_ns) > STABLE_NS {
@@ -155,7 +164,12 @@ impl Supervisor {
         p.backoff = (p.backoff * 2.0).min(p.policy.max_backoff).max(p.policy.backoff);
         p.restart_at = Some(now + (wait * 1e9) as u64);
         p.state = process_state::BACKOFF;
-        Some(Happening::Exited { name: p.name.clone(), joint: p.joint, fault: p.last_fault.clone(), restart_in: Some(wait) })
+        Some(Happening::Exited {
+            name: p.name.clone(),
+            joint: p.joint,
+            fault: p.last_fault.clone(),
+            restart_in: Some(wait),
+        })
     }
 
     /// SIGKILL a joint's controller (as a crash would); the policy decides what follows.
@@ -197,7 +211,11 @@ impl Supervisor {
                 pid: p.child.as_ref().map_or(0, |c| c.pid()),
                 restarts: p.restarts,
                 joint: p.joint,
-                fallback_ticks: if p.joint > 0 { fallback_ticks.get(p.joint as usize - 1).copied().unwrap_or(0) } else { 0 },
+                fallback_ticks: if p.joint > 0 {
+                    fallback_ticks.get(p.joint as usize - 1).copied().unwrap_or(0)
+                } else {
+                    0
+                },
                 last_fault: put_str(&p.last_fault),
             };
         }

@@ -63,9 +63,12 @@ fn read_series(path: &Path) -> anyhow::Result<(Vec<f64>, Vec<Joint>)> {
         bail!("{}: not a neuromesh timeseries (header {header:?})", path.display());
     }
     let idx: Vec<[usize; 3]> = (1..=n)
-        .map(|j| Ok([col(&format!("q{j}")), col(&format!("qd{j}")), col(&format!("u{j}"))].map(|c| c.unwrap_or(usize::MAX))))
+        .map(|j| {
+            Ok([col(&format!("q{j}")), col(&format!("qd{j}")), col(&format!("u{j}"))].map(|c| c.unwrap_or(usize::MAX)))
+        })
         .collect::<anyhow::Result<_>>()?;
-    let (mut t, mut joints) = (Vec::new(), (0..n).map(|_| Joint { q: vec![], qd: vec![], u: vec![] }).collect::<Vec<_>>());
+    let (mut t, mut joints) =
+        (Vec::new(), (0..n).map(|_| Joint { q: vec![], qd: vec![], u: vec![] }).collect::<Vec<_>>());
     for (k, line) in lines.enumerate() {
         let v: Vec<f64> = line.split(',').map(|x| x.parse().unwrap_or(f64::NAN)).collect();
         let get = |i: usize| v.get(i).copied().unwrap_or(f64::NAN);
@@ -117,11 +120,19 @@ fn draw(path: &Path, title: &str, t: &[f64], panels: &[Panel], size: (u32, u32))
         for (label, s, color) in lines {
             let c = *color;
             chart
-                .draw_series(LineSeries::new(t.iter().zip(s.iter()).filter(|(_, v)| v.is_finite()).map(|(&a, &b)| (a, b)), c.stroke_width(2)))?
+                .draw_series(LineSeries::new(
+                    t.iter().zip(s.iter()).filter(|(_, v)| v.is_finite()).map(|(&a, &b)| (a, b)),
+                    c.stroke_width(2),
+                ))?
                 .label(*label)
                 .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], c.stroke_width(2)));
         }
-        chart.configure_series_labels().background_style(WHITE.mix(0.8)).border_style(BLACK).label_font(("sans-serif", 14)).draw()?;
+        chart
+            .configure_series_labels()
+            .background_style(WHITE.mix(0.8))
+            .border_style(BLACK)
+            .label_font(("sans-serif", 14))
+            .draw()?;
     }
     root.present().with_context(|| format!("cannot write {}", path.display()))?;
     Ok(())
@@ -131,7 +142,8 @@ pub fn plot(args: &PlotArgs) -> anyhow::Result<()> {
     load_font(args.font.as_deref())?;
     let (t, joints) = read_series(&args.run.join("timeseries.csv"))?;
     let results: serde_json::Value = serde_json::from_str(
-        &std::fs::read_to_string(args.run.join("results.json")).with_context(|| format!("no results.json in {}", args.run.display()))?,
+        &std::fs::read_to_string(args.run.join("results.json"))
+            .with_context(|| format!("no results.json in {}", args.run.display()))?,
     )?;
     let out = args.out.clone().unwrap_or_else(|| args.run.join("figures"));
     std::fs::create_dir_all(&out).with_context(|| format!("cannot create {}", out.display()))?;
@@ -142,9 +154,21 @@ pub fn plot(args: &PlotArgs) -> anyhow::Result<()> {
         let error: Vec<f64> = s.q.iter().zip(&s.qd).map(|(a, b)| a - b).collect();
         let (plus, minus) = (vec![limit; t.len()], vec![-limit; t.len()]);
         let panels: [Panel; 3] = [
-            ("tracking", "q (rad or m)", vec![("reference", &s.qd, RGBColor(140, 140, 140)), ("joint", &s.q, RGBColor(31, 119, 180))]),
+            (
+                "tracking",
+                "q (rad or m)",
+                vec![("reference", &s.qd, RGBColor(140, 140, 140)), ("joint", &s.q, RGBColor(31, 119, 180))],
+            ),
             ("tracking error", "q - q_ref", vec![("q - q_ref", &error, RGBColor(214, 39, 40))]),
-            ("torque", "u (N m or N)", vec![("applied", &s.u, RGBColor(44, 160, 44)), ("+limit", &plus, RGBColor(120, 120, 120)), ("-limit", &minus, RGBColor(120, 120, 120))]),
+            (
+                "torque",
+                "u (N m or N)",
+                vec![
+                    ("applied", &s.u, RGBColor(44, 160, 44)),
+                    ("+limit", &plus, RGBColor(120, 120, 120)),
+                    ("-limit", &minus, RGBColor(120, 120, 120)),
+                ],
+            ),
         ];
         let path = out.join(format!("joint{}.png", j + 1));
         let title = format!("joint {} ({scheme}), MSE {mse:.3e}", j + 1);

@@ -86,7 +86,8 @@ impl Exchange for InProcess {
 
     fn send(&mut self, k: u64, states: &[JointState]) -> anyhow::Result<()> {
         for (j, s) in states.iter().enumerate() {
-            let window = self.trajectory.window(j, k, self.period).expect("trajectory covers every joint (checked at parse)");
+            let window =
+                self.trajectory.window(j, k, self.period).expect("trajectory covers every joint (checked at parse)");
             let t0 = if self.timing.is_some() { monotonic_ns() } else { 0 };
             self.commands[j] = self.joints[j].step(s, window);
             if let Some(t) = self.timing.as_mut() {
@@ -147,7 +148,9 @@ pub fn sim(args: &SimArgs) -> anyhow::Result<()> {
     std::fs::create_dir_all(&args.out).with_context(|| format!("cannot create {}", args.out.display()))?;
     let n = launch.joint.len();
     let joints = (0..n)
-        .map(|j| Ok(Stepper::new(build_controller(&launch, j).with_context(|| format!("joint {}", j + 1))?, j as u32 + 1)))
+        .map(|j| {
+            Ok(Stepper::new(build_controller(&launch, j).with_context(|| format!("joint {}", j + 1))?, j as u32 + 1))
+        })
         .collect::<anyhow::Result<Vec<_>>>()?;
     let trajectory = nm_reference::trajectory(&launch);
     let recorder = Recorder::new(&launch, trajectory.clone(), &args.out)?;
@@ -157,7 +160,14 @@ pub fn sim(args: &SimArgs) -> anyhow::Result<()> {
         plant = Box::new(TimedPlant { plant, ns: plant_ns.clone() });
     }
     let timing = args.time_steps.then(|| (0..n).map(|_| step_histogram()).collect());
-    let mut x = InProcess { joints, trajectory, period: launch.run.period, commands: vec![JointCommand::torque(0, 0, 0.0); n], recorder, timing };
+    let mut x = InProcess {
+        joints,
+        trajectory,
+        period: launch.run.period,
+        commands: vec![JointCommand::torque(0, 0, 0.0); n],
+        recorder,
+        timing,
+    };
     Tick::new(&launch, plant).run(&mut x)?;
     let (joints, run) = x.recorder.finish(&launch, "in-process", &[])?;
     write_results(&args.out, &joints, &run)?;
@@ -165,11 +175,16 @@ pub fn sim(args: &SimArgs) -> anyhow::Result<()> {
         let controllers = timing
             .iter()
             .enumerate()
-            .map(|(j, h)| ControllerTimes { joint: j + 1, scheme: launch.joint[j].scheme.name().to_string(), ns: Quantiles::of(h) })
+            .map(|(j, h)| ControllerTimes {
+                joint: j + 1,
+                scheme: launch.joint[j].scheme.name().to_string(),
+                ns: Quantiles::of(h),
+            })
             .collect();
         let t = StepTimes { plant: Quantiles::of(&plant_ns.borrow()), controllers };
         let path = args.out.join("step_ns.json");
-        std::fs::write(&path, serde_json::to_string_pretty(&t)? + "\n").with_context(|| format!("cannot write {}", path.display()))?;
+        std::fs::write(&path, serde_json::to_string_pretty(&t)? + "\n")
+            .with_context(|| format!("cannot write {}", path.display()))?;
     }
     println!("{}", table(&joints, &run));
     println!("results: {}", args.out.join("results.json").display());

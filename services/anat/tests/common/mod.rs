@@ -55,23 +55,9 @@ pub const MASS: [f64; 5] = [100.0, 1.0, 5.0, 0.2, 0.1];
 /// The ANAT's five wires with zero = `Q0`.
 pub fn anat_wires() -> Vec<JointWire> {
     let rot = TAU / 409_600.0;
-    let mut w = vec![JointWire::for_joint(
-        true,
-        1e-5,
-        500.0,
-        (0.57, 1.27),
-        0.5,
-        Q0[0],
-    )];
+    let mut w = vec![JointWire::for_joint(true, 1e-5, 500.0, (0.57, 1.27), 0.5, Q0[0])];
     for (j, e) in [60.0, 40.0, 20.0, 8.0].into_iter().enumerate() {
-        w.push(JointWire::for_joint(
-            false,
-            rot,
-            e,
-            (-FRAC_PI_2, FRAC_PI_2),
-            2.0,
-            Q0[j + 1],
-        ));
+        w.push(JointWire::for_joint(false, rot, e, (-FRAC_PI_2, FRAC_PI_2), 2.0, Q0[j + 1]));
     }
     w
 }

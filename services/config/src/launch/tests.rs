@@ -3,7 +3,9 @@ use super::*;
 /// Robot files as the launch files name them (relative to launch/).
 fn robots(rel: &str) -> Result<(String, String), RobotReadError> {
     let dir = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../../launch");
-    std::fs::read_to_string(dir.join(rel)).map(|t| (t, rel.to_string())).map_err(|error| RobotReadError { file: rel.to_string(), error })
+    std::fs::read_to_string(dir.join(rel))
+        .map(|t| (t, rel.to_string()))
+        .map_err(|error| RobotReadError { file: rel.to_string(), error })
 }
 
 fn parse(text: &str, file: &str) -> Result<Launch, LaunchError> {
@@ -114,9 +116,14 @@ fn the_serial_launch_file_parses_round_trips_and_gives_the_wires() {
     assert_eq!(w[1].kind, nm_anat::JointKind::Rotative);
     assert!((w[1].resolution - std::f64::consts::TAU / 409_600.0).abs() < 1e-18);
     // A per-joint override lands on its joint only.
-    let over = parse(&SERIAL.replace("max_bad_periods = 5", "max_bad_periods = 5\njoint = [{}, { pwm = \"offset\" }]"), "x").unwrap();
+    let over =
+        parse(&SERIAL.replace("max_bad_periods = 5", "max_bad_periods = 5\njoint = [{}, { pwm = \"offset\" }]"), "x")
+            .unwrap();
     let w = over.anat_wires();
-    assert_eq!((w[0].pwm, w[1].pwm, w[2].pwm), (nm_anat::PwmMapping::Signed, nm_anat::PwmMapping::Offset, nm_anat::PwmMapping::Signed));
+    assert_eq!(
+        (w[0].pwm, w[1].pwm, w[2].pwm),
+        (nm_anat::PwmMapping::Signed, nm_anat::PwmMapping::Offset, nm_anat::PwmMapping::Signed)
+    );
 }
 
 #[test]

@@ -26,13 +26,21 @@ impl Launch {
             return Err(fail(None, "run.substeps", "must be at least 1".into()));
         }
         if !(r.handback_step > 0.0 && r.handback_step <= 1.0) {
-            return Err(fail(None, "run.handback_step", format!("must be in (0, 1] of the limit, got {}", r.handback_step)));
+            return Err(fail(
+                None,
+                "run.handback_step",
+                format!("must be in (0, 1] of the limit, got {}", r.handback_step),
+            ));
         }
         if r.rt_priority > 99 {
             return Err(fail(None, "run.rt_priority", format!("must be 0 (off) to 99, got {}", r.rt_priority)));
         }
         if !(r.spin_us >= 0.0 && r.spin_us < r.period * 1e6) {
-            return Err(fail(None, "run.spin_us", format!("must be 0 or more and less than the period ({} µs), got {}", r.period * 1e6, r.spin_us)));
+            return Err(fail(
+                None,
+                "run.spin_us",
+                format!("must be 0 or more and less than the period ({} µs), got {}", r.period * 1e6, r.spin_us),
+            ));
         }
         if let Some(c) = r.affinity.iter().find(|&&c| c >= 1024) {
             return Err(fail(None, "run.affinity", format!("CPU {c} is out of range (0–1023)")));
@@ -40,12 +48,19 @@ impl Launch {
         if !(r.snapshot_period > 0.0 && r.snapshot_period.is_finite()) {
             return Err(fail(None, "run.snapshot_period", format!("must be positive, got {}", r.snapshot_period)));
         }
-        let restarts = [("supervise.joints", Some(self.supervise.joints)), ("supervise.reference", Some(self.supervise.reference))];
+        let restarts = [
+            ("supervise.joints", Some(self.supervise.joints)),
+            ("supervise.reference", Some(self.supervise.reference)),
+        ];
         let joint_restarts = self.joint.iter().enumerate().map(|(j, s)| (j, s.restart));
         for (key, r) in restarts.into_iter().chain(joint_restarts.map(|(_, r)| ("restart", r))) {
             if let Some(r) = r {
                 if !(r.backoff >= 0.0 && r.max_backoff >= r.backoff && r.max_backoff.is_finite()) {
-                    return Err(fail(None, key, format!("need 0 <= backoff <= max_backoff, got {} and {}", r.backoff, r.max_backoff)));
+                    return Err(fail(
+                        None,
+                        key,
+                        format!("need 0 <= backoff <= max_backoff, got {} and {}", r.backoff, r.max_backoff),
+                    ));
                 }
             }
         }
@@ -83,7 +98,11 @@ impl Launch {
             return Err(fail(None, "viewer.arm_rate", format!("must be in (0, 1000] Hz, got {}", v.arm_rate)));
         }
         if !(v.display_rate > 0.0 && v.display_rate.is_finite()) {
-            return Err(fail(None, "viewer.display_rate", format!("must be a positive rate in Hz, got {}", v.display_rate)));
+            return Err(fail(
+                None,
+                "viewer.display_rate",
+                format!("must be a positive rate in Hz, got {}", v.display_rate),
+            ));
         }
         if v.serve && v.port == v.web_port {
             return Err(fail(None, "viewer.web_port", format!("must differ from viewer.port ({})", v.port)));
@@ -95,10 +114,16 @@ impl Launch {
         let p = &self.plant;
         let Some(serial) = &p.serial else {
             if p.backend == super::Backend::Anat {
-                return Err(("plant.serial".into(), "backend \"anat\" needs a [plant.serial] section with its port".into()));
+                return Err((
+                    "plant.serial".into(),
+                    "backend \"anat\" needs a [plant.serial] section with its port".into(),
+                ));
             }
             if p.virtual_device.is_some() {
-                return Err(("plant.virtual".into(), "a virtual device needs backend = \"anat\" and serial.port = \"virtual\"".into()));
+                return Err((
+                    "plant.virtual".into(),
+                    "a virtual device needs backend = \"anat\" and serial.port = \"virtual\"".into(),
+                ));
             }
             return Ok(());
         };
@@ -106,17 +131,26 @@ impl Launch {
             return Err(("plant.serial".into(), "a serial link needs backend = \"anat\"".into()));
         }
         if serial.port.is_empty() {
-            return Err(("plant.serial.port".into(), "name the serial device (e.g. \"/dev/ttyUSB0\") or \"virtual\"".into()));
+            return Err((
+                "plant.serial.port".into(),
+                "name the serial device (e.g. \"/dev/ttyUSB0\") or \"virtual\"".into(),
+            ));
         }
         if p.virtual_device.is_some() && serial.port != super::VIRTUAL_PORT {
-            return Err(("plant.virtual".into(), format!("the virtual device is only started with serial.port = \"virtual\", not {:?}", serial.port)));
+            return Err((
+                "plant.virtual".into(),
+                format!("the virtual device is only started with serial.port = \"virtual\", not {:?}", serial.port),
+            ));
         }
         if serial.baud == 0 {
             return Err(("plant.serial.baud".into(), "must be positive".into()));
         }
         if let Some(t) = serial.reply_timeout {
             if !(t > 0.0 && t < self.run.period) {
-                return Err(("plant.serial.reply_timeout".into(), format!("must be in (0, T = {} s), got {t}", self.run.period)));
+                return Err((
+                    "plant.serial.reply_timeout".into(),
+                    format!("must be in (0, T = {} s), got {t}", self.run.period),
+                ));
             }
         }
         if serial.max_bad_periods == 0 {
@@ -147,13 +181,23 @@ impl Launch {
         if matches!(js.fallback, Fallback::Brake | Fallback::Gravity) {
             for (key, v) in [("brake_kp", js.brake_kp), ("brake_kd", js.brake_kd)] {
                 match v {
-                    None => return Err((key.into(), format!("missing: the {:?} fallback needs brake_kp and brake_kd", js.fallback).to_lowercase())),
-                    Some(v) if !(v >= 0.0 && v.is_finite()) => return Err((key.into(), format!("must be >= 0 and finite, got {v}"))),
+                    None => {
+                        return Err((
+                            key.into(),
+                            format!("missing: the {:?} fallback needs brake_kp and brake_kd", js.fallback)
+                                .to_lowercase(),
+                        ))
+                    }
+                    Some(v) if !(v >= 0.0 && v.is_finite()) => {
+                        return Err((key.into(), format!("must be >= 0 and finite, got {v}")))
+                    }
                     _ => {}
                 }
             }
         }
-        let missing = |e: MissingGains| (e.key().to_string(), format!("missing: a {0} joint needs its [joint.{0}] section", e.key()));
+        let missing = |e: MissingGains| {
+            (e.key().to_string(), format!("missing: a {0} joint needs its [joint.{0}] section", e.key()))
+        };
         let checked = match self.joint[j].scheme {
             Scheme::Dnbc => self.dnbc_config(j).map_err(missing)?.validate(),
             Scheme::Dnbs => self.dnbs_config(j).map_err(missing)?.validate(),
@@ -177,4 +221,3 @@ fn error_key(e: &nm_control::dnbc::DnbcConfigError) -> String {
         E::Ekf(b, _) => (*b).to_string(),
     }
 }
-

@@ -70,7 +70,12 @@ pub fn new_plant() -> ArmSimulator<TwoDofArm> {
 /// Run `plant` from time `start` (s) for `duration` s under `ctl`; the
 /// figures (effort figures from `start` + 1 s). The plant keeps its state, so
 /// a run can be continued, or cloned and continued twice.
-pub fn run_on(sim: &mut ArmSimulator<TwoDofArm>, ctl: &mut [Box<dyn JointController>], start: f64, duration: f64) -> Vec<Figures> {
+pub fn run_on(
+    sim: &mut ArmSimulator<TwoDofArm>,
+    ctl: &mut [Box<dyn JointController>],
+    start: f64,
+    duration: f64,
+) -> Vec<Figures> {
     let tr = Trajectory::two_dof();
     let mut met: Vec<_> = (0..2).map(|j| JointMetrics::new(LIMITS[j], start + 1.0)).collect();
     let first = (start / PERIOD).round() as u64;

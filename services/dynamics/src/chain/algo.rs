@@ -62,16 +62,8 @@ impl Joint {
         let a = rt * (m.a + m.dw.cross(p) + m.w.cross(&m.w.cross(p)));
         let (w, dw) = (rt * m.w, rt * m.dw);
         match self.kind {
-            JointType::Revolute => Motion {
-                w: w + Z * dq,
-                dw: dw + Z * ddq + w.cross(&(Z * dq)),
-                a,
-            },
-            JointType::Prismatic => Motion {
-                w,
-                dw,
-                a: a + w.cross(&(Z * dq)) * 2.0 + Z * ddq,
-            },
+            JointType::Revolute => Motion { w: w + Z * dq, dw: dw + Z * ddq + w.cross(&(Z * dq)), a },
+            JointType::Prismatic => Motion { w, dw, a: a + w.cross(&(Z * dq)) * 2.0 + Z * ddq },
         }
     }
 
@@ -113,11 +105,7 @@ impl SerialChain {
     pub fn rnea(&self, q: &[f64], dq: &[f64], ddq: &[f64], tau: &mut [f64]) {
         let n = self.joints.len();
         let mut s = Scratch::new();
-        let mut m = Motion {
-            w: V3::zeros(),
-            dw: V3::zeros(),
-            a: -self.gravity,
-        };
+        let mut m = Motion { w: V3::zeros(), dw: V3::zeros(), a: -self.gravity };
         for (i, joint) in self.joints.iter().enumerate() {
             let (r, p) = joint.local(q[i]);
             m = joint.propagate(&m, &r.transpose(), &p, dq[i], ddq[i]);

@@ -89,11 +89,7 @@ pub enum ChainError {
     /// positive", "inertia is not symmetric positive definite", "inertia
     /// violates the triangle inequality", "position limits: min must be <
     /// max", "non-finite value in ...".
-    Link {
-        index: usize,
-        name: String,
-        problem: String,
-    },
+    Link { index: usize, name: String, problem: String },
     /// Gravity not finite.
     Gravity,
 }
@@ -105,11 +101,7 @@ impl fmt::Display for ChainError {
             ChainError::Size(n) => {
                 write!(f, "a serial chain needs 1 to {MAX_DOF} links, got {n}")
             }
-            ChainError::Link {
-                index,
-                name,
-                problem,
-            } => write!(f, "link {index} ({name:?}): {problem}"),
+            ChainError::Link { index, name, problem } => write!(f, "link {index} ({name:?}): {problem}"),
             ChainError::Gravity => write!(f, "gravity must be finite"),
         }
     }
@@ -232,12 +224,7 @@ impl SerialChain {
             return Err(ChainError::Gravity);
         }
         let joints = (0..links.len()).map(|j| Joint::build(&links, j, convention)).collect();
-        Ok(Self {
-            links,
-            convention,
-            gravity: Vector3::from(gravity),
-            joints,
-        })
+        Ok(Self { links, convention, gravity: Vector3::from(gravity), joints })
     }
 
     /// The link descriptions, base to tip (length `n`, 1..=[`MAX_DOF`]).

@@ -10,11 +10,7 @@ use nalgebra::Matrix3;
 const REL_TOL: f64 = 1e-9;
 
 fn refuse(index: usize, link: &LinkSpec, problem: &str) -> ChainError {
-    ChainError::Link {
-        index,
-        name: link.name.clone(),
-        problem: problem.to_string(),
-    }
+    ChainError::Link { index, name: link.name.clone(), problem: problem.to_string() }
 }
 
 /// Validates link `index`: every geometric, inertial and friction value

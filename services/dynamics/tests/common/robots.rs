@@ -178,12 +178,7 @@ pub fn test_arms() -> Vec<Arm> {
             convention: DhConvention::Modified,
             gravity: [p.g, 0.0, 0.0],
         },
-        Arm {
-            label: "PA10",
-            links: pa10.clone(),
-            convention: DhConvention::Modified,
-            gravity: [0.0, 0.0, -9.81],
-        },
+        Arm { label: "PA10", links: pa10.clone(), convention: DhConvention::Modified, gravity: [0.0, 0.0, -9.81] },
         Arm {
             label: "PA10 standard DH",
             links: modified_to_standard(&pa10),

@@ -28,12 +28,7 @@ pub fn open_serial(path: &str, baud: u32, timeout: Duration) -> io::Result<TTYPo
         .flow_control(FlowControl::None)
         .timeout(timeout)
         .open_native()
-        .map_err(|e| {
-            io::Error::new(
-                io::Error::from(e.clone()).kind(),
-                format!("serial port {path}: {e}"),
-            )
-        })
+        .map_err(|e| io::Error::new(io::Error::from(e.clone()).kind(), format!("serial port {path}: {e}")))
 }
 
 impl Port for TTYPort {
@@ -50,12 +45,7 @@ impl Port for TTYPort {
             }
             self.set_timeout(deadline - now).map_err(io::Error::from)?;
             match self.read(&mut buf[got..]) {
-                Ok(0) => {
-                    return Err(io::Error::new(
-                        io::ErrorKind::UnexpectedEof,
-                        "serial port hung up (read 0)",
-                    ))
-                }
+                Ok(0) => return Err(io::Error::new(io::ErrorKind::UnexpectedEof, "serial port hung up (read 0)")),
                 Ok(k) => got += k,
                 Err(e) if e.kind() == io::ErrorKind::TimedOut => break,
                 Err(e) if e.kind() == io::ErrorKind::Interrupted => {}
@@ -124,23 +114,14 @@ impl<P: Port> Link<P> {
         quiet_gap: f64,
     ) -> io::Result<TransactOutcome> {
         let secs = |s: f64| Duration::from_secs_f64(if s > 0.0 { s.min(1e6) } else { 0.0 });
-        let ctx = |what: &'static str| {
-            move |e: io::Error| io::Error::new(e.kind(), format!("ANAT link: {what}: {e}"))
-        };
+        let ctx = |what: &'static str| move |e: io::Error| io::Error::new(e.kind(), format!("ANAT link: {what}: {e}"));
         self.port.discard_input().map_err(ctx("discard input"))?;
         self.port.write_all(cmd).map_err(ctx("write frame"))?;
-        let got = self
-            .port
-            .read_until(reply, Instant::now() + secs(reply_timeout))
-            .map_err(ctx("read reply"))?;
+        let got = self.port.read_until(reply, Instant::now() + secs(reply_timeout)).map_err(ctx("read reply"))?;
         let mut extra = false;
         if got == reply.len() {
             let mut scratch = [0u8; 1];
-            extra = self
-                .port
-                .read_until(&mut scratch, Instant::now() + secs(quiet_gap))
-                .map_err(ctx("quiet gap"))?
-                > 0;
+            extra = self.port.read_until(&mut scratch, Instant::now() + secs(quiet_gap)).map_err(ctx("quiet gap"))? > 0;
         }
         Ok(TransactOutcome { got, extra })
     }

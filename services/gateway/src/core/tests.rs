@@ -11,7 +11,11 @@ fn commands_are_limited_and_a_miss_engages_the_fallback_at_once() {
     assert_eq!(m.select(0, Some(20.0), 0.0, 0.0, f64::NAN).u, 10.0);
     let a = m.select(0, None, 0.0, 0.0, f64::NAN);
     assert_eq!((a.u, a.mode, a.transition), (10.0, joint_mode::FALLBACK, Transition::FallbackEngaged));
-    assert_eq!(m.select(0, Some(f64::NAN), 0.0, 0.0, f64::NAN).transition, Transition::None, "NaN is a miss, engaged already");
+    assert_eq!(
+        m.select(0, Some(f64::NAN), 0.0, 0.0, f64::NAN).transition,
+        Transition::None,
+        "NaN is a miss, engaged already"
+    );
     assert_eq!(m.misses(0), 2);
     // The other joint is untouched by joint 0's fallback.
     assert_eq!(m.select(1, Some(-0.5), 0.0, 0.0, f64::NAN).mode, joint_mode::CONTROLLER);
@@ -96,5 +100,9 @@ fn a_short_miss_holds_the_torque_and_the_controller_takes_over_at_once() {
     assert_eq!(braking.mode, joint_mode::FALLBACK);
     let fb = m.select(0, None, 0.9, 0.0, f64::NAN).u;
     assert!(fb < -3.0, "brake pushes back toward 0.8: {fb}");
-    assert_eq!(m.select(0, Some(-3.0), 0.9, 0.0, f64::NAN).mode, joint_mode::FALLBACK, "now it must earn the joint back");
+    assert_eq!(
+        m.select(0, Some(-3.0), 0.9, 0.0, f64::NAN).mode,
+        joint_mode::FALLBACK,
+        "now it must earn the joint back"
+    );
 }

@@ -53,7 +53,8 @@ impl Tick {
     pub fn new(launch: &nm_config::Launch, plant: Box<dyn Plant>) -> Self {
         let n = launch.joint.len();
         assert!(n <= MAX_JOINTS, "{n} joints: the wire carries at most {MAX_JOINTS}");
-        let none = JointState { tick: 0, time: 0.0, q: 0.0, dq: 0.0, u_applied: f64::NAN, period: 0.0, joint: 0, flags: 0 };
+        let none =
+            JointState { tick: 0, time: 0.0, q: 0.0, dq: 0.0, u_applied: f64::NAN, period: 0.0, joint: 0, flags: 0 };
         Self {
             plant,
             mixer: super::mixer(launch),
