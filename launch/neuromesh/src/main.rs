@@ -61,11 +61,5 @@ fn main() -> std::process::ExitCode {
         Command::Joint(a) => ("joint", nm_joint::run(a)),
         Command::Reference(a) => ("reference", nm_reference::run(a)),
     };
-    match result {
-        Ok(()) => std::process::ExitCode::SUCCESS,
-        Err(e) => {
-            eprintln!("{who}: error: {e:#}");
-            std::process::ExitCode::FAILURE
-        }
-    }
+    nm_runtime::exit_code(who, result)
 }

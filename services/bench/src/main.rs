@@ -40,11 +40,5 @@ fn main() -> std::process::ExitCode {
         Command::Peer(a) => ("nm-bench peer", bench::peer(a)),
         Command::UdsJoint(a) => ("nm-bench uds-joint", uds::joint(a)),
     };
-    match result {
-        Ok(()) => std::process::ExitCode::SUCCESS,
-        Err(e) => {
-            eprintln!("{who}: error: {e:#}");
-            std::process::ExitCode::FAILURE
-        }
-    }
+    nm_runtime::exit_code(who, result)
 }

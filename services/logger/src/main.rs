@@ -76,13 +76,7 @@ struct Args {
 
 fn main() -> std::process::ExitCode {
     let args = Args::parse();
-    match run(&args) {
-        Ok(()) => std::process::ExitCode::SUCCESS,
-        Err(e) => {
-            eprintln!("nm-logger: error: {e:#}");
-            std::process::ExitCode::FAILURE
-        }
-    }
+    nm_runtime::exit_code("nm-logger", run(&args))
 }
 
 /// Where the data goes: the recording (every tick) and the live viewers

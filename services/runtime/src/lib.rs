@@ -252,3 +252,15 @@ pub fn wait_readable(fd: std::os::fd::BorrowedFd<'_>, timeout: std::time::Durati
 pub fn until(deadline_ns: u64, now_ns: u64) -> std::time::Duration {
     std::time::Duration::from_nanos(deadline_ns.saturating_sub(now_ns))
 }
+
+/// A process's exit: success, or the error with its causes on standard error
+/// as "`who`: error: …" (every executable of the mesh ends this way).
+pub fn exit_code(who: &str, result: anyhow::Result<()>) -> std::process::ExitCode {
+    match result {
+        Ok(()) => std::process::ExitCode::SUCCESS,
+        Err(e) => {
+            eprintln!("{who}: error: {e:#}");
+            std::process::ExitCode::FAILURE
+        }
+    }
+}
