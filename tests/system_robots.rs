@@ -50,3 +50,20 @@ fn the_lockstep_mesh_computes_exactly_what_one_process_does() {
         let _ = std::fs::remove_dir_all(d);
     }
 }
+
+#[test]
+fn with_the_futex_wakeup_the_lockstep_mesh_still_computes_exactly_what_one_process_does() {
+    let launch = launch_edit("launch/pa10_dnbc.toml", "futex", &[("[run]\n", "[run]\nwakeup = \"futex\"\n")], "");
+    let launch = launch.to_str().unwrap();
+    let (e, _) = lockstep_run(launch, "futex-vs-sim");
+    let direct = std::env::temp_dir().join(unique_mesh("futex-sim"));
+    sim(launch, &direct);
+    let a = std::fs::read(e.out.join("timeseries.csv")).unwrap();
+    let b = std::fs::read(direct.join("timeseries.csv")).unwrap();
+    assert!(a.len() > 100_000, "a real series");
+    assert!(a == b, "mesh (futex wake-up) and in-process runs differ");
+    check_complete_run(&e.out, &["dnbc"; 7], 20_000);
+    for d in [e.out, direct] {
+        let _ = std::fs::remove_dir_all(d);
+    }
+}

@@ -326,3 +326,73 @@ fn sigint_or_sigterm_to_the_launcher_ends_every_process_and_leaves_nothing() {
         let _ = std::fs::remove_dir_all(&e.out);
     }
 }
+
+#[test]
+fn with_the_futex_wakeup_a_controller_killed_asleep_or_while_the_gateway_waits_for_it_falls_back_within_a_tick() {
+    let _slot = realtime_slot();
+    let period = 0.0025;
+    let launch = launch_edit("launch/two_dof.toml", "futex-kill", &[("[run]\n", "[run]\nwakeup = \"futex\"\n")], "");
+    let mut run = MeshRun::start(
+        launch.to_str().unwrap(),
+        "futex-kill",
+        &["--clock", "realtime", "--duration", "8"],
+        Duration::from_secs(40),
+    );
+    run.wait_line("running:");
+    let mesh = run.mesh.clone();
+    // 1. Killed asleep: a controller spends nearly all of a 2.5 ms period in
+    //    its wait on the tick word (its step takes about a microsecond).
+    std::thread::sleep(Duration::from_secs(2));
+    let (ok, said) = ctl(&mesh, &["kill", "2"]);
+    assert!(ok, "{said}");
+    // 2. Stopped, then killed while stopped: every tick of the stop, the
+    //    gateway waits for joint 2's command on the answer count, which the
+    //    stopped (then dead) process never touches again.
+    std::thread::sleep(Duration::from_secs(2));
+    let (ok, status) = ctl(&mesh, &["status"]);
+    assert!(ok, "{status}");
+    let pid = status_pids(&status)[3];
+    assert!(alive(pid), "joint 2 restarted: {status}");
+    support::signal(pid, libc::SIGSTOP);
+    std::thread::sleep(Duration::from_millis(300));
+    support::signal(pid, libc::SIGKILL);
+    let e = run.wait();
+    assert!(e.success, "run failed\nstdout:\n{}\nstderr:\n{}", e.stdout, e.stderr);
+    assert_eq!(ipc_types::mesh::count_mesh_files(&mesh), 0, "the run left shared-memory files");
+    let r = json(&e.out, "results.json");
+    let run_json = json(&e.out, "run.json");
+    assert_eq!(run_json["ticks_received"].as_u64(), Some(3200), "every tick ran: {run_json}");
+    assert_eq!(run_json["lost_samples"].as_u64(), Some(0));
+    let s = series(&e.out, 2);
+    let kill = event_time(&e.out, "ctl: joint 2", 0.0).expect("the kill is logged");
+    let first = s.t.iter().zip(&s.mode[1]).find(|(t, m)| **t >= kill - 0.01 && **m != 0).map(|(t, _)| *t);
+    let first = first.expect("a fallback tick after the kill");
+    assert!(first - kill <= 2.0 * period + 1e-9, "fallback engaged {} s after the kill", first - kill);
+    // The stop: a run of fallback ticks of at least most of its 0.3 s, while
+    // joint 1 stayed with its controller (the gateway never waited for
+    // joint 2 past the tick's deadline).
+    let mut longest = (0usize, 0usize);
+    let mut from = None;
+    for (i, &m) in s.mode[1].iter().enumerate().chain(std::iter::once((s.t.len(), &0))) {
+        match (m != 0, from) {
+            (true, None) => from = Some(i),
+            (false, Some(f)) => {
+                if i - f > longest.1 - longest.0 {
+                    longest = (f, i);
+                }
+                from = None;
+            }
+            _ => {}
+        }
+    }
+    let stop_ticks = longest.1 - longest.0;
+    assert!(stop_ticks as f64 * period >= 0.25, "joint 2 under its fallback for {} ticks", stop_ticks);
+    let joint1_controlled = s.mode[0][longest.0..longest.1].iter().filter(|&&m| m == 0).count();
+    assert!(
+        joint1_controlled as f64 >= 0.95 * stop_ticks as f64,
+        "joint 1 controlled in {joint1_controlled} of {stop_ticks} ticks while joint 2 was stopped"
+    );
+    assert_eq!(r[1]["restarts"].as_u64(), Some(2), "two deaths, two restarts");
+    assert!(event_time(&e.out, "joint 2: control handed back", kill).is_some(), "control came back");
+    let _ = std::fs::remove_dir_all(&e.out);
+}

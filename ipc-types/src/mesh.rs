@@ -49,6 +49,12 @@ fn err(what: impl Into<String>, detail: impl Debug) -> MeshError {
     MeshError { what: what.into(), detail: format!("{detail:?}") }
 }
 
+/// The shared-memory file of a mesh's futex wake-up (`run.wakeup = "futex"`):
+/// under /dev/shm with the mesh's prefix, so it is removed with its files.
+pub fn tick_signal_path(mesh: &str) -> PathBuf {
+    PathBuf::from("/dev/shm").join(format!("{}tick_signal", crate::names::iceoryx2_prefix(mesh)))
+}
+
 /// Path of the iceoryx2 configuration file of `mesh` (one per mesh, in the temp dir).
 pub fn config_path(mesh: &str) -> PathBuf {
     std::env::temp_dir().join(format!("neuromesh-{mesh}.iceoryx2.toml"))

@@ -149,6 +149,14 @@ impl Drop for MeshRun {
     }
 }
 
+/// Send `sig` to process `pid` (a test's own mesh process).
+#[allow(dead_code)] // not every test binary uses every helper
+pub fn signal(pid: u32, sig: libc::c_int) {
+    // SAFETY: plain kill(2) on a pid of this test's own mesh.
+    let rc = unsafe { libc::kill(pid as libc::pid_t, sig) };
+    assert_eq!(rc, 0, "kill({pid}, {sig}): {}", std::io::Error::last_os_error());
+}
+
 /// Whether a process is still alive.
 pub fn alive(pid: u32) -> bool {
     // SAFETY: signal 0 only checks for existence.

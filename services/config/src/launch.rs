@@ -83,6 +83,24 @@ pub struct RunSection {
     /// the states before it sleeps (0: sleep at once).
     #[serde(default)]
     pub spin_us: f64,
+    /// How the gateway and the controllers wake each other every tick
+    /// (docs/performance.md, "The wake-up"): `"futex"`, one futex word in
+    /// shared memory each way, or `"event"`, iceoryx2's Unix-datagram events.
+    /// The payloads are on iceoryx2 either way.
+    #[serde(default)]
+    pub wakeup: Wakeup,
+}
+
+/// `run.wakeup`: the per-tick wake-up mechanism.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Wakeup {
+    /// iceoryx2 0.10's event service (a Unix datagram per wake-up).
+    #[default]
+    Event,
+    /// A tick word every controller waits on and an answer count that wakes
+    /// the gateway: one system call per side per tick.
+    Futex,
 }
 
 fn default_grace_ticks() -> u32 {

@@ -9,6 +9,16 @@ use ipc_types::{event_kind, process_kind, JointCommand, JointState, Mesh, MeshEv
 /// launcher's 8192-sample buffer and the reference generator's 128-tick margin).
 pub const PLANT_TICK_EVERY: u64 = 16;
 
+/// What the wake-up looked like before the gateway looked for commands
+/// ([`Ports::wakeup_seen`]).
+#[derive(Debug, Clone, Copy)]
+pub enum Seen {
+    /// iceoryx2 event: notifications drained.
+    Notifications(u64),
+    /// Futex: the answer count.
+    Answers(u32),
+}
+
 pub struct JointPorts {
     pub state: Publisher<Ipc, JointState, ()>,
     pub wake: Notifier<Ipc>,
@@ -26,6 +36,9 @@ pub struct Ports {
     pub ready: Subscriber<Ipc, Ready, ()>,
     pub ready_in: Listener<Ipc>,
     pub events: Publisher<Ipc, MeshEvent, ()>,
+    /// `run.wakeup = "futex"`: the per-tick wake-up in shared memory (the
+    /// states' and commands' events are then not used).
+    pub signal: Option<nm_runtime::TickSignal>,
 }
 
 fn joint_ports(mesh: &Mesh, joint: u32) -> anyhow::Result<JointPorts> {
@@ -38,7 +51,7 @@ fn joint_ports(mesh: &Mesh, joint: u32) -> anyhow::Result<JointPorts> {
 }
 
 impl Ports {
-    pub fn open(mesh: &Mesh, joints: usize) -> anyhow::Result<Self> {
+    pub fn open(mesh: &Mesh, joints: usize, signal: Option<nm_runtime::TickSignal>) -> anyhow::Result<Self> {
         let joints = (1..=joints as u32).map(|j| joint_ports(mesh, j)).collect::<anyhow::Result<_>>()?;
         let ctx = "gateway: mesh services";
         let commands_in: Listener<Ipc> = mesh.gateway_wake()?.listener_builder().create().context(ctx)?;
@@ -52,14 +65,35 @@ impl Ports {
             ready: mesh.ready()?.subscriber_builder().create().context(ctx)?,
             ready_in: mesh.ready_event()?.listener_builder().create().context(ctx)?,
             events: mesh.events()?.publisher_builder().create().context(ctx)?,
+            signal,
         })
     }
 
-    /// Publish tick k's state to joint j (0-based) and wake its controller.
+    /// Publish tick k's state to joint j (0-based) and wake its controller
+    /// (with the futex wake-up: [`Ports::send_states`] wakes them all at once).
     pub fn send_state(&self, j: usize, state: JointState) -> anyhow::Result<()> {
         let p = &self.joints[j];
         p.state.send_copy(state).with_context(|| format!("gateway: send joint {} state", j + 1))?;
-        p.wake.notify().with_context(|| format!("gateway: wake joint {}", j + 1))?;
+        if self.signal.is_none() {
+            p.wake.notify().with_context(|| format!("gateway: wake joint {}", j + 1))?;
+        }
+        Ok(())
+    }
+
+    /// Publish every joint's state of a tick and wake the controllers. With
+    /// the futex wake-up the answer count is reset before the first state
+    /// goes out (a controller awake already answers into this tick's count)
+    /// and one broadcast wakes all after the last.
+    pub fn send_states(&self, states: &[JointState]) -> anyhow::Result<()> {
+        if let Some(s) = &self.signal {
+            s.reset_answers();
+        }
+        for (j, st) in states.iter().enumerate() {
+            self.send_state(j, *st)?;
+        }
+        if let Some(s) = &self.signal {
+            s.broadcast();
+        }
         Ok(())
     }
 
@@ -93,20 +127,35 @@ impl Ports {
         let _ = self.events.send_copy(e);
     }
 
-    /// Sleep until a command is signalled or `deadline_ns` (precise: see
-    /// [`nm_runtime::wait_readable_until`]). Call only right after a drain
-    /// that found no notification: iceoryx2 sends a notifier's wake-up
-    /// datagram only when the listener's state was idle, and a drain can
-    /// leave the state "notified" with the datagram consumed — sleeping then
-    /// would lose the next notification (seen: a 2 s lockstep stall, the
-    /// watchdog).
-    pub fn wait_for_commands(&self, deadline_ns: u64) {
-        nm_runtime::wait_readable_until(self.commands_fd, deadline_ns);
+    /// The wake-up's state, read before the commands are looked at: the
+    /// event's notifications drained (iceoryx2), or the answer count (futex).
+    pub fn wakeup_seen(&self) -> Seen {
+        match &self.signal {
+            Some(s) => Seen::Answers(s.answers()),
+            None => Seen::Notifications(self.commands_in.try_wait(|_| {}).unwrap_or(0)),
+        }
     }
 
-    /// Drain the "command waiting" event; how many notifications it held.
-    pub fn drain_commands_event(&self) -> u64 {
-        self.commands_in.try_wait(|_| {}).unwrap_or(0)
+    /// Sleep until a command is signalled or `deadline_ns`, given what the
+    /// wake-up looked like before the commands were checked.
+    ///
+    /// Futex: sleep while the answer count is still what it was (a command
+    /// published after the look has already changed it: no lost wake-up).
+    ///
+    /// Event: sleep only after a drain that found no notification (precise:
+    /// see [`nm_runtime::wait_readable_until`]). iceoryx2 sends a notifier's
+    /// wake-up datagram only when the listener's state was idle, and a drain
+    /// can leave the state "notified" with the datagram consumed — sleeping
+    /// then would lose the next notification (seen: a 2 s lockstep stall, the
+    /// watchdog).
+    pub fn wait_for_commands(&self, seen: Seen, deadline_ns: u64) {
+        match (seen, &self.signal) {
+            (Seen::Answers(n), Some(s)) => s.wait_answers(n, deadline_ns),
+            (Seen::Notifications(0), _) => {
+                nm_runtime::wait_readable_until(self.commands_fd, deadline_ns);
+            }
+            _ => {} // a drain found a notification: look again before sleeping
+        }
     }
 
     /// Publish the plant state and wake observers.

@@ -8,7 +8,7 @@ pub mod anat;
 pub mod core;
 mod ipc;
 
-use anyhow::bail;
+use anyhow::{bail, Context};
 use ipc_types::{process_kind, JointCommand, JointState, Mesh, PlantState, MAX_JOINTS};
 use nm_config::{ClockMode, Launch};
 use nm_dynamics::{ArmSimulator, Encoder};
@@ -69,7 +69,17 @@ pub fn run(args: &Args) -> anyhow::Result<()> {
         bail!("{}: {n} joints, the wire carries at most {MAX_JOINTS}", args.mesh.launch.display());
     }
     let mesh = Mesh::join(&args.mesh.mesh, "gateway")?;
-    let ports = Ports::open(&mesh, n)?;
+    let signal = match launch.run.wakeup {
+        nm_config::Wakeup::Futex => {
+            let path = ipc_types::mesh::tick_signal_path(&args.mesh.mesh);
+            Some(
+                nm_runtime::TickSignal::create(&path)
+                    .with_context(|| format!("gateway: cannot create {}", path.display()))?,
+            )
+        }
+        nm_config::Wakeup::Event => None,
+    };
+    let ports = Ports::open(&mesh, n, signal)?;
     let _announcement = mesh.announce(process_kind::GATEWAY, 0)?;
     wait_for_mesh(&ports, n, args.startup_timeout)?;
     let mut tick = core::Tick::new(&launch, gateway_plant(&launch, args.port.as_deref())?);
@@ -162,10 +172,7 @@ impl core::Exchange for Gateway<'_> {
 
     fn send(&mut self, _k: u64, states: &[JointState]) -> anyhow::Result<()> {
         self.sent = monotonic_ns();
-        for (j, s) in states.iter().enumerate() {
-            self.ports.send_state(j, *s)?;
-        }
-        Ok(())
+        self.ports.send_states(states)
     }
 
     /// Wait for every joint's command of tick k. Realtime: until the tick's
@@ -183,7 +190,10 @@ impl core::Exchange for Gateway<'_> {
         let spin_until = start + self.spin_ns;
         self.rtt = 0;
         loop {
-            let signalled = self.ports.drain_commands_event();
+            // Read the wake-up's state before looking at the commands, so a
+            // command that lands after the look also changes what the sleep
+            // below compares against (no lost wake-up).
+            let seen = self.ports.wakeup_seen();
             for (j, slot) in got.iter_mut().enumerate() {
                 if slot.is_none() {
                     *slot = self.ports.take_command(j, k)?;
@@ -201,10 +211,7 @@ impl core::Exchange for Gateway<'_> {
                 std::hint::spin_loop();
                 continue;
             }
-            // Sleep only after a drain that found nothing (see wait_for_commands).
-            if signalled == 0 {
-                self.ports.wait_for_commands(limit);
-            }
+            self.ports.wait_for_commands(seen, limit);
         }
         if self.clock == ClockMode::Lockstep && !stop_requested() {
             let silent: Vec<String> =

@@ -15,10 +15,13 @@ pub struct Ports {
     wake: Listener<Ipc>,
     gateway: Notifier<Ipc>,
     events: Publisher<Ipc, MeshEvent, ()>,
+    /// `run.wakeup = "futex"`: the mesh's per-tick wake-up and its joint count
+    /// (the state and command events are then not used on the tick path).
+    signal: Option<(nm_runtime::TickSignal, u32)>,
 }
 
 impl Ports {
-    pub fn open(mesh: &Mesh, joint: u32) -> anyhow::Result<Self> {
+    pub fn open(mesh: &Mesh, joint: u32, signal: Option<(nm_runtime::TickSignal, u32)>) -> anyhow::Result<Self> {
         let ctx = || format!("joint {joint}: services");
         Ok(Self {
             joint,
@@ -28,6 +31,7 @@ impl Ports {
             wake: mesh.joint_wake(joint)?.listener_builder().create().with_context(ctx)?,
             gateway: mesh.gateway_wake()?.notifier_builder().create().with_context(ctx)?,
             events: mesh.events()?.publisher_builder().create().with_context(ctx)?,
+            signal,
         })
     }
 
@@ -39,6 +43,23 @@ impl Ports {
     /// Sleep until woken (state or reference published) or `timeout`.
     pub fn wait(&self, timeout: std::time::Duration) {
         let _ = self.wake.timed_wait(|_| {}, timeout);
+    }
+
+    /// The tick sequence of the futex wake-up (0 with the event): read it
+    /// before looking for a new state, and sleep on it with [`Ports::wait_tick`].
+    pub fn tick_sequence(&self) -> u32 {
+        self.signal.as_ref().map_or(0, |(s, _)| s.sequence())
+    }
+
+    /// Sleep until the next tick's state may be in: with the futex wake-up
+    /// while the tick sequence is still `seen` (no lost wake-up: the gateway
+    /// bumps it after the states are out), with the event until notified; at
+    /// most `timeout`.
+    pub fn wait_tick(&self, seen: u32, timeout: std::time::Duration) {
+        match &self.signal {
+            Some((s, _)) => s.wait_tick(seen, timeout),
+            None => self.wait(timeout),
+        }
     }
 
     pub fn drain_references(&self, ring: &mut ReferenceRing) -> anyhow::Result<()> {
@@ -59,7 +80,10 @@ impl Ports {
 
     pub fn send_command(&self, c: JointCommand) -> anyhow::Result<()> {
         self.command.send_copy(c).with_context(|| format!("joint {}: send command", self.joint))?;
-        self.gateway.notify().with_context(|| format!("joint {}: wake gateway", self.joint))?;
+        match &self.signal {
+            Some((s, joints)) => s.answered(*joints),
+            None => self.gateway.notify().map(|_| ()).with_context(|| format!("joint {}: wake gateway", self.joint))?,
+        }
         Ok(())
     }
 }

@@ -52,7 +52,16 @@ pub fn run(args: &Args) -> anyhow::Result<()> {
     };
     let start = warm_start(args, &launch, &who, controller.as_mut());
     let mesh = Mesh::join(&args.mesh.mesh, &format!("joint-{j}"))?;
-    let ports = Ports::open(&mesh, args.joint)?;
+    let signal = match launch.run.wakeup {
+        nm_config::Wakeup::Futex => {
+            let path = ipc_types::mesh::tick_signal_path(&args.mesh.mesh);
+            let s = nm_runtime::TickSignal::open(&path)
+                .with_context(|| format!("joint {j}: cannot open {}", path.display()))?;
+            Some((s, launch.joint.len() as u32))
+        }
+        nm_config::Wakeup::Event => None,
+    };
+    let ports = Ports::open(&mesh, args.joint, signal)?;
     ports.event(start.0, start.1);
     let mut refs = ReferenceRing::new();
     await_references(&ports, &mut refs, args.joint)?;
@@ -134,11 +143,18 @@ fn serve(
     snapshots: Option<(snapshot::Writer, u64)>,
 ) -> anyhow::Result<()> {
     let mut pending = None;
+    let mut seen = ports.tick_sequence();
     loop {
         if stop_requested() {
             return Ok(());
         }
-        ports.wait(std::time::Duration::from_millis(100));
+        if pending.is_some() {
+            // A state without its reference window: the generator's event wakes us.
+            ports.wait(std::time::Duration::from_millis(5));
+        } else {
+            ports.wait_tick(seen, std::time::Duration::from_millis(100));
+        }
+        seen = ports.tick_sequence();
         ports.drain_references(&mut refs)?;
         if let Some(s) = ports.latest_state()? {
             if stepper.is_new(s.tick) {

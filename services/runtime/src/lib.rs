@@ -17,8 +17,10 @@ pub use process::{
 };
 pub use pty::{open_raw_pty, RawPty};
 
+mod futex;
 mod histogram;
 mod startup;
+pub use futex::TickSignal;
 pub use histogram::Histogram;
 pub use startup::{sleep_for, wait_for, WaitEnd};
 
