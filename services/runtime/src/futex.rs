@@ -207,7 +207,7 @@ mod tests {
             gw.wait_answers(gw.answers(), deadline);
         }
         let (woke, slept) = t.join().unwrap();
-        assert!(woke && slept >= 40_000_000 && slept < 4_000_000_000, "woken by the broadcast after {slept} ns");
+        assert!(woke && (40_000_000..4_000_000_000).contains(&slept), "woken by the broadcast after {slept} ns");
         assert_eq!(gw.answers(), 2);
         std::fs::remove_file(&p).unwrap();
     }
@@ -219,7 +219,7 @@ mod tests {
         let t0 = crate::monotonic_ns();
         gw.wait_answers(0, t0 + 20_000_000);
         let waited = crate::monotonic_ns() - t0;
-        assert!(waited >= 19_000_000 && waited < 2_000_000_000, "{waited} ns");
+        assert!((19_000_000..2_000_000_000).contains(&waited), "{waited} ns");
         // A stale count returns at once.
         let t1 = crate::monotonic_ns();
         gw.wait_answers(7, t1 + 2_000_000_000);
