@@ -52,16 +52,17 @@ fn the_lockstep_mesh_computes_exactly_what_one_process_does() {
 }
 
 #[test]
-fn with_the_futex_wakeup_the_lockstep_mesh_still_computes_exactly_what_one_process_does() {
-    let launch = launch_edit("launch/pa10_dnbc.toml", "futex", &[("[run]\n", "[run]\nwakeup = \"futex\"\n")], "");
+fn with_iceoryx2s_event_wakeup_the_lockstep_mesh_still_computes_exactly_what_one_process_does() {
+    // The shipped wake-up is the futex (the test above); the event stays selectable.
+    let launch = launch_edit("launch/pa10_dnbc.toml", "event", &[("[run]\n", "[run]\nwakeup = \"event\"\n")], "");
     let launch = launch.to_str().unwrap();
-    let (e, _) = lockstep_run(launch, "futex-vs-sim");
-    let direct = std::env::temp_dir().join(unique_mesh("futex-sim"));
+    let (e, _) = lockstep_run(launch, "event-vs-sim");
+    let direct = std::env::temp_dir().join(unique_mesh("event-sim"));
     sim(launch, &direct);
     let a = std::fs::read(e.out.join("timeseries.csv")).unwrap();
     let b = std::fs::read(direct.join("timeseries.csv")).unwrap();
     assert!(a.len() > 100_000, "a real series");
-    assert!(a == b, "mesh (futex wake-up) and in-process runs differ");
+    assert!(a == b, "mesh (event wake-up) and in-process runs differ");
     check_complete_run(&e.out, &["dnbc"; 7], 20_000);
     for d in [e.out, direct] {
         let _ = std::fs::remove_dir_all(d);

@@ -28,6 +28,7 @@ use std::process::{Child, Command, Stdio};
 use anyhow::{bail, Context};
 use serde::Serialize;
 
+use nm_config::Wakeup;
 use nm_runtime::Histogram;
 
 /// Arguments of `neuromesh bench`.
@@ -101,6 +102,17 @@ impl Case {
         (self.p50_us, self.p99_us, self.p999_us) = (h.quantile_us(0.5), h.quantile_us(0.99), h.quantile_us(0.999));
         self.max_us = self.p50_us.map(|_| h.max_us());
         self
+    }
+}
+
+/// The per-tick wake-ups the mesh can run with (`run.wakeup`), measured side by side.
+const WAKEUPS: [Wakeup; 2] = [Wakeup::Event, Wakeup::Futex];
+
+/// A mesh case's `transport`: iceoryx2 for every payload, and its wake-up.
+fn transport_of(w: Wakeup) -> &'static str {
+    match w {
+        Wakeup::Event => "iceoryx2",
+        Wakeup::Futex => "iceoryx2-futex",
     }
 }
 
@@ -215,7 +227,10 @@ pub fn bench(args: &BenchArgs) -> anyhow::Result<()> {
         for (launch, n, period) in ROBOTS {
             for p in [period, 1e-4] {
                 cases.push(os_floor(n, p, secs, load, d)?);
-                cases.push(mesh(&args.out, launch, n, p, secs, load, "realtime", d)?);
+                cases.push(futex_floor(n, p, secs, load, d)?);
+                for w in WAKEUPS {
+                    cases.push(mesh(&args.out, launch, n, p, secs, load, "realtime", d, w)?);
+                }
                 cases.push(uds_mesh(&args.out, launch, n, p, secs, load, "realtime", d)?);
             }
         }
@@ -224,13 +239,18 @@ pub fn bench(args: &BenchArgs) -> anyhow::Result<()> {
     let (pa10, n7, p7) = ROBOTS[2];
     for k in KNOB_SETS.iter().skip(1) {
         cases.push(os_floor(n7, p7, secs, "idle", *k)?);
-        cases.push(mesh(&args.out, pa10, n7, p7, secs, "idle", "realtime", *k)?);
+        cases.push(futex_floor(n7, p7, secs, "idle", *k)?);
+        for w in WAKEUPS {
+            cases.push(mesh(&args.out, pa10, n7, p7, secs, "idle", "realtime", *k, w)?);
+        }
         cases.push(uds_mesh(&args.out, pa10, n7, p7, secs, "idle", "realtime", *k)?);
     }
     // Lockstep throughput against the one-process bound.
     for (launch, n, period) in ROBOTS {
         for k in [d, KNOB_SETS[2]] {
-            cases.push(mesh(&args.out, launch, n, period, secs.min(20.0), "idle", "lockstep", k)?);
+            for w in WAKEUPS {
+                cases.push(mesh(&args.out, launch, n, period, secs.min(20.0), "idle", "lockstep", k, w)?);
+            }
             cases.push(uds_mesh(&args.out, launch, n, period, secs.min(20.0), "idle", "lockstep", k)?);
         }
         cases.push(in_process(&args.out, launch, n, period)?);
@@ -245,7 +265,8 @@ pub fn bench(args: &BenchArgs) -> anyhow::Result<()> {
     }
     // The long run: 7 joints at 1 kHz, 60 s (misses and their causes in its run.json).
     let long = if args.quick { 5.0 } else { 60.0 };
-    cases.push(mesh(&args.out, pa10, n7, p7, long, "idle", "realtime", Knobs { name: "default, long run", ..d })?);
+    let long_knobs = Knobs { name: "default, long run", ..d };
+    cases.push(mesh(&args.out, pa10, n7, p7, long, "idle", "realtime", long_knobs, Wakeup::default())?);
     let path = args.out.join("performance.json");
     std::fs::write(&path, serde_json::to_string_pretty(&cases)? + "\n")
         .with_context(|| format!("cannot write {}", path.display()))?;
@@ -315,6 +336,13 @@ pub struct PeerArgs {
     /// Spin forever instead of answering pings.
     #[arg(long)]
     pub hog: bool,
+    /// Answer futex broadcasts on this tick signal file instead of pipe bytes
+    /// (the futex floor; `--joints` peers count their answers).
+    #[arg(long)]
+    pub futex: Option<PathBuf>,
+    /// Peers answering the futex floor's broadcast.
+    #[arg(long, default_value_t = 1)]
+    pub joints: u32,
     /// SCHED_FIFO priority of a ping-pong peer (0: normal scheduling).
     #[arg(long, default_value_t = 20)]
     pub priority: i32,
@@ -333,6 +361,24 @@ pub fn peer(args: &PeerArgs) -> anyhow::Result<()> {
     // Like the mesh's controllers in realtime mode (where permitted).
     if args.priority > 0 {
         let _ = nm_runtime::set_realtime_priority(args.priority);
+    }
+    if let Some(path) = &args.futex {
+        // Like a controller on the futex wake-up: sleep on the tick word,
+        // answer each broadcast (the bench kills the peers at the end).
+        let signal = nm_runtime::TickSignal::open(path).with_context(|| format!("cannot open {}", path.display()))?;
+        let mut seen = signal.sequence();
+        let parent = std::os::unix::process::parent_id();
+        loop {
+            signal.wait_tick(seen, std::time::Duration::from_millis(100));
+            if std::os::unix::process::parent_id() != parent {
+                return Ok(()); // the bench is gone
+            }
+            let now = signal.sequence();
+            if now != seen {
+                seen = now;
+                signal.answered(args.joints);
+            }
+        }
     }
     let (mut input, mut output) = (std::io::stdin().lock(), std::io::stdout().lock());
     let mut b = [0u8; 1];
@@ -398,6 +444,81 @@ fn os_floor(n: usize, period: f64, secs: f64, load: &'static str, knobs: Knobs) 
     )
 }
 
+/// The futex-broadcast floor: the mesh's futex wake-up with nothing else —
+/// one `FUTEX_WAKE` to `n` sleeping peer processes, each answering by the
+/// count that wakes this process when the last is in (`TickSignal`; like
+/// `../shared/tools/futex_floor.c`), paced like a realtime tick, under the
+/// case's knobs. The least the futex wake-up can cost here.
+fn futex_floor(n: usize, period: f64, secs: f64, load: &'static str, knobs: Knobs) -> anyhow::Result<Case> {
+    let ticks = (secs / period) as u64;
+    counted(
+        |_| ticks as f64,
+        || {
+            let _restore = SchedGuard::pin(knobs.affinity)?;
+            let path = PathBuf::from(format!("/dev/shm/nm_bench_{}_futex_floor", std::process::id()));
+            let signal =
+                nm_runtime::TickSignal::create(&path).with_context(|| format!("cannot create {}", path.display()))?;
+            let exe = std::env::current_exe()?;
+            let mut peers = Peers(Vec::new());
+            for _ in 0..n {
+                let child = Command::new(&exe)
+                    .args(["peer", "--priority", &knobs.rt_priority.to_string(), "--joints", &n.to_string(), "--futex"])
+                    .arg(&path)
+                    .stdin(Stdio::null())
+                    .spawn()
+                    .context("cannot start the futex peers")?;
+                peers.0.push(child);
+            }
+            if knobs.rt_priority > 0 {
+                let _ = nm_runtime::set_realtime_priority(knobs.rt_priority as i32);
+            }
+            std::thread::sleep(std::time::Duration::from_millis(200)); // the peers asleep on the word
+            let mut h = Histogram::new();
+            let period_ns = (period * 1e9) as u64;
+            let mut misses = 0;
+            let start = nm_runtime::monotonic_ns();
+            for k in 0..ticks {
+                let due = start + k * period_ns;
+                nm_runtime::sleep_until_ns(due);
+                let t0 = nm_runtime::monotonic_ns();
+                signal.reset_answers();
+                signal.broadcast();
+                let deadline = due + period_ns;
+                loop {
+                    let seen = signal.answers();
+                    if seen >= n as u32 || nm_runtime::monotonic_ns() >= deadline {
+                        break;
+                    }
+                    signal.wait_answers(seen, deadline);
+                }
+                let now = nm_runtime::monotonic_ns();
+                misses += u64::from(now > due + period_ns * 8 / 10);
+                if signal.answers() >= n as u32 {
+                    h.add(now - t0);
+                }
+            }
+            drop(peers);
+            let _ = std::fs::remove_file(&path);
+            let case =
+                Case::new(format!("round trip, {n} peers"), "futex-floor", n, "realtime", period, load, knobs.name)
+                    .with_latency(&h);
+            Ok(Case { deadline_misses: Some(misses), ..case })
+        },
+    )
+}
+
+/// Peer processes, killed and reaped on drop (also when a case fails).
+struct Peers(Vec<Child>);
+
+impl Drop for Peers {
+    fn drop(&mut self) {
+        for c in self.0.iter_mut() {
+            let _ = c.kill();
+            let _ = c.wait();
+        }
+    }
+}
+
 /// A launch file with the case's settings, written into `dir` (robot inline).
 fn variant(
     launch: &str,
@@ -406,11 +527,15 @@ fn variant(
     period: f64,
     secs: f64,
     knobs: Knobs,
+    wakeup: Option<Wakeup>,
 ) -> anyhow::Result<(nm_config::Launch, PathBuf)> {
     let mut l = nm_runtime::load_launch(Path::new(launch))?;
     l.run.clock = if mode == "lockstep" { nm_config::ClockMode::Lockstep } else { nm_config::ClockMode::Realtime };
     (l.run.duration, l.run.period) = (secs, period);
     knobs.apply_to(&mut l);
+    if let Some(w) = wakeup {
+        l.run.wakeup = w;
+    }
     l.validate(launch)?;
     std::fs::create_dir_all(dir)?;
     let path = dir.join("launch.variant.toml");
@@ -450,9 +575,11 @@ fn mesh(
     load: &'static str,
     mode: &'static str,
     knobs: Knobs,
+    wakeup: Wakeup,
 ) -> anyhow::Result<Case> {
-    let dir = case_dir(out, "mesh", n, period, mode, load, knobs);
-    let (_, file) = variant(launch, &dir, mode, period, secs, knobs)?;
+    let transport = transport_of(wakeup);
+    let dir = case_dir(out, transport, n, period, mode, load, knobs);
+    let (_, file) = variant(launch, &dir, mode, period, secs, knobs, Some(wakeup))?;
     counted(
         |c| ticks_of(c, secs),
         || {
@@ -475,7 +602,7 @@ fn mesh(
                 max_us: rt["max"].as_f64(),
                 ticks_per_s: run["ticks_per_second"].as_f64(),
                 deadline_misses: Some(misses_of(&dir.join("run"))?),
-                ..Case::new(mesh_case_name(n, mode), "iceoryx2", n, mode, period, load, knobs.name)
+                ..Case::new(mesh_case_name(n, mode), transport, n, mode, period, load, knobs.name)
             })
         },
     )
@@ -494,7 +621,7 @@ fn uds_mesh(
     knobs: Knobs,
 ) -> anyhow::Result<Case> {
     let dir = case_dir(out, "uds", n, period, mode, load, knobs);
-    let (l, file) = variant(launch, &dir, mode, period, secs, knobs)?;
+    let (l, file) = variant(launch, &dir, mode, period, secs, knobs, None)?;
     counted(
         |c| ticks_of(c, secs),
         || {

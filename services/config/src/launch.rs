@@ -95,11 +95,13 @@ pub struct RunSection {
 #[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "lowercase")]
 pub enum Wakeup {
-    /// iceoryx2 0.10's event service (a Unix datagram per wake-up).
-    #[default]
+    /// iceoryx2 0.10's event service (a Unix datagram per wake-up, about
+    /// ten system calls per side per tick); kept as a bench case.
     Event,
     /// A tick word every controller waits on and an answer count that wakes
-    /// the gateway: one system call per side per tick.
+    /// the gateway: one system call per side per tick. The default: faster in
+    /// latency and throughput on every case measured (docs/performance.md).
+    #[default]
     Futex,
 }
 
