@@ -127,7 +127,8 @@ fn a_run_recorded_to_rrd_has_every_joint_every_tick() {
     let rows = rows_per_entity(&rrd);
     println!("rows per entity: {rows:?}");
     for j in 1..=2 {
-        for what in ["position", "error", "torque", "ekf", "velocity", "mode"] {
+        // `effort` (torque / limit) feeds the overview tab (issue 17).
+        for what in ["position", "error", "torque", "ekf", "velocity", "mode", "effort"] {
             let e = format!("/joints/{j}/{what}");
             assert_eq!(rows.get(&e).copied(), Some(800), "{e}: {rows:?}");
         }

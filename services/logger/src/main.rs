@@ -18,13 +18,14 @@
 
 #![forbid(unsafe_code)]
 
+mod layout;
+
 use std::path::PathBuf;
 use std::time::{Duration, Instant};
 
 use anyhow::{bail, Context};
 use clap::Parser;
 use ipc_types::{event_kind, joint_mode, plant_fault, state_flags, Mesh, PlantState};
-use rerun::blueprint::{Blueprint, BlueprintActivation, Grid, Spatial3DView, TextLogView, TimeSeriesView, Vertical};
 use rerun::{RecordingStream, TimeColumn};
 
 #[derive(Debug, Parser)]
@@ -165,13 +166,15 @@ struct Columns {
     ticks: Vec<i64>,
     times: Vec<f64>,
     /// Per joint: (reference, measured, identifier), (tracking, identification),
-    /// (torque, +limit, -limit), (trace P, weight norm), velocity, mode.
+    /// (torque, +limit, -limit), (trace P, weight norm), velocity, mode,
+    /// torque / limit (the overview's effort).
     position: Vec<Vec<f64>>,
     error: Vec<Vec<f64>>,
     torque: Vec<Vec<f64>>,
     ekf: Vec<Vec<f64>>,
     velocity: Vec<Vec<f64>>,
     mode: Vec<Vec<f64>>,
+    effort: Vec<Vec<f64>>,
 }
 
 impl Columns {
@@ -186,6 +189,7 @@ impl Columns {
             ekf: v(2),
             velocity: v(1),
             mode: v(1),
+            effort: v(1),
         }
     }
 
@@ -208,6 +212,7 @@ impl Columns {
                 joint_mode::FALLBACK => 1.0,
                 _ => 2.0,
             });
+            self.effort[j].push(s.u[j] / limits[j]);
         }
     }
 
@@ -223,13 +228,14 @@ impl Columns {
                 TimeColumn::new_duration_secs("sim_time", self.times.iter().copied()),
             ]
         };
-        let groups: [(&str, &mut Vec<Vec<f64>>, usize); 6] = [
+        let groups: [(&str, &mut Vec<Vec<f64>>, usize); 7] = [
             ("position", &mut self.position, 3),
             ("error", &mut self.error, 2),
             ("torque", &mut self.torque, 3),
             ("ekf", &mut self.ekf, 2),
             ("velocity", &mut self.velocity, 1),
             ("mode", &mut self.mode, 1),
+            ("effort", &mut self.effort, 1),
         ];
         for (name, per_joint, k) in groups {
             for (j, values) in per_joint.iter_mut().enumerate() {
@@ -243,50 +249,43 @@ impl Columns {
     }
 }
 
-/// An entity's series: its name, the series' names and colours.
-type Series<'a> = (&'a str, &'a [&'a str], &'a [[u8; 3]]);
+/// An entity's series: its name, the series' names, colours and line widths (ui points).
+type Series<'a> = (&'a str, &'a [&'a str], &'a [[u8; 3]], &'a [f32]);
 
-/// Static styling: series names and colours per entity, the arm's axes.
+/// Static styling: series names, colours and widths per entity (the torque
+/// limits as thin lines), each joint's colour for its effort in the overview,
+/// the arm's axes.
 fn send_static(rec: &RecordingStream, n: usize) -> anyhow::Result<()> {
+    let grey = [140, 140, 140];
     let series: [Series; 6] = [
-        ("position", &["reference", "measured", "identifier"], &[[140, 140, 140], [31, 119, 180], [255, 127, 14]]),
-        ("error", &["tracking error", "identification error"], &[[214, 39, 40], [148, 103, 189]]),
-        ("torque", &["applied", "+limit", "-limit"], &[[44, 160, 44], [120, 120, 120], [120, 120, 120]]),
-        ("ekf", &["trace P", "weight norm"], &[[23, 190, 207], [188, 189, 34]]),
-        ("velocity", &["measured velocity"], &[[31, 119, 180]]),
-        ("mode", &["0 controller, 1 fallback, 2 hand-back"], &[[227, 119, 194]]),
+        ("position", &["reference", "measured", "identifier"], &[grey, [31, 119, 180], [255, 127, 14]], &[1.5; 3]),
+        ("error", &["tracking error", "identification error"], &[[214, 39, 40], [148, 103, 189]], &[1.5; 2]),
+        (
+            "torque",
+            &["applied", "+limit", "-limit"],
+            &[[44, 160, 44], [170, 170, 170], [170, 170, 170]],
+            &[1.5, 0.5, 0.5],
+        ),
+        ("ekf", &["trace P", "weight norm"], &[[23, 190, 207], [188, 189, 34]], &[1.5; 2]),
+        ("velocity", &["measured velocity"], &[[31, 119, 180]], &[1.5]),
+        ("mode", &["0 controller, 1 fallback, 2 hand-back"], &[[227, 119, 194]], &[1.5]),
     ];
     for j in 1..=n {
-        for (name, names, colors) in series {
+        for (name, names, colors, widths) in series {
             let lines = rerun::SeriesLines::new()
                 .with_names(names.iter().copied())
-                .with_colors(colors.iter().map(|c| rerun::Color::from_rgb(c[0], c[1], c[2])));
+                .with_colors(colors.iter().map(|c| rerun::Color::from_rgb(c[0], c[1], c[2])))
+                .with_widths(widths.iter().copied());
             rec.log_static(format!("joints/{j}/{name}"), &lines)?;
         }
+        let effort = rerun::SeriesLines::new()
+            .with_names([format!("joint {j}")])
+            .with_colors([layout::joint_color(j)])
+            .with_widths([1.5]);
+        rec.log_static(format!("joints/{j}/effort"), &effort)?;
     }
     rec.log_static("arm", &rerun::ViewCoordinates::RIGHT_HAND_Z_UP())?;
     Ok(())
-}
-
-/// One row per joint (position vs reference, error, torque vs limit), the
-/// 3D arm and the event log beside them.
-fn blueprint(n: usize) -> Blueprint {
-    let rows: Vec<rerun::blueprint::ContainerLike> = (1..=n)
-        .flat_map(|j| {
-            [
-                TimeSeriesView::new(format!("joint {j}: position")).with_origin(format!("joints/{j}/position")).into(),
-                TimeSeriesView::new(format!("joint {j}: error")).with_origin(format!("joints/{j}/error")).into(),
-                TimeSeriesView::new(format!("joint {j}: torque")).with_origin(format!("joints/{j}/torque")).into(),
-            ]
-        })
-        .collect();
-    let joints = Grid::new(rows).with_grid_columns(3).with_name("joints");
-    let side = Vertical::new([
-        Spatial3DView::new("arm").with_origin("arm").into(),
-        TextLogView::new("events").with_origin("events").into(),
-    ])
-    .with_row_shares([2.0, 1.0]);
-    Blueprint::new(rerun::blueprint::Horizontal::new([joints.into(), side.into()]).with_column_shares([3.0, 1.0]))
 }
 
 /// Log `what` at `path` on every output, at tick `tick` (plant time `time`).
@@ -331,7 +330,7 @@ fn run(args: &Args) -> anyhow::Result<()> {
     let (mut outs, _web) = open_streams(args, n, launch.run.period)?;
     for o in &outs {
         send_static(&o.rec, n)?;
-        blueprint(n).send(&o.rec, BlueprintActivation { make_active: true, make_default: true })?;
+        layout::send(&o.rec, n)?;
     }
     let mesh = Mesh::join(&args.mesh, "logger")?;
     let ctx = "logger: mesh services";

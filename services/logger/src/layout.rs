@@ -1,0 +1,153 @@
+//! The default blueprint: the viewer's layout, sent to every sink (the
+//! recording too, so `rerun run.rrd` opens with the same layout as a live run).
+//!
+//! Made for the two questions a user asks (issue 17):
+//! * "is every joint tracking?" — an **overview** tab: every joint's tracking
+//!   error in one plot (one colour per joint), every joint's torque as a
+//!   fraction of its limit in another, the 3D arm and the event log;
+//! * "what is this joint doing?" — **one tab per joint**: position vs
+//!   reference vs identifier, the errors, the torque against its limits and
+//!   the EKF health, in a 2×2 grid. Their legends are hidden: the series
+//!   names and colours are in the view titles, so nothing covers the data.
+//!
+//! The Rust blueprint API (0.36) has no setter for a time series' legend
+//! (`PlotLegend`, a view property); [`send`] adds it to the blueprint's own
+//! store before the activation command, as the Python API does.
+
+use rerun::blueprint::{
+    Blueprint, BlueprintActivation, BlueprintPanel, ContainerLike, Grid, Horizontal, SelectionPanel, Spatial3DView,
+    Tabs, TextLogView, TimePanel, TimeSeriesView, Vertical,
+};
+use rerun::external::re_log_types::BlueprintActivationCommand;
+use rerun::external::re_sdk_types::blueprint::archetypes::PlotLegend;
+use rerun::external::re_sdk_types::blueprint::components::{Corner2D, PanelState};
+use rerun::log::LogMsg;
+use rerun::{RecordingStream, StoreKind};
+
+/// One colour per joint (matplotlib's tab10), used by the overview.
+pub const JOINT_COLORS: [[u8; 3]; 10] = [
+    [31, 119, 180],
+    [255, 127, 14],
+    [44, 160, 44],
+    [214, 39, 40],
+    [148, 103, 189],
+    [140, 86, 75],
+    [227, 119, 194],
+    [127, 127, 127],
+    [188, 189, 34],
+    [23, 190, 207],
+];
+
+/// Joint `j`'s (1-based) colour in the overview.
+pub fn joint_color(j: usize) -> rerun::Color {
+    let [r, g, b] = JOINT_COLORS[(j - 1) % JOINT_COLORS.len()];
+    rerun::Color::from_rgb(r, g, b)
+}
+
+/// A legend to set on a view: hidden, or shown in a corner.
+type Legend = (rerun::EntityPath, Option<Corner2D>);
+
+/// A time series view as a layout item, with its legend noted for [`send`].
+fn with_legend(view: TimeSeriesView, legend: Option<Corner2D>, legends: &mut Vec<Legend>) -> ContainerLike {
+    let like: ContainerLike = view.into();
+    if let ContainerLike::View(v) = &like {
+        legends.push((v.blueprint_path(), legend));
+    }
+    like
+}
+
+/// Series lines that show only the first of an entity's series, as `name` in `color`.
+fn first_series_as(name: String, color: rerun::Color, others: usize) -> rerun::blueprint::Visualizer {
+    use rerun::blueprint::VisualizableArchetype as _;
+    let hidden = std::iter::repeat_n(false, others);
+    rerun::SeriesLines::new()
+        .with_names(std::iter::once(name).chain(std::iter::repeat_n(String::new(), others)))
+        .with_colors(std::iter::repeat_n(color, others + 1))
+        .with_visible_series(std::iter::once(true).chain(hidden))
+        .visualizer()
+}
+
+/// The overview: all joints' tracking errors, all torques over their limits, the arm, the events.
+fn overview(n: usize, legends: &mut Vec<Legend>) -> ContainerLike {
+    let mut errors = TimeSeriesView::new("tracking error, every joint (rad)")
+        .with_contents((1..=n).map(|j| format!("/joints/{j}/error")));
+    for j in 1..=n {
+        errors = errors
+            .with_override(format!("/joints/{j}/error"), first_series_as(format!("joint {j}"), joint_color(j), 1));
+    }
+    let effort = TimeSeriesView::new("torque / limit, every joint (±1: saturated)")
+        .with_contents((1..=n).map(|j| format!("/joints/{j}/effort")));
+    let plots = Vertical::new([
+        with_legend(errors, Some(Corner2D::RightTop), legends),
+        with_legend(effort, Some(Corner2D::RightTop), legends),
+    ]);
+    let side = Vertical::new([
+        Spatial3DView::new("arm").with_origin("/arm").into(),
+        TextLogView::new("events").with_origin("/events").into(),
+    ])
+    .with_row_shares([3.0, 2.0]);
+    Horizontal::new([plots.into(), side.into()]).with_column_shares([2.0, 1.0]).with_name("overview").into()
+}
+
+/// Joint `j`'s tab: position, errors, torque, EKF health; names in the titles, no legends.
+fn joint(j: usize, legends: &mut Vec<Legend>) -> ContainerLike {
+    let views = [
+        ("position", "position (rad): reference grey, measured blue, identifier orange"),
+        ("error", "error (rad): tracking red, identification purple"),
+        ("torque", "torque (N·m): applied green, ±limit thin grey"),
+        ("ekf", "EKF health: trace P cyan, weight norm olive"),
+    ]
+    .map(|(what, title)| {
+        let view = TimeSeriesView::new(format!("joint {j} {title}")).with_origin(format!("/joints/{j}/{what}"));
+        with_legend(view, None, legends)
+    });
+    Grid::new(views).with_grid_columns(2).with_name(format!("joint {j}")).into()
+}
+
+/// The layout, and the legends to set on its views.
+fn layout(n: usize) -> (Blueprint, Vec<Legend>) {
+    let mut legends = Vec::new();
+    let tabs: Vec<ContainerLike> =
+        std::iter::once(overview(n, &mut legends)).chain((1..=n).map(|j| joint(j, &mut legends))).collect();
+    let blueprint = Blueprint::new(Tabs::new(tabs))
+        .with_auto_views(false)
+        .with_blueprint_panel(BlueprintPanel::new().with_state(PanelState::Collapsed))
+        .with_selection_panel(SelectionPanel::new().with_state(PanelState::Collapsed))
+        .with_time_panel(TimePanel::new().with_state(PanelState::Collapsed));
+    (blueprint, legends)
+}
+
+/// Send the default layout of an `n`-joint mesh to `rec` (made active and default).
+///
+/// The blueprint is first rendered into a memory stream, then the legends
+/// are appended to the same blueprint store, then everything is sent with
+/// the activation command, so a viewer never shows a half-made layout.
+pub fn send(rec: &RecordingStream, n: usize) -> anyhow::Result<()> {
+    let (blueprint, legends) = layout(n);
+    let (scratch, storage) = rerun::RecordingStreamBuilder::new("neuromesh").memory()?;
+    blueprint.send(&scratch, BlueprintActivation { make_active: true, make_default: true })?;
+    let (mut msgs, mut activation) = (Vec::new(), None::<BlueprintActivationCommand>);
+    for msg in storage.take() {
+        match msg {
+            LogMsg::BlueprintActivationCommand(cmd) => activation = Some(cmd),
+            m if m.store_id().kind() == StoreKind::Blueprint => msgs.push(m),
+            _ => {}
+        }
+    }
+    let activation = activation.ok_or_else(|| anyhow::anyhow!("the blueprint has no activation command"))?;
+    let (props, props_storage) = rerun::RecordingStreamBuilder::new(activation.blueprint_id.application_id().clone())
+        .recording_id(activation.blueprint_id.recording_id().clone())
+        .blueprint()
+        .memory()?;
+    props.set_time_sequence("blueprint", 0);
+    for (view, corner) in &legends {
+        let legend = match corner {
+            Some(c) => PlotLegend::new().with_visible(true).with_corner(*c),
+            None => PlotLegend::new().with_visible(false),
+        };
+        props.log(view.join(&rerun::EntityPath::from_single_string("PlotLegend")), &legend)?;
+    }
+    msgs.extend(props_storage.take().into_iter().filter(|m| matches!(m, LogMsg::ArrowMsg(..))));
+    rec.send_blueprint(msgs, activation);
+    Ok(())
+}
