@@ -7,12 +7,15 @@
 //!   fraction of its limit in another, the 3D arm and the event log;
 //! * "what is this joint doing?" — **one tab per joint**: position vs
 //!   reference vs identifier, the errors, the torque against its limits and
-//!   the EKF health, in a 2×2 grid. Their legends are hidden: the series
-//!   names and colours are in the view titles, so nothing covers the data.
+//!   the EKF health, in a 2×2 grid.
+//!
+//! No legend covers the data: every view's legend is hidden and its title
+//! names the series and their colours (hovering a curve names it too).
 //!
 //! The Rust blueprint API (0.36) has no setter for a time series' legend
 //! (`PlotLegend`, a view property); [`send`] adds it to the blueprint's own
-//! store before the activation command, as the Python API does.
+//! store (at `view/<id>/PlotLegend`, as the Python API does) before the
+//! activation command.
 
 use rerun::blueprint::{
     Blueprint, BlueprintActivation, BlueprintPanel, ContainerLike, Grid, Horizontal, SelectionPanel, Spatial3DView,
@@ -20,12 +23,12 @@ use rerun::blueprint::{
 };
 use rerun::external::re_log_types::BlueprintActivationCommand;
 use rerun::external::re_sdk_types::blueprint::archetypes::PlotLegend;
-use rerun::external::re_sdk_types::blueprint::components::{Corner2D, PanelState};
+use rerun::external::re_sdk_types::blueprint::components::PanelState;
 use rerun::log::LogMsg;
-use rerun::{RecordingStream, StoreKind};
+use rerun::{EntityPath, RecordingStream, StoreKind};
 
-/// One colour per joint (matplotlib's tab10), used by the overview.
-pub const JOINT_COLORS: [[u8; 3]; 10] = [
+/// One colour per joint (matplotlib's tab10), used by the overview, and its name for the view titles.
+const JOINT_COLORS: [[u8; 3]; 10] = [
     [31, 119, 180],
     [255, 127, 14],
     [44, 160, 44],
@@ -38,49 +41,51 @@ pub const JOINT_COLORS: [[u8; 3]; 10] = [
     [23, 190, 207],
 ];
 
+const COLOR_NAMES: [&str; 10] = ["blue", "orange", "green", "red", "purple", "brown", "pink", "grey", "olive", "cyan"];
+
+/// "joint 1 blue, 2 orange, …": the overview's colour key, in its titles.
+fn color_key(n: usize) -> String {
+    let key: Vec<String> = (1..=n).map(|j| format!("{j} {}", COLOR_NAMES[(j - 1) % COLOR_NAMES.len()])).collect();
+    format!("joint {}", key.join(", "))
+}
+
 /// Joint `j`'s (1-based) colour in the overview.
 pub fn joint_color(j: usize) -> rerun::Color {
     let [r, g, b] = JOINT_COLORS[(j - 1) % JOINT_COLORS.len()];
     rerun::Color::from_rgb(r, g, b)
 }
 
-/// A legend to set on a view: hidden, or shown in a corner.
-type Legend = (rerun::EntityPath, Option<Corner2D>);
-
-/// A time series view as a layout item, with its legend noted for [`send`].
-fn with_legend(view: TimeSeriesView, legend: Option<Corner2D>, legends: &mut Vec<Legend>) -> ContainerLike {
+/// A time series view as a layout item; its blueprint path goes in `no_legend` for [`send`].
+fn without_legend(view: TimeSeriesView, no_legend: &mut Vec<EntityPath>) -> ContainerLike {
     let like: ContainerLike = view.into();
     if let ContainerLike::View(v) = &like {
-        legends.push((v.blueprint_path(), legend));
+        no_legend.push(v.blueprint_path());
     }
     like
 }
 
-/// Series lines that show only the first of an entity's series, as `name` in `color`.
+/// Series lines that show only the first of an entity's series, all named `name`, in `color`.
 fn first_series_as(name: String, color: rerun::Color, others: usize) -> rerun::blueprint::Visualizer {
     use rerun::blueprint::VisualizableArchetype as _;
     let hidden = std::iter::repeat_n(false, others);
     rerun::SeriesLines::new()
-        .with_names(std::iter::once(name).chain(std::iter::repeat_n(String::new(), others)))
+        .with_names(std::iter::repeat_n(name, others + 1))
         .with_colors(std::iter::repeat_n(color, others + 1))
         .with_visible_series(std::iter::once(true).chain(hidden))
         .visualizer()
 }
 
 /// The overview: all joints' tracking errors, all torques over their limits, the arm, the events.
-fn overview(n: usize, legends: &mut Vec<Legend>) -> ContainerLike {
-    let mut errors = TimeSeriesView::new("tracking error, every joint (rad)")
+fn overview(n: usize, no_legend: &mut Vec<EntityPath>) -> ContainerLike {
+    let mut errors = TimeSeriesView::new(format!("tracking error (rad): {}", color_key(n)))
         .with_contents((1..=n).map(|j| format!("/joints/{j}/error")));
     for j in 1..=n {
         errors = errors
             .with_override(format!("/joints/{j}/error"), first_series_as(format!("joint {j}"), joint_color(j), 1));
     }
-    let effort = TimeSeriesView::new("torque / limit, every joint (±1: saturated)")
+    let effort = TimeSeriesView::new(format!("torque / limit (±1: saturated): {}", color_key(n)))
         .with_contents((1..=n).map(|j| format!("/joints/{j}/effort")));
-    let plots = Vertical::new([
-        with_legend(errors, Some(Corner2D::RightTop), legends),
-        with_legend(effort, Some(Corner2D::RightTop), legends),
-    ]);
+    let plots = Vertical::new([without_legend(errors, no_legend), without_legend(effort, no_legend)]);
     let side = Vertical::new([
         Spatial3DView::new("arm").with_origin("/arm").into(),
         TextLogView::new("events").with_origin("/events").into(),
@@ -90,7 +95,7 @@ fn overview(n: usize, legends: &mut Vec<Legend>) -> ContainerLike {
 }
 
 /// Joint `j`'s tab: position, errors, torque, EKF health; names in the titles, no legends.
-fn joint(j: usize, legends: &mut Vec<Legend>) -> ContainerLike {
+fn joint(j: usize, no_legend: &mut Vec<EntityPath>) -> ContainerLike {
     let views = [
         ("position", "position (rad): reference grey, measured blue, identifier orange"),
         ("error", "error (rad): tracking red, identification purple"),
@@ -99,22 +104,22 @@ fn joint(j: usize, legends: &mut Vec<Legend>) -> ContainerLike {
     ]
     .map(|(what, title)| {
         let view = TimeSeriesView::new(format!("joint {j} {title}")).with_origin(format!("/joints/{j}/{what}"));
-        with_legend(view, None, legends)
+        without_legend(view, no_legend)
     });
     Grid::new(views).with_grid_columns(2).with_name(format!("joint {j}")).into()
 }
 
-/// The layout, and the legends to set on its views.
-fn layout(n: usize) -> (Blueprint, Vec<Legend>) {
-    let mut legends = Vec::new();
+/// The layout, and the views whose legend to hide.
+fn layout(n: usize) -> (Blueprint, Vec<EntityPath>) {
+    let mut no_legend = Vec::new();
     let tabs: Vec<ContainerLike> =
-        std::iter::once(overview(n, &mut legends)).chain((1..=n).map(|j| joint(j, &mut legends))).collect();
+        std::iter::once(overview(n, &mut no_legend)).chain((1..=n).map(|j| joint(j, &mut no_legend))).collect();
     let blueprint = Blueprint::new(Tabs::new(tabs))
         .with_auto_views(false)
         .with_blueprint_panel(BlueprintPanel::new().with_state(PanelState::Collapsed))
         .with_selection_panel(SelectionPanel::new().with_state(PanelState::Collapsed))
         .with_time_panel(TimePanel::new().with_state(PanelState::Collapsed));
-    (blueprint, legends)
+    (blueprint, no_legend)
 }
 
 /// Send the default layout of an `n`-joint mesh to `rec` (made active and default).
@@ -123,7 +128,7 @@ fn layout(n: usize) -> (Blueprint, Vec<Legend>) {
 /// are appended to the same blueprint store, then everything is sent with
 /// the activation command, so a viewer never shows a half-made layout.
 pub fn send(rec: &RecordingStream, n: usize) -> anyhow::Result<()> {
-    let (blueprint, legends) = layout(n);
+    let (blueprint, no_legend) = layout(n);
     let (scratch, storage) = rerun::RecordingStreamBuilder::new("neuromesh").memory()?;
     blueprint.send(&scratch, BlueprintActivation { make_active: true, make_default: true })?;
     let (mut msgs, mut activation) = (Vec::new(), None::<BlueprintActivationCommand>);
@@ -140,12 +145,8 @@ pub fn send(rec: &RecordingStream, n: usize) -> anyhow::Result<()> {
         .blueprint()
         .memory()?;
     props.set_time_sequence("blueprint", 0);
-    for (view, corner) in &legends {
-        let legend = match corner {
-            Some(c) => PlotLegend::new().with_visible(true).with_corner(*c),
-            None => PlotLegend::new().with_visible(false),
-        };
-        props.log(view.join(&rerun::EntityPath::from_single_string("PlotLegend")), &legend)?;
+    for view in &no_legend {
+        props.log(view.join(&EntityPath::from_single_string("PlotLegend")), &PlotLegend::new().with_visible(false))?;
     }
     msgs.extend(props_storage.take().into_iter().filter(|m| matches!(m, LogMsg::ArrowMsg(..))));
     rec.send_blueprint(msgs, activation);
