@@ -116,6 +116,22 @@ fn rows_per_entity(rrd: &std::path::Path) -> HashMap<String, usize> {
     rows
 }
 
+/// The blueprint stored in the recording: (blueprint entity paths, activation commands for it).
+fn blueprint_in(rrd: &std::path::Path) -> (Vec<String>, usize) {
+    let file = std::fs::File::open(rrd).unwrap_or_else(|e| panic!("{}: {e}", rrd.display()));
+    let (mut paths, mut activations) = (Vec::new(), 0);
+    for msg in DecoderApp::decode_lazy(std::io::BufReader::new(file)) {
+        match msg.unwrap_or_else(|e| panic!("{}: {e}", rrd.display())) {
+            LogMsg::ArrowMsg(store, arrow) if store.kind() == rerun::StoreKind::Blueprint => {
+                paths.push(Chunk::from_arrow_msg(&arrow).expect("a chunk").entity_path().to_string());
+            }
+            LogMsg::BlueprintActivationCommand(cmd) if cmd.make_default => activations += 1,
+            _ => {}
+        }
+    }
+    (paths, activations)
+}
+
 #[test]
 fn a_run_recorded_to_rrd_has_every_joint_every_tick() {
     let rrd = std::env::temp_dir().join(format!("{}.rrd", unique("rrd")));
@@ -135,6 +151,13 @@ fn a_run_recorded_to_rrd_has_every_joint_every_tick() {
     }
     assert!(rows.get("/arm/links").copied().unwrap_or(0) > 0, "no 3D arm: {rows:?}");
     assert!(rows.get("/events").copied().unwrap_or(0) >= 2, "no events (the two cold starts): {rows:?}");
+    // The layout travels with the recording (`rerun run.rrd` opens with it):
+    // an overview and one tab per joint (4 views each), every legend hidden.
+    let (paths, activations) = blueprint_in(&rrd);
+    let count = |suffix: &str| paths.iter().filter(|p| p.ends_with(suffix)).count();
+    assert_eq!(activations, 1, "the blueprint is not activated as the default: {paths:?}");
+    assert_eq!(count("/PlotLegend"), 2 + 2 * 4, "one hidden legend per time series view: {paths:?}");
+    assert_eq!(count("/ViewContents"), 2 + 2 + 2 * 4, "views: 2 plots, arm, events, 4 per joint: {paths:?}");
     assert_eq!(ipc_types::mesh::count_mesh_files(&run.mesh), 0);
 }
 
