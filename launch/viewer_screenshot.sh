@@ -10,7 +10,9 @@
 # tab's title; the viewer is a canvas, so a click goes by position — waits
 # 8 s and saves again:
 #
-#   launch/viewer_screenshot.sh docs/viewer-overview.png launch/pa10_dnbc.toml 40 1280x720 74,12=docs/viewer-joint.png
+#   launch/viewer_screenshot.sh docs/viewer-overview.png launch/pa10_dnbc.toml 70 1280x720 265,40=docs/viewer-joint.png
+#
+# (at 1280x720 the tabs "overview", "joint 1", "joint 2", "joint 3" … sit at y 40, x about 45, 130, 195, 265, +70 each)
 #
 # Needs: neuromesh and nm-logger in ${CARGO_TARGET_DIR:-target}/release
 # (cargo build --release -p neuromesh -p nm-logger), Debian's chromium
