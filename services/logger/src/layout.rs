@@ -152,3 +152,24 @@ pub fn send(rec: &RecordingStream, n: usize) -> anyhow::Result<()> {
     rec.send_blueprint(msgs, activation);
     Ok(())
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_colour_key_names_every_joint_in_its_colour() {
+        assert_eq!(color_key(3), "joint 1 blue, 2 orange, 3 green");
+        assert_eq!(joint_color(11), joint_color(1), "the palette wraps after 10 joints");
+    }
+
+    #[test]
+    fn every_time_series_view_has_its_legend_hidden() {
+        for n in [1, 2, 7] {
+            let (_, no_legend) = layout(n);
+            assert_eq!(no_legend.len(), 2 + 4 * n, "{n} joints: 2 overview plots and 4 per joint");
+            let unique: std::collections::HashSet<_> = no_legend.iter().collect();
+            assert_eq!(unique.len(), no_legend.len(), "{n} joints: one view each");
+        }
+    }
+}
