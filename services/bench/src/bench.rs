@@ -414,25 +414,16 @@ fn os_floor(n: usize, period: f64, secs: f64, load: &'static str, knobs: Knobs) 
             if knobs.rt_priority > 0 {
                 let _ = nm_runtime::set_realtime_priority(knobs.rt_priority as i32);
             }
-            let mut h = Histogram::new();
-            let period_ns = (period * 1e9) as u64;
-            let mut misses = 0;
-            let start = nm_runtime::monotonic_ns();
-            for k in 0..ticks {
-                let due = start + k * period_ns;
-                nm_runtime::sleep_until_ns(due);
-                let t0 = nm_runtime::monotonic_ns();
+            let mut b = [0u8; 1];
+            let (h, misses) = paced(ticks, period, |_| {
                 for i in ins.iter_mut() {
                     i.write_all(&[1])?;
                 }
-                let mut b = [0u8; 1];
                 for o in outs.iter_mut() {
                     o.read_exact(&mut b)?;
                 }
-                let rtt = nm_runtime::monotonic_ns() - t0;
-                misses += u64::from(nm_runtime::monotonic_ns() > due + period_ns * 8 / 10);
-                h.add(rtt);
-            }
+                Ok(true)
+            })?;
             drop(ins);
             for mut p in peers {
                 let _ = p.wait();
@@ -442,6 +433,32 @@ fn os_floor(n: usize, period: f64, secs: f64, load: &'static str, knobs: Knobs) 
             Ok(Case { deadline_misses: Some(misses), ..case })
         },
     )
+}
+
+/// Run `round` once per tick for `ticks` ticks, paced at `period` on an
+/// absolute clock; `round` gets the end of its period (ns) and says whether
+/// every peer answered, and only then is its round trip counted. A miss: a
+/// round that ended later than 0.8 T after its due time (the mesh's deadline).
+fn paced(
+    ticks: u64,
+    period: f64,
+    mut round: impl FnMut(u64) -> anyhow::Result<bool>,
+) -> anyhow::Result<(Histogram, u64)> {
+    let (mut h, mut misses) = (Histogram::new(), 0);
+    let period_ns = (period * 1e9) as u64;
+    let start = nm_runtime::monotonic_ns();
+    for k in 0..ticks {
+        let due = start + k * period_ns;
+        nm_runtime::sleep_until_ns(due);
+        let t0 = nm_runtime::monotonic_ns();
+        let answered = round(due + period_ns)?;
+        let now = nm_runtime::monotonic_ns();
+        misses += u64::from(now > due + period_ns * 8 / 10);
+        if answered {
+            h.add(now - t0);
+        }
+    }
+    Ok((h, misses))
 }
 
 /// The futex-broadcast floor: the mesh's futex wake-up with nothing else —
@@ -473,30 +490,17 @@ fn futex_floor(n: usize, period: f64, secs: f64, load: &'static str, knobs: Knob
                 let _ = nm_runtime::set_realtime_priority(knobs.rt_priority as i32);
             }
             std::thread::sleep(std::time::Duration::from_millis(200)); // the peers asleep on the word
-            let mut h = Histogram::new();
-            let period_ns = (period * 1e9) as u64;
-            let mut misses = 0;
-            let start = nm_runtime::monotonic_ns();
-            for k in 0..ticks {
-                let due = start + k * period_ns;
-                nm_runtime::sleep_until_ns(due);
-                let t0 = nm_runtime::monotonic_ns();
+            let (h, misses) = paced(ticks, period, |deadline| {
                 signal.reset_answers();
                 signal.broadcast();
-                let deadline = due + period_ns;
                 loop {
                     let seen = signal.answers();
                     if seen >= n as u32 || nm_runtime::monotonic_ns() >= deadline {
-                        break;
+                        return Ok(seen >= n as u32);
                     }
                     signal.wait_answers(seen, deadline);
                 }
-                let now = nm_runtime::monotonic_ns();
-                misses += u64::from(now > due + period_ns * 8 / 10);
-                if signal.answers() >= n as u32 {
-                    h.add(now - t0);
-                }
-            }
+            })?;
             drop(peers);
             let _ = std::fs::remove_file(&path);
             let case =
