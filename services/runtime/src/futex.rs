@@ -134,8 +134,8 @@ impl TickSignal {
     }
 
     /// Gateway, before the states of a tick go out: no answers yet. (A
-    /// controller that answers the tick before late still counts into this
-    /// one; see [`TickSignal::answered`].)
+    /// controller that answers the previous tick after this reset counts into
+    /// this tick's answers; [`TickSignal::answered`] copes with that.)
     pub fn reset_answers(&self) {
         self.answers_word().store(0, Ordering::SeqCst);
     }
