@@ -221,6 +221,22 @@ pub fn bench(args: &BenchArgs) -> anyhow::Result<()> {
     let secs = if args.quick { 1.0 } else { 10.0 };
     let mut cases = Vec::new();
     let d = DEFAULT_KNOBS;
+    let out = args.out.as_path();
+    let rt = |launch, joints, period, load, knobs| Setup {
+        out,
+        launch,
+        joints,
+        period,
+        secs,
+        load,
+        mode: "realtime",
+        knobs,
+    };
+    let ls = |launch, joints, period, knobs| Setup {
+        secs: secs.min(20.0),
+        mode: "lockstep",
+        ..rt(launch, joints, period, "idle", knobs)
+    };
     // Round trip: every robot at its period and at 10 kHz, idle and beside a hog.
     for load in ["idle", "hog"] {
         let _hog = (load == "hog").then(Hog::start).transpose()?;
@@ -229,9 +245,9 @@ pub fn bench(args: &BenchArgs) -> anyhow::Result<()> {
                 cases.push(os_floor(n, p, secs, load, d)?);
                 cases.push(futex_floor(n, p, secs, load, d)?);
                 for w in WAKEUPS {
-                    cases.push(mesh(&args.out, launch, n, p, secs, load, "realtime", d, w)?);
+                    cases.push(mesh(&rt(launch, n, p, load, d), w)?);
                 }
-                cases.push(uds_mesh(&args.out, launch, n, p, secs, load, "realtime", d)?);
+                cases.push(uds_mesh(&rt(launch, n, p, load, d))?);
             }
         }
     }
@@ -241,17 +257,17 @@ pub fn bench(args: &BenchArgs) -> anyhow::Result<()> {
         cases.push(os_floor(n7, p7, secs, "idle", *k)?);
         cases.push(futex_floor(n7, p7, secs, "idle", *k)?);
         for w in WAKEUPS {
-            cases.push(mesh(&args.out, pa10, n7, p7, secs, "idle", "realtime", *k, w)?);
+            cases.push(mesh(&rt(pa10, n7, p7, "idle", *k), w)?);
         }
-        cases.push(uds_mesh(&args.out, pa10, n7, p7, secs, "idle", "realtime", *k)?);
+        cases.push(uds_mesh(&rt(pa10, n7, p7, "idle", *k))?);
     }
     // Lockstep throughput against the one-process bound.
     for (launch, n, period) in ROBOTS {
         for k in [d, KNOB_SETS[2]] {
             for w in WAKEUPS {
-                cases.push(mesh(&args.out, launch, n, period, secs.min(20.0), "idle", "lockstep", k, w)?);
+                cases.push(mesh(&ls(launch, n, period, k), w)?);
             }
-            cases.push(uds_mesh(&args.out, launch, n, period, secs.min(20.0), "idle", "lockstep", k)?);
+            cases.push(uds_mesh(&ls(launch, n, period, k))?);
         }
         cases.push(in_process(&args.out, launch, n, period)?);
     }
@@ -266,7 +282,7 @@ pub fn bench(args: &BenchArgs) -> anyhow::Result<()> {
     // The long run: 7 joints at 1 kHz, 60 s (misses and their causes in its run.json).
     let long = if args.quick { 5.0 } else { 60.0 };
     let long_knobs = Knobs { name: "default, long run", ..d };
-    cases.push(mesh(&args.out, pa10, n7, p7, long, "idle", "realtime", long_knobs, Wakeup::default())?);
+    cases.push(mesh(&Setup { secs: long, ..rt(pa10, n7, p7, "idle", long_knobs) }, Wakeup::default())?);
     let path = args.out.join("performance.json");
     std::fs::write(&path, serde_json::to_string_pretty(&cases)? + "\n")
         .with_context(|| format!("cannot write {}", path.display()))?;
@@ -523,28 +539,50 @@ impl Drop for Peers {
     }
 }
 
-/// A launch file with the case's settings, written into `dir` (robot inline).
-fn variant(
-    launch: &str,
-    dir: &Path,
-    mode: &str,
+/// One mesh case: which launch file, joints and period, for how long, beside
+/// what load, in which clock mode, under which knobs; its output under `out`.
+#[derive(Clone, Copy)]
+struct Setup<'a> {
+    out: &'a Path,
+    launch: &'a str,
+    joints: usize,
     period: f64,
     secs: f64,
+    load: &'static str,
+    mode: &'static str,
     knobs: Knobs,
-    wakeup: Option<Wakeup>,
-) -> anyhow::Result<(nm_config::Launch, PathBuf)> {
-    let mut l = nm_runtime::load_launch(Path::new(launch))?;
-    l.run.clock = if mode == "lockstep" { nm_config::ClockMode::Lockstep } else { nm_config::ClockMode::Realtime };
-    (l.run.duration, l.run.period) = (secs, period);
-    knobs.apply_to(&mut l);
-    if let Some(w) = wakeup {
-        l.run.wakeup = w;
+}
+
+impl Setup<'_> {
+    /// The case's own directory: `what` (the transport) and its settings.
+    fn dir(&self, what: &str) -> PathBuf {
+        let k: String = self.knobs.name.chars().map(|c| if c.is_ascii_alphanumeric() { c } else { '-' }).collect();
+        self.out.join(format!("{what}-{}-{:.0}us-{}-{}-{k}", self.joints, self.period * 1e6, self.mode, self.load))
     }
-    l.validate(launch)?;
-    std::fs::create_dir_all(dir)?;
-    let path = dir.join("launch.variant.toml");
-    std::fs::write(&path, l.to_toml())?;
-    Ok((l, path))
+
+    /// A case of this setup with no figures yet.
+    fn case(&self, transport: &'static str) -> Case {
+        let name = mesh_case_name(self.joints, self.mode);
+        Case::new(name, transport, self.joints, self.mode, self.period, self.load, self.knobs.name)
+    }
+
+    /// The launch file with the case's settings, written into `dir` (robot
+    /// inline); `wakeup` overrides `run.wakeup`.
+    fn variant(&self, dir: &Path, wakeup: Option<Wakeup>) -> anyhow::Result<(nm_config::Launch, PathBuf)> {
+        let mut l = nm_runtime::load_launch(Path::new(self.launch))?;
+        l.run.clock =
+            if self.mode == "lockstep" { nm_config::ClockMode::Lockstep } else { nm_config::ClockMode::Realtime };
+        (l.run.duration, l.run.period) = (self.secs, self.period);
+        self.knobs.apply_to(&mut l);
+        if let Some(w) = wakeup {
+            l.run.wakeup = w;
+        }
+        l.validate(self.launch)?;
+        std::fs::create_dir_all(dir)?;
+        let path = dir.join("launch.variant.toml");
+        std::fs::write(&path, l.to_toml())?;
+        Ok((l, path))
+    }
 }
 
 fn ticks_of(c: &Case, secs: f64) -> f64 {
@@ -563,29 +601,13 @@ fn misses_of(dir: &Path) -> anyhow::Result<u64> {
     Ok(r.as_array().map_or(0, |a| a.iter().map(|j| j["deadline_misses"].as_u64().unwrap_or(0)).max().unwrap_or(0)))
 }
 
-fn case_dir(out: &Path, what: &str, n: usize, period: f64, mode: &str, load: &str, knobs: Knobs) -> PathBuf {
-    let k: String = knobs.name.chars().map(|c| if c.is_ascii_alphanumeric() { c } else { '-' }).collect();
-    out.join(format!("{what}-{n}-{:.0}us-{mode}-{load}-{k}", period * 1e6))
-}
-
 /// The real mesh on a launch file, its own process tree, parsed from run.json.
-#[allow(clippy::too_many_arguments)]
-fn mesh(
-    out: &Path,
-    launch: &str,
-    n: usize,
-    period: f64,
-    secs: f64,
-    load: &'static str,
-    mode: &'static str,
-    knobs: Knobs,
-    wakeup: Wakeup,
-) -> anyhow::Result<Case> {
+fn mesh(s: &Setup, wakeup: Wakeup) -> anyhow::Result<Case> {
     let transport = transport_of(wakeup);
-    let dir = case_dir(out, transport, n, period, mode, load, knobs);
-    let (_, file) = variant(launch, &dir, mode, period, secs, knobs, Some(wakeup))?;
+    let dir = s.dir(transport);
+    let (_, file) = s.variant(&dir, Some(wakeup))?;
     counted(
-        |c| ticks_of(c, secs),
+        |c| ticks_of(c, s.secs),
         || {
             let o = Command::new(neuromesh()?)
                 .args(["run", "--quiet", "--out"])
@@ -596,6 +618,7 @@ fn mesh(
             // A 10 kHz run of gains tuned for 1 ms may track badly; only its timing is read here.
             let run = run_json(&dir.join("run"))?;
             if run["ticks_received"].as_u64().unwrap_or(0) == 0 {
+                let (launch, mode, period) = (s.launch, s.mode, s.period);
                 bail!("mesh {launch} ({mode}, {period} s) ran no tick: {}", String::from_utf8_lossy(&o.stderr));
             }
             let rt = &run["round_trip_us"];
@@ -606,34 +629,23 @@ fn mesh(
                 max_us: rt["max"].as_f64(),
                 ticks_per_s: run["ticks_per_second"].as_f64(),
                 deadline_misses: Some(misses_of(&dir.join("run"))?),
-                ..Case::new(mesh_case_name(n, mode), transport, n, mode, period, load, knobs.name)
+                ..s.case(transport)
             })
         },
     )
 }
 
 /// The same launch file over plain Unix-domain sockets (`crate::uds`).
-#[allow(clippy::too_many_arguments)]
-fn uds_mesh(
-    out: &Path,
-    launch: &str,
-    n: usize,
-    period: f64,
-    secs: f64,
-    load: &'static str,
-    mode: &'static str,
-    knobs: Knobs,
-) -> anyhow::Result<Case> {
-    let dir = case_dir(out, "uds", n, period, mode, load, knobs);
-    let (l, file) = variant(launch, &dir, mode, period, secs, knobs, None)?;
+fn uds_mesh(s: &Setup) -> anyhow::Result<Case> {
+    let dir = s.dir("uds");
+    let (l, file) = s.variant(&dir, None)?;
     counted(
-        |c| ticks_of(c, secs),
+        |c| ticks_of(c, s.secs),
         || {
             // The UDS gateway is this process: it takes the knobs for the case only.
-            let _restore = SchedGuard::pin(knobs.affinity)?;
+            let _restore = SchedGuard::pin(s.knobs.affinity)?;
             let (h, tps, misses) = crate::uds::run(&l, &file, &dir.join("sockets"))?;
-            let case = Case::new(mesh_case_name(n, mode), "uds", n, mode, period, load, knobs.name).with_latency(&h);
-            Ok(Case { ticks_per_s: Some(tps), deadline_misses: Some(misses), ..case })
+            Ok(Case { ticks_per_s: Some(tps), deadline_misses: Some(misses), ..s.case("uds").with_latency(&h) })
         },
     )
 }

@@ -171,8 +171,11 @@ impl Exchange for Sockets<'_> {
     }
 
     fn publish(&mut self, out: &mut PlantState) -> anyhow::Result<()> {
-        let n = self.joints.len();
-        self.worst_misses = out.misses[..n].iter().copied().max().unwrap_or(0) as u64;
+        // The misses are cumulative: the last tick's are the run's.
+        if out.flags & state_flags::LAST_TICK != 0 {
+            let n = self.joints.len();
+            self.worst_misses = out.misses[..n].iter().copied().max().unwrap_or(0) as u64;
+        }
         Ok(())
     }
 }

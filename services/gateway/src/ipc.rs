@@ -71,7 +71,7 @@ impl Ports {
 
     /// Publish tick k's state to joint j (0-based) and wake its controller
     /// (with the futex wake-up: [`Ports::send_states`] wakes them all at once).
-    pub fn send_state(&self, j: usize, state: JointState) -> anyhow::Result<()> {
+    fn send_state(&self, j: usize, state: JointState) -> anyhow::Result<()> {
         let p = &self.joints[j];
         p.state.send_copy(state).with_context(|| format!("gateway: send joint {} state", j + 1))?;
         if self.signal.is_none() {

@@ -8,7 +8,7 @@ pub mod anat;
 pub mod core;
 mod ipc;
 
-use anyhow::{bail, Context};
+use anyhow::bail;
 use ipc_types::{process_kind, JointCommand, JointState, Mesh, PlantState, MAX_JOINTS};
 use nm_config::{ClockMode, Launch};
 use nm_dynamics::{ArmSimulator, Encoder};
@@ -69,16 +69,8 @@ pub fn run(args: &Args) -> anyhow::Result<()> {
         bail!("{}: {n} joints, the wire carries at most {MAX_JOINTS}", args.mesh.launch.display());
     }
     let mesh = Mesh::join(&args.mesh.mesh, "gateway")?;
-    let signal = match launch.run.wakeup {
-        nm_config::Wakeup::Futex => {
-            let path = ipc_types::mesh::tick_signal_path(&args.mesh.mesh);
-            Some(
-                nm_runtime::TickSignal::create(&path)
-                    .with_context(|| format!("gateway: cannot create {}", path.display()))?,
-            )
-        }
-        nm_config::Wakeup::Event => None,
-    };
+    let path = ipc_types::mesh::tick_signal_path(&args.mesh.mesh);
+    let signal = nm_runtime::TickSignal::for_launch(&launch, &path, true, "gateway")?;
     let ports = Ports::open(&mesh, n, signal)?;
     let _announcement = mesh.announce(process_kind::GATEWAY, 0)?;
     wait_for_mesh(&ports, n, args.startup_timeout)?;

@@ -52,15 +52,9 @@ pub fn run(args: &Args) -> anyhow::Result<()> {
     };
     let start = warm_start(args, &launch, &who, controller.as_mut());
     let mesh = Mesh::join(&args.mesh.mesh, &format!("joint-{j}"))?;
-    let signal = match launch.run.wakeup {
-        nm_config::Wakeup::Futex => {
-            let path = ipc_types::mesh::tick_signal_path(&args.mesh.mesh);
-            let s = nm_runtime::TickSignal::open(&path)
-                .with_context(|| format!("joint {j}: cannot open {}", path.display()))?;
-            Some((s, launch.joint.len() as u32))
-        }
-        nm_config::Wakeup::Event => None,
-    };
+    let path = ipc_types::mesh::tick_signal_path(&args.mesh.mesh);
+    let signal = nm_runtime::TickSignal::for_launch(&launch, &path, false, &format!("joint {j}"))?
+        .map(|s| (s, launch.joint.len() as u32));
     let ports = Ports::open(&mesh, args.joint, signal)?;
     ports.event(start.0, start.1);
     let mut refs = ReferenceRing::new();

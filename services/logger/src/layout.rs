@@ -27,31 +27,34 @@ use rerun::external::re_sdk_types::blueprint::components::PanelState;
 use rerun::log::LogMsg;
 use rerun::{EntityPath, RecordingStream, StoreKind};
 
-/// One colour per joint (matplotlib's tab10), used by the overview, and its name for the view titles.
-const JOINT_COLORS: [[u8; 3]; 10] = [
-    [31, 119, 180],
-    [255, 127, 14],
-    [44, 160, 44],
-    [214, 39, 40],
-    [148, 103, 189],
-    [140, 86, 75],
-    [227, 119, 194],
-    [127, 127, 127],
-    [188, 189, 34],
-    [23, 190, 207],
+/// One colour per joint (matplotlib's tab10), with its name for the view titles.
+const JOINT_COLORS: [(&str, [u8; 3]); 10] = [
+    ("blue", [31, 119, 180]),
+    ("orange", [255, 127, 14]),
+    ("green", [44, 160, 44]),
+    ("red", [214, 39, 40]),
+    ("purple", [148, 103, 189]),
+    ("brown", [140, 86, 75]),
+    ("pink", [227, 119, 194]),
+    ("grey", [127, 127, 127]),
+    ("olive", [188, 189, 34]),
+    ("cyan", [23, 190, 207]),
 ];
 
-const COLOR_NAMES: [&str; 10] = ["blue", "orange", "green", "red", "purple", "brown", "pink", "grey", "olive", "cyan"];
+/// Joint `j`'s (1-based) colour and its name.
+fn joint_entry(j: usize) -> (&'static str, [u8; 3]) {
+    JOINT_COLORS[(j - 1) % JOINT_COLORS.len()]
+}
 
 /// "joint 1 blue, 2 orange, …": the overview's colour key, in its titles.
 fn color_key(n: usize) -> String {
-    let key: Vec<String> = (1..=n).map(|j| format!("{j} {}", COLOR_NAMES[(j - 1) % COLOR_NAMES.len()])).collect();
+    let key: Vec<String> = (1..=n).map(|j| format!("{j} {}", joint_entry(j).0)).collect();
     format!("joint {}", key.join(", "))
 }
 
 /// Joint `j`'s (1-based) colour in the overview.
 pub fn joint_color(j: usize) -> rerun::Color {
-    let [r, g, b] = JOINT_COLORS[(j - 1) % JOINT_COLORS.len()];
+    let [r, g, b] = joint_entry(j).1;
     rerun::Color::from_rgb(r, g, b)
 }
 

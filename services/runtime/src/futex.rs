@@ -125,6 +125,23 @@ impl TickSignal {
         Ok(Self { words: SharedWords::map(path, false)? })
     }
 
+    /// The signal at `path` if the launch file's `run.wakeup` selects it
+    /// (None: iceoryx2's events): created by the gateway (`create`), opened
+    /// by a controller. Err names `who` and the file.
+    pub fn for_launch(
+        launch: &nm_config::Launch,
+        path: &Path,
+        create: bool,
+        who: &str,
+    ) -> anyhow::Result<Option<Self>> {
+        if launch.run.wakeup != nm_config::Wakeup::Futex {
+            return Ok(None);
+        }
+        let s = if create { Self::create(path) } else { Self::open(path) };
+        let verb = if create { "create" } else { "open" };
+        Ok(Some(s.map_err(|e| anyhow::anyhow!("{who}: cannot {verb} {}: {e}", path.display()))?))
+    }
+
     fn tick(&self) -> &AtomicU32 {
         self.words.word(TICK)
     }

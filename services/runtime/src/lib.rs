@@ -145,14 +145,7 @@ pub fn set_process_identity(name: &str) {
 /// build) cannot delay the control loop. Err with the reason where it is not
 /// permitted (no CAP_SYS_NICE / RLIMIT_RTPRIO); the caller decides.
 pub fn set_realtime_priority(priority: i32) -> Result<(), String> {
-    let param = libc::sched_param { sched_priority: priority };
-    // SAFETY: plain syscall on the calling process with a valid parameter.
-    let rc = unsafe { libc::sched_setscheduler(0, libc::SCHED_FIFO, &param) };
-    if rc == 0 {
-        Ok(())
-    } else {
-        Err(std::io::Error::last_os_error().to_string())
-    }
+    process::set_scheduler(libc::SCHED_FIFO, priority)
 }
 
 /// Pin the calling process to `cpus` (empty: leave it alone). Err names the

@@ -134,9 +134,14 @@ impl SchedState {
 /// Runs the calling process under the normal time-sharing policy
 /// (SCHED_OTHER), whatever its parent ran as. Err with the reason.
 pub fn set_normal_scheduling() -> Result<(), String> {
-    let param = libc::sched_param { sched_priority: 0 };
+    set_scheduler(libc::SCHED_OTHER, 0)
+}
+
+/// `sched_setscheduler` on the calling process. Err with the reason.
+pub(crate) fn set_scheduler(policy: libc::c_int, priority: i32) -> Result<(), String> {
+    let param = libc::sched_param { sched_priority: priority };
     // SAFETY: plain syscall on the calling process with a valid parameter.
-    if unsafe { libc::sched_setscheduler(0, libc::SCHED_OTHER, &param) } == 0 {
+    if unsafe { libc::sched_setscheduler(0, policy, &param) } == 0 {
         Ok(())
     } else {
         Err(io::Error::last_os_error().to_string())

@@ -211,7 +211,7 @@ impl<'a> Launcher<'a> {
     /// Start every process, watch the run, stop what is left, write the results.
     fn run(mut self) -> anyhow::Result<()> {
         let outcome = self.start_device().and_then(|()| self.start_mesh()).and_then(|()| self.watch_run());
-        let device_status = self.stop_all(outcome.is_ok());
+        let device_status = self.stop_processes(outcome.is_ok());
         self.drain()?;
         self.drain_events();
         let (joints, run) = self.rec.finish(self.launch, &self.name, &self.sup.joint_restarts())?;
@@ -240,7 +240,7 @@ impl<'a> Launcher<'a> {
 
     /// Stop every process still running, in order; the virtual device's exit
     /// status if it had ended on its own.
-    fn stop_all(&mut self, completed: bool) -> Option<std::process::ExitStatus> {
+    fn stop_processes(&mut self, completed: bool) -> Option<std::process::ExitStatus> {
         self.sup.ending();
         stop_all(self.sup.children(), Duration::from_secs(3));
         // The logger finishes on its own after the last tick (flushing its
@@ -351,11 +351,8 @@ impl<'a> Launcher<'a> {
         let mut child = spawn_program("logger", &program, &a)?;
         let (watch, sup) = (&self.watch, &mut self.sup);
         let up = wait_for(Duration::from_secs(20), sleep_for(Duration::from_millis(5)), || {
-            while let Some(r) = watch.ready.receive().context("launcher: mesh/ready")? {
-                sup.mark_ready(r.pid);
-                if r.kind == process_kind::LOGGER {
-                    return Ok(Some(true));
-                }
+            if take_ready(watch, sup, Some(process_kind::LOGGER))? {
+                return Ok(Some(true));
             }
             match child.poll() {
                 Some(st) => {
@@ -384,11 +381,8 @@ impl<'a> Launcher<'a> {
     fn wait_ready(&mut self, kind: u32) -> anyhow::Result<()> {
         let (watch, sup) = (&self.watch, &mut self.sup);
         wait_for(Duration::from_secs(30), sleep_for(Duration::from_millis(5)), || {
-            while let Some(r) = watch.ready.receive().context("launcher: mesh/ready")? {
-                sup.mark_ready(r.pid);
-                if r.kind == kind {
-                    return Ok(Some(()));
-                }
+            if take_ready(watch, sup, Some(kind))? {
+                return Ok(Some(()));
             }
             for p in sup.procs.iter_mut() {
                 if let Some(status) = p.child.as_mut().and_then(|c| c.poll()) {
@@ -480,10 +474,7 @@ impl<'a> Launcher<'a> {
     }
 
     fn drain_ready(&mut self) -> anyhow::Result<()> {
-        while let Some(r) = self.watch.ready.receive().context("launcher: mesh/ready")? {
-            self.sup.mark_ready(r.pid);
-        }
-        Ok(())
+        take_ready(&self.watch, &mut self.sup, None).map(|_| ())
     }
 
     fn publish(&self, kind: u32, joint: u32, value: f64) {
@@ -549,6 +540,18 @@ impl<'a> Launcher<'a> {
         }
         Ok(stop)
     }
+}
+
+/// Mark every process announced on mesh/ready as up; whether one of `kind`
+/// announced itself (it stops at that one; the rest stay for the next call).
+fn take_ready(watch: &Watch, sup: &mut Supervisor, kind: Option<u32>) -> anyhow::Result<bool> {
+    while let Some(r) = watch.ready.receive().context("launcher: mesh/ready")? {
+        sup.mark_ready(r.pid);
+        if Some(r.kind) == kind {
+            return Ok(true);
+        }
+    }
+    Ok(false)
 }
 
 fn flat(r: Result<String, String>) -> (bool, String) {
