@@ -654,6 +654,20 @@ impl Launch {
             .collect()
     }
 
+    /// Every joint's a-priori `inertia` (DNBC and DNBS sections) multiplied
+    /// by `factor`: the plant is unchanged, only what the controllers are told
+    /// about it (`neuromesh sim --inertia-scale`, the robustness tests).
+    pub fn scale_inertia(&mut self, factor: f64) {
+        for j in &mut self.joint {
+            if let Some(d) = &mut j.dnbc {
+                d.inertia *= factor;
+            }
+            if let Some(d) = &mut j.dnbs {
+                d.inertia *= factor;
+            }
+        }
+    }
+
     /// Number of ticks of the run: round(duration / period).
     pub fn ticks(&self) -> u64 {
         (self.run.duration / self.run.period).round() as u64

@@ -28,6 +28,10 @@ pub struct SimArgs {
     /// Override the launch file's duration, s.
     #[arg(long)]
     pub duration: Option<f64>,
+    /// Tell every controller an `inertia` this many times the launch file's
+    /// (the plant is unchanged): how robust a tuning is to a wrong guess.
+    #[arg(long, value_name = "FACTOR")]
+    pub inertia_scale: Option<f64>,
     /// Also time every plant and controller step and write step_ns.json
     /// (two clock reads per call: off for the throughput figure).
     #[arg(long)]
@@ -143,8 +147,12 @@ pub fn sim(args: &SimArgs) -> anyhow::Result<()> {
     let mut launch = nm_runtime::load_launch(&args.launch)?;
     if let Some(d) = args.duration {
         launch.run.duration = d;
-        launch.validate(&args.launch.display().to_string())?;
     }
+    if let Some(f) = args.inertia_scale {
+        anyhow::ensure!(f > 0.0 && f.is_finite(), "--inertia-scale must be positive and finite, not {f}");
+        launch.scale_inertia(f);
+    }
+    launch.validate(&args.launch.display().to_string())?;
     std::fs::create_dir_all(&args.out).with_context(|| format!("cannot create {}", args.out.display()))?;
     let n = launch.joint.len();
     let joints = (0..n)
