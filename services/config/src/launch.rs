@@ -357,6 +357,30 @@ pub struct DnbcSection {
     pub max_abs_dq: f64,
     pub ekf1: EkfSection,
     pub ekf2: EkfSection,
+    /// The velocity block's input gain learned on-line (docs/dnbc.md).
+    #[serde(default)]
+    pub gain: GainSection,
+}
+
+/// `[joint.dnbc] gain = { learn, p0, q, min, max }`: the input gain
+/// `w2' = (T/inertia) g` learned on-line, `g` starting at 1 with prior
+/// variance `p0`, random walk `q`, kept in `[min, max]`; `learn = false` is
+/// the dissertation's fixed `w2' = T/inertia`. Every key has a default.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct GainSection {
+    pub learn: bool,
+    pub p0: f64,
+    pub q: f64,
+    pub min: f64,
+    pub max: f64,
+}
+
+impl Default for GainSection {
+    fn default() -> Self {
+        let g = nm_control::dnbc::GainLearning::default();
+        Self { learn: true, p0: g.p0, q: g.q, min: g.min, max: g.max }
+    }
 }
 
 /// `[joint.dnbs]`: DNBS gains (see docs/dnbs.md).
@@ -717,6 +741,12 @@ impl Launch {
             // SPEC §6: the identifier starts where the reference starts (every
             // trajectory shape is 0 at t = 0), not where the plant is.
             chi1_0: self.reference.offsets.get(j).copied().unwrap_or(0.0),
+            gain: d.gain.learn.then_some(nm_control::dnbc::GainLearning {
+                p0: d.gain.p0,
+                q: d.gain.q,
+                min: d.gain.min,
+                max: d.gain.max,
+            }),
         })
     }
 }

@@ -35,6 +35,8 @@
 
 use nm_neural::{logistic, EkfConfig, EkfConfigError, EkfTrainer, HighOrderTerms};
 
+pub use crate::velocity::GainLearning;
+use crate::velocity::{GainError, VelocityModel};
 use crate::{bound, plausible, JointController, Measurement, Output, Reference, Status};
 
 /// EKF settings of one network: diagonal P(0) and Q (uniform), R, eta.
@@ -70,6 +72,8 @@ pub struct DnbcConfig {
     pub max_abs_dq: f64,
     /// Identifier's initial position estimate chi1(0) (SPEC §6: it may differ from the plant's).
     pub chi1_0: f64,
+    /// Learn the input gain on-line (`None`: the dissertation's fixed `w2' = T/m`).
+    pub gain: Option<GainLearning>,
 }
 
 /// Why a DNBC configuration is refused.
@@ -81,6 +85,8 @@ pub enum DnbcConfigError {
     NotPositive(&'static str),
     /// An EKF setting is invalid; the block ("ekf1"/"ekf2") is given.
     Ekf(&'static str, EkfConfigError),
+    /// The input-gain learning settings are invalid.
+    Gain(GainError),
 }
 
 impl core::fmt::Display for DnbcConfigError {
@@ -89,6 +95,7 @@ impl core::fmt::Display for DnbcConfigError {
             Self::GainOutOfRange(k) => write!(f, "{k} must satisfy |{k}| < 1"),
             Self::NotPositive(k) => write!(f, "{k} must be positive and finite"),
             Self::Ekf(b, e) => write!(f, "{b}: {e}"),
+            Self::Gain(e) => write!(f, "{e}"),
         }
     }
 }
@@ -96,20 +103,19 @@ impl core::fmt::Display for DnbcConfigError {
 impl std::error::Error for DnbcConfigError {}
 
 const Z1_LEN: usize = 3;
-const Z2_LEN: usize = 5;
 
 /// The DNBC controller of one joint.
 pub struct Dnbc {
     cfg: DnbcConfig,
     terms1: HighOrderTerms,
-    terms2: HighOrderTerms,
     ekf1: EkfTrainer,
-    ekf2: EkfTrainer,
-    /// Regressors of the previous step (what chi(k) was predicted from).
+    /// The second block: velocity predictor and learned input gain.
+    vel: VelocityModel,
+    /// Regressor of the previous step (what chi1(k) was predicted from).
     z1_prev: [f64; Z1_LEN],
-    z2_prev: [f64; Z2_LEN],
-    /// Predictions chi1(k), chi2(k) made at k-1 (None before the first step).
-    chi: Option<(f64, f64)>,
+    /// Prediction chi1(k) made at k-1 (None before the first step, and
+    /// whenever the velocity block's is None: the two go together).
+    chi1: Option<f64>,
     /// Whether a step has run (before it, chi(0) is the configured initial estimate;
     /// after a lost prediction, the measurement itself).
     started: bool,
@@ -145,10 +151,11 @@ impl DnbcConfig {
         if !self.chi1_0.is_finite() {
             return Err(DnbcConfigError::NotPositive("chi1_0"));
         }
-        for (name, s, len) in [("ekf1", &self.ekf1, Z1_LEN), ("ekf2", &self.ekf2, Z2_LEN)] {
-            EkfConfig::uniform(len, s.p0, s.q, s.r, s.eta).validate().map_err(|e| DnbcConfigError::Ekf(name, e))?;
-        }
-        Ok(())
+        EkfConfig::uniform(Z1_LEN, self.ekf1.p0, self.ekf1.q, self.ekf1.r, self.ekf1.eta)
+            .validate()
+            .map_err(|e| DnbcConfigError::Ekf("ekf1", e))?;
+        crate::velocity::ekf_config(&self.ekf2, None).validate().map_err(|e| DnbcConfigError::Ekf("ekf2", e))?;
+        self.gain.map_or(Ok(()), |g| g.validate()).map_err(DnbcConfigError::Gain)
     }
 }
 
@@ -156,20 +163,17 @@ impl Dnbc {
     /// A controller with zero neural weights (the structure alone is the initial model).
     pub fn new(cfg: DnbcConfig) -> Result<Self, DnbcConfigError> {
         cfg.validate()?;
-        let bias = vec![];
         let terms1 =
-            HighOrderTerms::new(1, vec![bias.clone(), vec![(0, 1)], vec![(0, 2)]]).expect("static z1 terms are valid");
-        let terms2 = HighOrderTerms::new(2, vec![bias, vec![(0, 1)], vec![(0, 2)], vec![(1, 1)], vec![(0, 1), (1, 1)]])
-            .expect("static z2 terms are valid");
+            HighOrderTerms::new(1, vec![vec![], vec![(0, 1)], vec![(0, 2)]]).expect("static z1 terms are valid");
+        let vel = VelocityModel::new(cfg.inertia, cfg.beta_q, cfg.beta_dq, &cfg.ekf2, cfg.gain)
+            .map_err(|e| DnbcConfigError::Ekf("ekf2", e))?;
         Ok(Self {
             ekf1: ekf(Z1_LEN, &cfg.ekf1, "ekf1")?,
-            ekf2: ekf(Z2_LEN, &cfg.ekf2, "ekf2")?,
+            vel,
             terms1,
-            terms2,
             cfg,
             z1_prev: [0.0; Z1_LEN],
-            z2_prev: [0.0; Z2_LEN],
-            chi: None,
+            chi1: None,
             started: false,
             u_prev: 0.0,
         })
@@ -186,11 +190,10 @@ impl Dnbc {
         z
     }
 
-    fn z2(&self, x1: f64, x2: f64) -> [f64; Z2_LEN] {
-        let act = [logistic(x1, self.cfg.beta_q), logistic(x2, self.cfg.beta_dq)];
-        let mut z = [0.0; Z2_LEN];
-        self.terms2.eval(&act, &mut z);
-        z
+    /// The learned input gain as a multiple of the a-priori T/m (1 if
+    /// fixed): the controller now sees the joint's inertia as `inertia / g`.
+    pub fn gain_ratio(&self) -> f64 {
+        self.vel.gain_ratio()
     }
 
     /// The position block's drift at x1, `x1 + w1^T z1(x1)`, with its regressor.
@@ -211,26 +214,24 @@ impl Dnbc {
     /// fallback), the velocity prediction is corrected to the applied one
     /// first, so the network does not learn the difference as plant behaviour.
     fn learn(&mut self, m: &Measurement, period: f64) -> (f64, f64, f64) {
-        let (chi1, mut chi2) = match self.chi {
-            Some(c) => c,
-            None if self.started => (m.q, m.dq),
-            None => (self.cfg.chi1_0, 0.0),
+        let chi2 = self.vel.learn(m.dq, m.applied, period);
+        let (chi1, chi2) = match (self.chi1.take(), chi2) {
+            (Some(chi1), Some(chi2)) => {
+                self.ekf1.update(&self.z1_prev, m.q - chi1);
+                (chi1, chi2)
+            }
+            _ if self.started => (m.q, m.dq),
+            _ => (self.cfg.chi1_0, 0.0),
         };
-        if m.applied.is_finite() && self.chi.is_some() {
-            chi2 += period / self.cfg.inertia * (m.applied - self.u_prev);
-        }
-        let (e1, e2) = (m.q - chi1, m.dq - chi2);
-        if self.chi.is_some() {
-            self.ekf1.update(&self.z1_prev, e1);
-            self.ekf2.update(&self.z2_prev, e2);
-        }
-        (chi1, chi2, e1)
+        (chi1, chi2, m.q - chi1)
     }
 
     /// Reject a sample: hold the last output, and forget the pending prediction
     /// so the next valid sample is not trained against a stale one.
     fn hold(&mut self, m: &Measurement, r: &Reference) -> Output {
-        let (chi1, chi2) = self.chi.take().unwrap_or((f64::NAN, f64::NAN));
+        let chi1 = self.chi1.take().unwrap_or(f64::NAN);
+        let chi2 = self.vel.pending().unwrap_or(f64::NAN);
+        self.vel.forget();
         Output {
             u: self.u_prev,
             chi1,
@@ -259,28 +260,28 @@ impl JointController for Dnbc {
         let x2d_next = self.pseudo_control(self.drift1(chi1_next).0, chi1_next, x1d1, x1d2, period);
         // Block 2: drive the sliding surface S_D = chi2 - x2d.
         let surface = chi2 - x2d;
-        let z2 = self.z2(x1, x2);
-        let w2_prime = period / self.cfg.inertia;
-        let drift2 = x2 + self.ekf2.predict(&z2);
+        let (drift2, z2) = self.vel.drift(x1, x2);
+        let w2_prime = self.vel.input_gain(period);
         let u_eq = (x2d_next + self.cfg.k2 * surface - drift2) / w2_prime;
         let u = bound(u_eq, self.cfg.u0);
-        self.chi = Some((chi1_next, drift2 + w2_prime * u));
+        self.vel.commit(z2, drift2, u, period);
+        self.chi1 = Some(chi1_next);
         self.z1_prev = z1;
-        self.z2_prev = z2;
         self.u_prev = u;
         self.started = true;
         Output { u, chi1, chi2, tracking_error: x1 - x1d0, ident_error: e1, surface, status: Status::Ok }
     }
 
     fn resync(&mut self) {
-        self.chi = None;
+        self.chi1 = None;
+        self.vel.forget();
         self.started = true;
     }
 
     fn snapshot(&self) -> crate::LearnedState {
         crate::LearnedState {
             scheme: "dnbc".into(),
-            nets: crate::snapshot_nets(&[&self.ekf1, &self.ekf2]),
+            nets: crate::snapshot_nets(&[&self.ekf1, self.vel.ekf()]),
             memory: vec![self.u_prev],
         }
     }
@@ -288,7 +289,7 @@ impl JointController for Dnbc {
     /// The pending prediction is not restored (a snapshot is older than the
     /// present sample): the next step starts from the measurement.
     fn restore(&mut self, s: &crate::LearnedState) -> Result<(), crate::RestoreError> {
-        crate::restore_nets(s, "dnbc", &mut [&mut self.ekf1, &mut self.ekf2], 1)?;
+        crate::restore_nets(s, "dnbc", &mut [&mut self.ekf1, self.vel.ekf_mut()], 1)?;
         self.u_prev = crate::bound(s.memory[0], self.cfg.u0);
         self.resync();
         Ok(())
@@ -299,18 +300,18 @@ impl JointController for Dnbc {
     }
 
     fn trace_p(&self) -> f64 {
-        self.ekf1.trace_p() + self.ekf2.trace_p()
+        self.ekf1.trace_p() + self.vel.ekf().trace_p()
     }
 
     fn weight_norm(&self) -> f64 {
-        self.ekf1.weight_norm().hypot(self.ekf2.weight_norm())
+        self.ekf1.weight_norm().hypot(self.vel.ekf().weight_norm())
     }
 
     fn covariance_health(&self) -> crate::CovarianceHealth {
-        crate::covariance_health(&[&self.ekf1, &self.ekf2])
+        crate::covariance_health(&[&self.ekf1, self.vel.ekf()])
     }
 
     fn covariance_resets(&self) -> u64 {
-        self.ekf1.resets() + self.ekf2.resets()
+        self.ekf1.resets() + self.vel.ekf().resets()
     }
 }

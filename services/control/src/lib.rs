@@ -11,6 +11,7 @@
 pub mod dnbc;
 pub mod dnbs;
 pub mod metrics;
+pub mod velocity;
 
 pub use dnbc::{Dnbc, DnbcConfig};
 pub use dnbs::{Dnbs, DnbsConfig};

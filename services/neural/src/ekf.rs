@@ -415,6 +415,19 @@ impl EkfTrainer {
         Ok(())
     }
 
+    /// Projects weight `i` onto `[lo, hi]` (a bounded parameter, e.g. a
+    /// learned input gain that must keep its sign); `P` is kept. Returns
+    /// whether the weight was moved; false, unchanged, if `i >= L` or the
+    /// interval is empty or not finite.
+    pub fn clamp_weight(&mut self, i: usize, lo: f64, hi: f64) -> bool {
+        if i >= self.len() || !lo.is_finite() || !hi.is_finite() || lo > hi {
+            return false;
+        }
+        let w = self.w[i];
+        self.w[i] = w.clamp(lo, hi);
+        self.w[i] != w
+    }
+
     /// The covariance `P` (L x L, units of `w` squared): exactly symmetric,
     /// positive definite (passes the guard's Cholesky factorization).
     pub fn covariance(&self) -> &DMatrix<f64> {

@@ -219,5 +219,6 @@ fn error_key(e: &nm_control::dnbc::DnbcConfigError) -> String {
     match e {
         E::GainOutOfRange(k) | E::NotPositive(k) => (*k).to_string(),
         E::Ekf(b, _) => (*b).to_string(),
+        E::Gain(_) => "gain".to_string(),
     }
 }

@@ -28,6 +28,7 @@ pub fn dnbc_config(joint: usize) -> DnbcConfig {
         max_abs_q: 10.0,
         max_abs_dq: 50.0,
         chi1_0: 0.0,
+        gain: Some(Default::default()),
     }
 }
 

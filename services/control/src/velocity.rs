@@ -1,0 +1,214 @@
+//! The velocity block of a joint: a one-step predictor of the measured
+//! velocity, with the input gain learned on-line (docs/dnbc.md, "The input
+//! gain"). DNBC's identifier uses it as its second block; DNBS uses it only
+//! for the gain, to scale its control law to the inertia the joint really has.
+//!
+//! ```text
+//! chi2(k+1) = x2(k) + w^T z2(x1, x2) + (T/m) g u(k)
+//!   z2 = [ 1, S(x1), S(x1)^2, S(x2), S(x1) S(x2) ]      (logistic S)
+//! ```
+//!
+//! One EKF trains the five drift weights and `g - 1` together (regressor
+//! `(T/m) u`); after each update `g` is projected onto `[min, max]`, so the
+//! predictor stays controllable (`g > 0`). With the gain fixed the last
+//! weight never moves (regressor 0, no process noise): the dissertation's
+//! `w2' = T/m`.
+
+use nm_neural::{logistic, EkfConfig, EkfConfigError, EkfTrainer, HighOrderTerms};
+
+use crate::dnbc::EkfSettings;
+
+/// On-line learning of the input gain: `w2' = (T/m) g`, with `g` a weight
+/// of the velocity block's EKF (start 1, prior variance `p0`, random walk
+/// `q`), projected onto `[min, max]` after every update.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct GainLearning {
+    pub p0: f64,
+    pub q: f64,
+    pub min: f64,
+    pub max: f64,
+}
+
+impl Default for GainLearning {
+    /// The gain may be anything from a quarter to four times the a-priori
+    /// one, and is uncertain by ±2 at the start (docs/dnbc.md has the sweep).
+    fn default() -> Self {
+        Self { p0: 4.0, q: 1e-8, min: 0.25, max: 4.0 }
+    }
+}
+
+/// Why a gain-learning setting is refused.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum GainError {
+    /// `p0`, `min` or `max` is not positive and finite (the key is given).
+    NotPositive(&'static str),
+    /// `q` is negative or not finite.
+    Q(f64),
+    /// `[min, max]` does not contain 1 (the a-priori gain).
+    Range { min: f64, max: f64 },
+}
+
+impl core::fmt::Display for GainError {
+    fn fmt(&self, f: &mut core::fmt::Formatter<'_>) -> core::fmt::Result {
+        match self {
+            Self::NotPositive(k) => write!(f, "{k} must be positive and finite"),
+            Self::Q(q) => write!(f, "gain.q = {q} must be finite and >= 0"),
+            Self::Range { min, max } => write!(f, "gain: min = {min} and max = {max} must satisfy 0 < min <= 1 <= max"),
+        }
+    }
+}
+
+impl std::error::Error for GainError {}
+
+impl GainLearning {
+    /// `p0`, `min`, `max` positive and finite, `q >= 0`, `min <= 1 <= max`.
+    pub fn validate(&self) -> Result<(), GainError> {
+        for (name, v) in [("gain.p0", self.p0), ("gain.min", self.min), ("gain.max", self.max)] {
+            if !(v > 0.0 && v.is_finite()) {
+                return Err(GainError::NotPositive(name));
+            }
+        }
+        if !(self.q >= 0.0 && self.q.is_finite()) {
+            return Err(GainError::Q(self.q));
+        }
+        if !(self.min <= 1.0 && 1.0 <= self.max) {
+            return Err(GainError::Range { min: self.min, max: self.max });
+        }
+        Ok(())
+    }
+}
+
+/// The drift terms z2.
+pub const Z2_LEN: usize = 5;
+/// The EKF's weights: z2, then the gain correction `g - 1`.
+pub const LEN: usize = Z2_LEN + 1;
+
+/// The EKF of the velocity block: `ekf` on the drift weights, the gain's own
+/// prior on the gain weight (a fixed gain: a weight that never moves).
+pub fn ekf_config(s: &EkfSettings, gain: Option<GainLearning>) -> EkfConfig {
+    let (p0, q) = gain.map_or((s.p0, 0.0), |g| (g.p0, g.q));
+    let mut cfg = EkfConfig::uniform(LEN, s.p0, s.q, s.r, s.eta);
+    cfg.p0[Z2_LEN] = p0;
+    cfg.q[Z2_LEN] = q;
+    cfg.p_max = 1e6 * cfg.p0.iter().sum::<f64>();
+    cfg
+}
+
+/// A one-step velocity predictor with a learned input gain.
+#[derive(Clone)]
+pub struct VelocityModel {
+    terms: HighOrderTerms,
+    ekf: EkfTrainer,
+    inertia: f64,
+    beta_q: f64,
+    beta_dq: f64,
+    gain: Option<GainLearning>,
+    /// The regressor of the pending prediction, gain slot included.
+    z_prev: [f64; LEN],
+    /// chi2(k+1) predicted at k, and the u it assumed.
+    pending: Option<(f64, f64)>,
+}
+
+impl VelocityModel {
+    /// A predictor with zero drift weights and `g = 1`. `inertia`, the slopes
+    /// and the EKF settings are the caller's, already validated.
+    pub fn new(
+        inertia: f64,
+        beta_q: f64,
+        beta_dq: f64,
+        ekf: &EkfSettings,
+        gain: Option<GainLearning>,
+    ) -> Result<Self, EkfConfigError> {
+        let bias = vec![];
+        let terms = HighOrderTerms::new(2, vec![bias, vec![(0, 1)], vec![(0, 2)], vec![(1, 1)], vec![(0, 1), (1, 1)]])
+            .expect("static z2 terms are valid");
+        Ok(Self {
+            terms,
+            ekf: EkfTrainer::new(&[0.0; LEN], ekf_config(ekf, gain))?,
+            inertia,
+            beta_q,
+            beta_dq,
+            gain,
+            z_prev: [0.0; LEN],
+            pending: None,
+        })
+    }
+
+    /// The input gain in use, `w2' = (T/m) g`.
+    pub fn input_gain(&self, period: f64) -> f64 {
+        period / self.inertia * self.gain_ratio()
+    }
+
+    /// `g`: the learned input gain as a multiple of the a-priori `T/m` (1 if
+    /// fixed). The joint's inertia as the controller now sees it is `m / g`.
+    pub fn gain_ratio(&self) -> f64 {
+        if self.gain.is_some() {
+            1.0 + self.ekf.weights()[Z2_LEN]
+        } else {
+            1.0
+        }
+    }
+
+    /// The pending prediction chi2(k), if one was made at k-1.
+    pub fn pending(&self) -> Option<f64> {
+        self.pending.map(|(chi2, _)| chi2)
+    }
+
+    /// Train on the measured velocity `x2(k)` against the pending
+    /// prediction; returns that prediction (None if there was none).
+    ///
+    /// If the plant reports that another control than the predicted one
+    /// was applied (`applied` finite: a fallback), the prediction and the
+    /// gain's regressor are corrected to it first, so the network does not
+    /// learn the difference as plant behaviour.
+    pub fn learn(&mut self, x2: f64, applied: f64, period: f64) -> Option<f64> {
+        let (mut chi2, u) = self.pending.take()?;
+        if applied.is_finite() && applied != u {
+            chi2 += self.input_gain(period) * (applied - u);
+            if self.gain.is_some() {
+                self.z_prev[Z2_LEN] = period / self.inertia * applied;
+            }
+        }
+        self.ekf.update(&self.z_prev, x2 - chi2);
+        if let Some(g) = self.gain {
+            self.ekf.clamp_weight(Z2_LEN, g.min - 1.0, g.max - 1.0);
+        }
+        Some(chi2)
+    }
+
+    /// The drift `x2 + w^T z2(x1, x2)` (the prediction without the control)
+    /// and its regressor, to hand to [`commit`](Self::commit).
+    pub fn drift(&self, x1: f64, x2: f64) -> (f64, [f64; LEN]) {
+        let act = [logistic(x1, self.beta_q), logistic(x2, self.beta_dq)];
+        let mut z = [0.0; LEN];
+        self.terms.eval(&act, &mut z[..Z2_LEN]);
+        (x2 + self.ekf.predict(&z), z)
+    }
+
+    /// Predict chi2(k+1) = drift + w2' u for the control `u` applied now;
+    /// returns the prediction.
+    pub fn commit(&mut self, mut z: [f64; LEN], drift: f64, u: f64, period: f64) -> f64 {
+        let chi2 = drift + self.input_gain(period) * u;
+        if self.gain.is_some() {
+            z[Z2_LEN] = period / self.inertia * u;
+        }
+        self.z_prev = z;
+        self.pending = Some((chi2, u));
+        chi2
+    }
+
+    /// Drop the pending prediction (samples were lost or rejected).
+    pub fn forget(&mut self) {
+        self.pending = None;
+    }
+
+    /// The EKF (for snapshots and health figures).
+    pub fn ekf(&self) -> &EkfTrainer {
+        &self.ekf
+    }
+
+    /// The EKF, mutably (to restore a snapshot).
+    pub fn ekf_mut(&mut self) -> &mut EkfTrainer {
+        &mut self.ekf
+    }
+}
