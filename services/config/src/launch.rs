@@ -376,9 +376,16 @@ pub struct GainSection {
     pub max: f64,
 }
 
+impl GainSection {
+    /// The controller's setting: None if `learn = false`.
+    pub fn learning(&self) -> Option<nm_control::velocity::GainLearning> {
+        self.learn.then_some(nm_control::velocity::GainLearning { p0: self.p0, q: self.q, min: self.min, max: self.max })
+    }
+}
+
 impl Default for GainSection {
     fn default() -> Self {
-        let g = nm_control::dnbc::GainLearning::default();
+        let g = nm_control::velocity::GainLearning::default();
         Self { learn: true, p0: g.p0, q: g.q, min: g.min, max: g.max }
     }
 }
@@ -397,6 +404,9 @@ pub struct DnbsSection {
     pub max_abs_dq: f64,
     pub ekf1: EkfSection,
     pub ekf2: EkfSection,
+    /// The input gain learned on-line, the control scaled by it (docs/dnbs.md).
+    #[serde(default)]
+    pub gain: GainSection,
 }
 
 /// One `[[joint]]`, in joint order (the first is joint 1).
@@ -719,6 +729,7 @@ impl Launch {
             ekf2: d.ekf2.into(),
             max_abs_q: d.max_abs_q,
             max_abs_dq: d.max_abs_dq,
+            gain: d.gain.learning(),
         })
     }
 
@@ -741,12 +752,7 @@ impl Launch {
             // SPEC §6: the identifier starts where the reference starts (every
             // trajectory shape is 0 at t = 0), not where the plant is.
             chi1_0: self.reference.offsets.get(j).copied().unwrap_or(0.0),
-            gain: d.gain.learn.then_some(nm_control::dnbc::GainLearning {
-                p0: d.gain.p0,
-                q: d.gain.q,
-                min: d.gain.min,
-                max: d.gain.max,
-            }),
+            gain: d.gain.learning(),
         })
     }
 }

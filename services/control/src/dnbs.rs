@@ -36,6 +36,7 @@
 use nm_neural::{EkfConfig, EkfTrainer, HighOrderTerms};
 
 use crate::dnbc::{DnbcConfigError as ConfigError, EkfSettings};
+use crate::velocity::{GainLearning, VelocityModel};
 use crate::{bound, plausible, JointController, Measurement, Output, Reference, Status};
 
 /// Gains and settings of one DNBS joint controller.
@@ -62,7 +63,15 @@ pub struct DnbsConfig {
     /// Plausibility box for measurements.
     pub max_abs_q: f64,
     pub max_abs_dq: f64,
+    /// Learn the input gain on-line and scale the control by it (`None`:
+    /// the nominal law's inertia is taken as exact). docs/dnbs.md.
+    pub gain: Option<GainLearning>,
 }
+
+/// The gain estimator's velocity predictor: DNBC's second block with its
+/// shipped EKF settings and logistic slopes (docs/dnbs.md).
+const VELOCITY_EKF: EkfSettings = EkfSettings { p0: 1e-2, q: 1e-6, r: 1e-2, eta: 1.0 };
+const VELOCITY_BETA_Q: f64 = 1.0;
 
 const Z1_LEN: usize = 5;
 const Z2_LEN: usize = 5;
@@ -92,7 +101,7 @@ impl DnbsConfig {
         for (name, s, len) in [("ekf1", &self.ekf1, Z1_LEN), ("ekf2", &self.ekf2, Z2_LEN)] {
             EkfConfig::uniform(len, s.p0, s.q, s.r, s.eta).validate().map_err(|e| ConfigError::Ekf(name, e))?;
         }
-        Ok(())
+        self.gain.map_or(Ok(()), |g| g.validate()).map_err(ConfigError::Gain)
     }
 }
 
@@ -108,6 +117,8 @@ pub struct Dnbs {
     /// Sample period the initial weights were built for (set at the first step).
     period: Option<f64>,
     u_prev: f64,
+    /// The input-gain estimator (None: the gain is taken as exact).
+    vel: Option<VelocityModel>,
     /// +1: the convergent convention (docs/dnbs.md); -1: the dissertation's
     /// literal `w - eta K e1` on the first network, kept only to show it diverge.
     sign1: f64,
@@ -142,6 +153,13 @@ impl Dnbs {
             prev: None,
             period: None,
             u_prev: 0.0,
+            vel: match cfg.gain {
+                Some(g) => Some(
+                    VelocityModel::new(cfg.inertia, VELOCITY_BETA_Q, cfg.beta_dq, &VELOCITY_EKF, Some(g))
+                        .map_err(|e| ConfigError::Ekf("gain", e))?,
+                ),
+                None => None,
+            },
             sign1: 1.0,
         })
     }
@@ -198,8 +216,22 @@ impl Dnbs {
         }
     }
 
+    /// The learned input gain as a multiple of the nominal law's (1 if not
+    /// learned): the controller sees the joint's inertia as `inertia / g`.
+    pub fn gain_ratio(&self) -> f64 {
+        self.vel.as_ref().map_or(1.0, VelocityModel::gain_ratio)
+    }
+
+    /// Every EKF: the two networks, then the gain estimator's if any.
+    fn ekfs(&self) -> impl Iterator<Item = &EkfTrainer> {
+        [&self.net1, &self.net2].into_iter().chain(self.vel.as_ref().map(VelocityModel::ekf))
+    }
+
     fn hold(&mut self, m: &Measurement, r: &Reference) -> Output {
         self.prev = None;
+        if let Some(v) = &mut self.vel {
+            v.forget();
+        }
         Output {
             u: self.u_prev,
             chi1: f64::NAN,
@@ -226,7 +258,17 @@ impl JointController for Dnbs {
         let z1 = self.z1(m.q, &r);
         let alpha1 = self.net1.predict(&z1);
         let z2 = self.z2(m.q, m.dq, alpha1);
-        let u = bound(self.net2.predict(&z2), self.cfg.u0);
+        // The network's torque is for the nominal inertia; the joint's is m / g.
+        let u = match &mut self.vel {
+            Some(v) => {
+                v.learn(m.dq, m.applied, period);
+                let u = bound(self.net2.predict(&z2) / v.gain_ratio(), self.cfg.u0);
+                let (drift, zv) = v.drift(m.q, m.dq);
+                v.commit(zv, drift, u, period);
+                u
+            }
+            None => bound(self.net2.predict(&z2), self.cfg.u0),
+        };
         self.prev = Some((z1, z2, alpha1));
         self.u_prev = u;
         Output {
@@ -242,12 +284,15 @@ impl JointController for Dnbs {
 
     fn resync(&mut self) {
         self.prev = None;
+        if let Some(v) = &mut self.vel {
+            v.forget();
+        }
     }
 
     fn snapshot(&self) -> crate::LearnedState {
         crate::LearnedState {
             scheme: "dnbs".into(),
-            nets: crate::snapshot_nets(&[&self.net1, &self.net2]),
+            nets: crate::snapshot_nets(&self.ekfs().collect::<Vec<_>>()),
             memory: vec![self.period.unwrap_or(f64::NAN), self.u_prev],
         }
     }
@@ -255,12 +300,15 @@ impl JointController for Dnbs {
     /// Restores the period the weights were learned at, so the first step does
     /// not reset them to the nominal law.
     fn restore(&mut self, s: &crate::LearnedState) -> Result<(), crate::RestoreError> {
-        crate::check_shape(s, "dnbs", 2, 2)?;
+        let nets = self.ekfs().count();
+        crate::check_shape(s, "dnbs", nets, 2)?;
         let period = s.memory[0];
         if !(period > 0.0 && period.is_finite()) {
             return Err(crate::RestoreError::Period(period));
         }
-        crate::restore_nets(s, "dnbs", &mut [&mut self.net1, &mut self.net2], 2)?;
+        let mut nets = vec![&mut self.net1, &mut self.net2];
+        nets.extend(self.vel.as_mut().map(VelocityModel::ekf_mut));
+        crate::restore_nets(s, "dnbs", &mut nets, 2)?;
         self.period = Some(period);
         self.u_prev = crate::bound(s.memory[1], self.cfg.u0);
         self.prev = None;
@@ -272,18 +320,18 @@ impl JointController for Dnbs {
     }
 
     fn trace_p(&self) -> f64 {
-        self.net1.trace_p() + self.net2.trace_p()
+        self.ekfs().map(EkfTrainer::trace_p).sum()
     }
 
     fn weight_norm(&self) -> f64 {
-        self.net1.weight_norm().hypot(self.net2.weight_norm())
+        self.ekfs().map(EkfTrainer::weight_norm).fold(0.0, f64::hypot)
     }
 
     fn covariance_health(&self) -> crate::CovarianceHealth {
-        crate::covariance_health(&[&self.net1, &self.net2])
+        crate::covariance_health(&self.ekfs().collect::<Vec<_>>())
     }
 
     fn covariance_resets(&self) -> u64 {
-        self.net1.resets() + self.net2.resets()
+        self.ekfs().map(EkfTrainer::resets).sum()
     }
 }

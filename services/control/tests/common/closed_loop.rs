@@ -46,6 +46,7 @@ pub fn dnbs_config(joint: usize) -> DnbsConfig {
         ekf2: EkfSettings { p0: 1.0, q: 1e-3, r: 100.0, eta: 1.0 },
         max_abs_q: 10.0,
         max_abs_dq: 50.0,
+        gain: Some(Default::default()),
     }
 }
 
