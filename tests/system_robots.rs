@@ -1,18 +1,64 @@
 //! The PA10-7CE (7 joints) and the simulated ANAT (5 joints) as real
 //! multi-process meshes, full 20 s in lockstep, both schemes: every joint
-//! at or below the dissertation's figure for that robot, scheme and joint.
+//! at or below the dissertation's figure for that robot, scheme and joint,
+//! within 3x of its expected figure (tests/expected.toml), with a usable
+//! torque; and every shipped launch file with the controllers told an
+//! inertia half or twice the launch file's.
 
 mod support;
 
 use support::*;
+
+/// Joint 1's a-priori inertia in a launch file's text.
+fn first_inertia(text: &str) -> f64 {
+    let t: toml::Table = text.parse().unwrap();
+    let j = &t["joint"].as_array().unwrap()[0];
+    let gains = j.get("dnbc").or_else(|| j.get("dnbs")).unwrap();
+    gains["inertia"].as_float().unwrap()
+}
+
+/// The expected-figures name of a launch file: its stem.
+fn stem(launch: &str) -> &str {
+    launch.trim_start_matches("launch/").trim_end_matches(".toml")
+}
 
 fn robot_run(launch: &str, tag: &str, scheme: &str, joints: usize, ticks: u64) {
     let (e, _) = lockstep_run(launch, tag);
     let mut want = vec!["gateway".to_string(), "reference".to_string()];
     want.extend((1..=joints).map(|j| format!("joint {j}")));
     assert_eq!(process_names(&e), want, "one controller process per joint");
-    check_complete_run(&e.out, &vec![scheme; joints], ticks);
+    check_complete_run(&e.out, stem(launch), Against::Expected, &vec![scheme; joints], ticks);
     let _ = std::fs::remove_dir_all(&e.out);
+}
+
+#[test]
+fn every_shipped_launch_file_tracks_with_the_inertia_guessed_half_or_double() {
+    // The controllers are told `inertia` x0.5 and x2 (the plant unchanged):
+    // each joint within 3x of its nominal MSE, inside the effort rule.
+    let files: [(&str, &[&str], u64); 7] = [
+        ("launch/two_dof.toml", &["dnbc"; 2], 8_000),
+        ("launch/two_dof_dnbs.toml", &["dnbs"; 2], 8_000),
+        ("launch/two_dof_mixed.toml", &["dnbc", "dnbs"], 8_000),
+        ("launch/pa10_dnbc.toml", &["dnbc"; 7], 20_000),
+        ("launch/pa10_dnbs.toml", &["dnbs"; 7], 20_000),
+        ("launch/anat_dnbc.toml", &["dnbc"; 5], 4_000),
+        ("launch/anat_dnbs.toml", &["dnbs"; 5], 4_000),
+    ];
+    for (launch, schemes, ticks) in files {
+        for scale in ["0.5", "2"] {
+            let (e, _) = lockstep_run_with(launch, "inertia", &["--inertia-scale", scale]);
+            // The run was told the scaled inertia (the resolved launch file it ran).
+            let told = first_inertia(&std::fs::read_to_string(e.out.join("launch.resolved.toml")).unwrap());
+            let shipped = first_inertia(&std::fs::read_to_string(repo().join(launch)).unwrap());
+            let factor: f64 = scale.parse().unwrap();
+            assert!(
+                (told - factor * shipped).abs() <= 1e-12 * told,
+                "{launch} x{scale}: told {told}, shipped {shipped}"
+            );
+            check_complete_run(&e.out, stem(launch), Against::Nominal, schemes, ticks);
+            let _ = std::fs::remove_dir_all(&e.out);
+        }
+    }
 }
 
 #[test]
@@ -63,7 +109,7 @@ fn with_iceoryx2s_event_wakeup_the_lockstep_mesh_still_computes_exactly_what_one
     let b = std::fs::read(direct.join("timeseries.csv")).unwrap();
     assert!(a.len() > 100_000, "a real series");
     assert!(a == b, "mesh (event wake-up) and in-process runs differ");
-    check_complete_run(&e.out, &["dnbc"; 7], 20_000);
+    check_complete_run(&e.out, "pa10_dnbc", Against::Expected, &["dnbc"; 7], 20_000);
     for d in [e.out, direct] {
         let _ = std::fs::remove_dir_all(d);
     }

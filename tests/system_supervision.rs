@@ -7,26 +7,39 @@ use std::time::Duration;
 
 use support::*;
 
-/// One run's time series: t, and per joint (q - qd, mode).
+/// One run's time series: t, and per joint (q - qd, applied torque, mode).
 struct Series {
     t: Vec<f64>,
     err: Vec<Vec<f64>>,
+    u: Vec<Vec<f64>>,
     mode: Vec<Vec<u8>>,
 }
 
 fn series(out: &std::path::Path, joints: usize) -> Series {
     let text = std::fs::read_to_string(out.join("timeseries.csv")).unwrap();
-    let mut s = Series { t: vec![], err: vec![vec![]; joints], mode: vec![vec![]; joints] };
+    let mut s = Series { t: vec![], err: vec![vec![]; joints], u: vec![vec![]; joints], mode: vec![vec![]; joints] };
     for line in text.lines().skip(1) {
         let v: Vec<f64> = line.split(',').map(|x| x.parse().unwrap_or(f64::NAN)).collect();
         s.t.push(v[0]);
         for j in 0..joints {
             let c = 1 + 5 * j;
             s.err[j].push(v[c] - v[c + 1]);
+            s.u[j].push(v[c + 3]);
             s.mode[j].push(v[c + 4] as u8);
         }
     }
     s
+}
+
+/// Mode 2 in timeseries.csv: the gateway handing control back to a joint.
+const HANDING_BACK: u8 = 2;
+
+/// The largest |u(k) - u(k-1)| of joint j into a tick it was being handed
+/// back at, and how many such ticks there were.
+fn handback_steps(s: &Series, j: usize) -> (f64, usize) {
+    (1..s.t.len())
+        .filter(|&k| s.mode[j][k] == HANDING_BACK)
+        .fold((0.0_f64, 0), |(worst, n), k| (worst.max((s.u[j][k] - s.u[j][k - 1]).abs()), n + 1))
 }
 
 /// Plant time of the first events.log line containing `what` after time `after`.
@@ -149,6 +162,13 @@ fn killing_a_joint_controller_mid_run_leaves_the_others_tracking_and_it_comes_ba
         assert!((ratio - 1.0).abs() <= 0.10, "{name}: joint 1 MSE changed by {:.1} %", 100.0 * (ratio - 1.0));
         assert_eq!(r[1]["restarts"].as_u64(), Some(1));
         assert!(r[1]["fallback_ticks"].as_u64().unwrap() > 0);
+        // Bumpless: while handing back, the applied torque moves at most 10 %
+        // of the limit per tick (run.handback_step), as the gateway applied it.
+        let limit = r[1]["torque_limit"].as_f64().unwrap();
+        let (step, ticks) = handback_steps(&series(&e.out, 2), 1);
+        eprintln!("{name}: {ticks} hand-back ticks, largest torque step {step:.3} N m (limit {limit} N m)");
+        assert!(ticks > 0, "{name}: no hand-back tick in timeseries.csv");
+        assert!(step <= 0.1 * limit * (1.0 + 1e-9), "{name}: torque stepped {step} N m while handing back");
     }
     let (warm, cold) = (runs[0].2.recovered_after_restart, runs[1].2.recovered_after_restart);
     assert!(warm < cold, "warm restart recovered in {warm} s, cold in {cold} s");

@@ -11,8 +11,8 @@ const DNBC: [f64; 2] = [8.3325e-6, 1.5e-3];
 const DNBS: [f64; 2] = [4.1611e-5, 1.3e-3];
 const LIMITS: [f64; 2] = [150.0, 15.0];
 
-fn check_full_run(e: &Ended, schemes: [&str; 2], published: [f64; 2]) -> serde_json::Value {
-    let results = check_complete_run(&e.out, &schemes, 8000);
+fn check_full_run(e: &Ended, name: &str, schemes: [&str; 2], published: [f64; 2]) -> serde_json::Value {
+    let results = check_complete_run(&e.out, name, Against::Expected, &schemes, 8000);
     for (j, r) in results.as_array().unwrap().iter().enumerate() {
         assert_eq!(r["published_mse"].as_f64(), Some(published[j]), "joint {}", j + 1);
         assert_eq!(r["torque_limit"].as_f64(), Some(LIMITS[j]), "joint {}", j + 1);
@@ -22,9 +22,9 @@ fn check_full_run(e: &Ended, schemes: [&str; 2], published: [f64; 2]) -> serde_j
 }
 
 #[test]
-fn lockstep_mesh_tracks_within_the_published_figures_and_repeats_bit_for_bit() {
+fn lockstep_mesh_tracks_as_expected_and_repeats_bit_for_bit() {
     let (a, _) = lockstep_run("launch/two_dof.toml", "det-a");
-    let results = check_full_run(&a, ["dnbc", "dnbc"], DNBC);
+    let results = check_full_run(&a, "two_dof", ["dnbc", "dnbc"], DNBC);
     let (b, _) = lockstep_run("launch/two_dof.toml", "det-b");
     let series = |e: &Ended| std::fs::read(e.out.join("timeseries.csv")).unwrap();
     let (sa, sb) = (series(&a), series(&b));
@@ -37,16 +37,16 @@ fn lockstep_mesh_tracks_within_the_published_figures_and_repeats_bit_for_bit() {
 }
 
 #[test]
-fn dnbs_mesh_tracks_within_the_published_figures() {
+fn dnbs_mesh_tracks_as_expected() {
     let (e, _) = lockstep_run("launch/two_dof_dnbs.toml", "dnbs");
-    check_full_run(&e, ["dnbs", "dnbs"], DNBS);
+    check_full_run(&e, "two_dof_dnbs", ["dnbs", "dnbs"], DNBS);
     let _ = std::fs::remove_dir_all(&e.out);
 }
 
 #[test]
 fn a_mixed_mesh_runs_one_scheme_per_joint_and_tracks() {
     let (e, _) = lockstep_run("launch/two_dof_mixed.toml", "mixed");
-    check_full_run(&e, ["dnbc", "dnbs"], [DNBC[0], DNBS[1]]);
+    check_full_run(&e, "two_dof_mixed", ["dnbc", "dnbs"], [DNBC[0], DNBS[1]]);
     let _ = std::fs::remove_dir_all(&e.out);
 }
 

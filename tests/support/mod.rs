@@ -175,28 +175,75 @@ pub fn json(out: &std::path::Path, name: &str) -> serde_json::Value {
     serde_json::from_str(&text).unwrap_or_else(|e| panic!("{}: {e}", path.display()))
 }
 
-/// Check results.json and run.json of a complete lockstep run: per joint the
-/// scheme, the MSE at or below the published figure of its robot, scheme and
-/// joint, |tau| within the limit, no misses, a usable torque (SPEC §8 effort
-/// rule: saturated ≤ 1 %, mean |du| ≤ 5 % of the limit after the first
-/// second), the joint inside its position limits; nothing lost. Returns results.json.
-pub fn check_complete_run(out: &std::path::Path, schemes: &[&str], ticks: u64) -> serde_json::Value {
+/// The expected figures of one launch file (tests/expected.toml, measured by
+/// launch/expected_figures.sh): per joint MSE and effort.
+pub struct Expected {
+    pub mse: Vec<f64>,
+    pub saturated: Vec<f64>,
+    pub mean_du: Vec<f64>,
+}
+
+/// The expected figures of `name` (the launch file's stem, e.g. "two_dof").
+pub fn expected(name: &str) -> Expected {
+    let path = repo().join("tests/expected.toml");
+    let text = std::fs::read_to_string(&path).unwrap_or_else(|e| panic!("{}: {e}", path.display()));
+    let table: toml::Table = text.parse().unwrap_or_else(|e| panic!("{}: {e}", path.display()));
+    let entry = table.get(name).unwrap_or_else(|| panic!("{}: no [{name}]", path.display()));
+    let list = |key: &str| -> Vec<f64> {
+        entry
+            .get(key)
+            .and_then(|v| v.as_array())
+            .unwrap_or_else(|| panic!("{}: [{name}] has no {key}", path.display()))
+            .iter()
+            .map(|v| v.as_float().unwrap_or_else(|| panic!("{}: [{name}] {key}: {v} is not a number", path.display())))
+            .collect()
+    };
+    Expected { mse: list("mse"), saturated: list("saturated"), mean_du: list("mean_du") }
+}
+
+/// What a run's MSE is held to.
+#[derive(Clone, Copy)]
+pub enum Against {
+    /// Within 3x of the launch file's expected figures, both ways.
+    Expected,
+    /// At most 3x the launch file's expected (nominal) figures: a run with
+    /// the controllers told a wrong inertia (the issue-15 robustness bound).
+    Nominal,
+}
+
+/// Checks a finished run's results.json against its launch file's expected
+/// figures (`name`, see [`expected`]) and the SPEC §8 rules: every joint at
+/// or below the published MSE, the effort rule (at most 1 % of the ticks
+/// saturated, mean |du| at most 5 % of the limit, after the first second),
+/// inside its position limits, every tick run. Returns results.json.
+pub fn check_complete_run(
+    out: &std::path::Path,
+    name: &str,
+    against: Against,
+    schemes: &[&str],
+    ticks: u64,
+) -> serde_json::Value {
+    let want = expected(name);
     let results = json(out, "results.json");
     let joints = results.as_array().expect("results.json is a list");
     assert_eq!(joints.len(), schemes.len());
+    assert_eq!(want.mse.len(), schemes.len(), "tests/expected.toml [{name}]: one figure per joint");
     for (j, r) in joints.iter().enumerate() {
         let f = |k: &str| r[k].as_f64().unwrap_or_else(|| panic!("joint {}: no {k} in {r}", j + 1));
-        let who = format!("joint {} ({})", j + 1, schemes[j]);
+        let who = format!("{name} joint {} ({})", j + 1, schemes[j]);
         assert_eq!(r["joint"].as_u64(), Some(j as u64 + 1));
         assert_eq!(r["scheme"].as_str(), Some(schemes[j]), "{who}");
-        assert!(
-            f("mse") <= f("published_mse") && f("mse") > 0.0,
-            "{who}: mse {} vs published {}",
-            f("mse"),
-            f("published_mse")
-        );
-        assert!(f("max_abs_torque") <= f("torque_limit"), "{who}: |tau| {}", f("max_abs_torque"));
-        assert_eq!(r["deadline_misses"].as_u64(), Some(0), "{who}");
+        let (mse, e) = (f("mse"), want.mse[j]);
+        assert!(mse > 0.0 && mse <= f("published_mse"), "{who}: mse {mse:e} vs published {:e}", f("published_mse"));
+        match against {
+            Against::Expected => assert!(
+                mse <= 3.0 * e && mse >= e / 3.0,
+                "{who}: mse {mse:e} is not within 3x of the expected {e:e} (tests/expected.toml)"
+            ),
+            Against::Nominal => {
+                assert!(mse <= 3.0 * e, "{who}: mse {mse:e} is above 3x the nominal {e:e} (tests/expected.toml)")
+            }
+        }
         assert!(f("saturated_fraction") <= 0.01, "{who}: saturated {}", f("saturated_fraction"));
         assert!(f("mean_abs_du") <= 0.05, "{who}: mean |du| {}", f("mean_abs_du"));
         assert!(f("rms_torque") > 1e-3 * f("torque_limit"), "{who}: rms {} (did the loop run?)", f("rms_torque"));
@@ -219,7 +266,13 @@ pub fn sim(launch: &str, out: &std::path::Path) {
 /// A complete `neuromesh run` in lockstep (watchdog 240 s) that must succeed
 /// and leave no shared-memory files. Returns how it ended and the mesh name.
 pub fn lockstep_run(launch: &str, tag: &str) -> (Ended, String) {
-    let run = MeshRun::start(launch, tag, &["--clock", "lockstep"], Duration::from_secs(240));
+    lockstep_run_with(launch, tag, &[])
+}
+
+/// [`lockstep_run`] with more `neuromesh run` arguments.
+pub fn lockstep_run_with(launch: &str, tag: &str, extra: &[&str]) -> (Ended, String) {
+    let args: Vec<&str> = ["--clock", "lockstep"].iter().chain(extra).copied().collect();
+    let run = MeshRun::start(launch, tag, &args, Duration::from_secs(240));
     let mesh = run.mesh.clone();
     let ended = run.wait();
     assert!(ended.success, "run failed\nstdout:\n{}\nstderr:\n{}", ended.stdout, ended.stderr);

@@ -379,7 +379,12 @@ pub struct GainSection {
 impl GainSection {
     /// The controller's setting: None if `learn = false`.
     pub fn learning(&self) -> Option<nm_control::velocity::GainLearning> {
-        self.learn.then_some(nm_control::velocity::GainLearning { p0: self.p0, q: self.q, min: self.min, max: self.max })
+        self.learn.then_some(nm_control::velocity::GainLearning {
+            p0: self.p0,
+            q: self.q,
+            min: self.min,
+            max: self.max,
+        })
     }
 }
 
@@ -691,7 +696,11 @@ impl Launch {
     /// Every joint's a-priori `inertia` (DNBC and DNBS sections) multiplied
     /// by `factor`: the plant is unchanged, only what the controllers are told
     /// about it (`neuromesh sim --inertia-scale`, the robustness tests).
-    pub fn scale_inertia(&mut self, factor: f64) {
+    /// Refused (unchanged) unless `factor` is positive and finite.
+    pub fn scale_inertia(&mut self, factor: f64) -> Result<(), String> {
+        if !(factor > 0.0 && factor.is_finite()) {
+            return Err(format!("the inertia scale must be positive and finite, not {factor}"));
+        }
         for j in &mut self.joint {
             if let Some(d) = &mut j.dnbc {
                 d.inertia *= factor;
@@ -700,6 +709,7 @@ impl Launch {
                 d.inertia *= factor;
             }
         }
+        Ok(())
     }
 
     /// Number of ticks of the run: round(duration / period).

@@ -212,3 +212,54 @@ impl VelocityModel {
         &mut self.ekf
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    const T: f64 = 0.0025;
+    const EKF: EkfSettings = EkfSettings { p0: 1e-2, q: 1e-6, r: 1e-2, eta: 1.0 };
+
+    /// A joint x2(k+1) = x2 + (T / m_true) u + T a (constant drift a), driven
+    /// by a deterministic excitation; the model is told `m_told`. Returns g.
+    fn learned_ratio(m_told: f64, m_true: f64, gain: Option<GainLearning>) -> f64 {
+        let mut v = VelocityModel::new(m_told, 1.0, 5.0, &EKF, gain).unwrap();
+        let (mut x1, mut x2) = (0.0, 0.0);
+        for k in 0..8000 {
+            v.learn(x2, f64::NAN, T);
+            let t = k as f64 * T;
+            // Hold the velocity near a slow sine (a feedback) plus a faster
+            // wiggle: torques of tens of N m, as on the 2-DOF arm.
+            let u = 40.0 * (0.5 * (3.0 * t).sin() - x2) + 20.0 * (40.0 * t).sin();
+            let (drift, z) = v.drift(x1, x2);
+            v.commit(z, drift, u, T);
+            x1 += T * x2;
+            x2 += T / m_true * u - T * 0.3;
+        }
+        v.gain_ratio()
+    }
+
+    #[test]
+    fn the_gain_converges_to_the_ratio_of_told_to_true_inertia() {
+        for (told, truth) in [(2.0, 1.0), (0.5, 1.0), (1.0, 1.0)] {
+            let g = learned_ratio(told, truth, Some(GainLearning::default()));
+            assert!((g / (told / truth) - 1.0).abs() < 0.1, "told {told}, true {truth}: g = {g}");
+        }
+    }
+
+    #[test]
+    fn the_gain_stays_inside_its_bounds_and_fixed_means_fixed() {
+        let g = learned_ratio(8.0, 1.0, Some(GainLearning::default()));
+        assert_eq!(g, GainLearning::default().max, "a true ratio of 8 is held at the bound");
+        assert_eq!(learned_ratio(2.0, 1.0, None), 1.0, "a fixed gain never moves");
+    }
+
+    #[test]
+    fn bad_gain_settings_are_refused_by_name() {
+        let ok = GainLearning::default();
+        assert_eq!(ok.validate(), Ok(()));
+        assert_eq!(GainLearning { p0: 0.0, ..ok }.validate(), Err(GainError::NotPositive("gain.p0")));
+        assert_eq!(GainLearning { q: -1.0, ..ok }.validate(), Err(GainError::Q(-1.0)));
+        assert_eq!(GainLearning { min: 1.5, ..ok }.validate(), Err(GainError::Range { min: 1.5, max: 4.0 }));
+    }
+}

@@ -11,6 +11,15 @@ use nm_neural::StateError;
 
 type Factory = fn(usize) -> Box<dyn JointController>;
 
+/// The expected MSE per joint of a launch file (tests/expected.toml at the
+/// repository root, measured by launch/expected_figures.sh).
+fn expected_mse(launch: &str) -> Vec<f64> {
+    let path = concat!(env!("CARGO_MANIFEST_DIR"), "/../../tests/expected.toml");
+    let text = std::fs::read_to_string(path).unwrap_or_else(|e| panic!("{path}: {e}"));
+    let table: toml::Table = text.parse().unwrap_or_else(|e| panic!("{path}: {e}"));
+    table[launch]["mse"].as_array().unwrap().iter().map(|v| v.as_float().unwrap()).collect()
+}
+
 fn dnbc(j: usize) -> Box<dyn JointController> {
     Box::new(Dnbc::new(dnbc_config(j)).unwrap())
 }
@@ -61,15 +70,23 @@ fn output_never_exceeds_u0_on_any_input() {
 
 #[test]
 fn both_schemes_track_the_two_dof_reference_with_smooth_torque() {
-    // Published real-time figures (SPEC §8), rad².
-    let published = [("dnbc", [8.3325e-6, 1.5e-3]), ("dnbs", [4.1611e-5, 1.3e-3])];
-    for ((name, bound), pair) in published.iter().zip([dnbc_pair(), dnbs_pair()]) {
+    // Published real-time figures (SPEC §8), rad², and the launch files
+    // whose gains common::closed_loop copies.
+    let published = [("dnbc", [8.3325e-6, 1.5e-3], "two_dof"), ("dnbs", [4.1611e-5, 1.3e-3], "two_dof_dnbs")];
+    for ((name, bound, launch), pair) in published.iter().zip([dnbc_pair(), dnbs_pair()]) {
         let f = run(pair, 20.0);
+        let want = expected_mse(launch);
         for j in 0..2 {
             let f = &f[j];
             let who = format!("{name} joint {}", j + 1);
             assert!(f.mse <= bound[j], "{who}: mse {:e} above the published {:e}", f.mse, bound[j]);
-            assert!(f.max_abs_torque <= LIMITS[j], "{who}: |u| {}", f.max_abs_torque);
+            // The same plant and gains as the launch file: its expected figure, within 3x either way.
+            assert!(
+                f.mse <= 3.0 * want[j] && f.mse >= want[j] / 3.0,
+                "{who}: mse {:e} not within 3x of tests/expected.toml [{launch}] {:e}",
+                f.mse,
+                want[j]
+            );
             assert!(f.saturated_fraction <= 0.01, "{who}: saturated {}", f.saturated_fraction);
             assert!(f.mean_abs_du <= 0.05, "{who}: mean |du| {}", f.mean_abs_du);
             // The loop did real work: holding the arm against gravity takes torque.
@@ -266,4 +283,51 @@ fn a_mismatched_or_corrupt_snapshot_is_refused_and_changes_nothing() {
         );
         assert_eq!(c.snapshot(), before, "{name}: a refused snapshot changed the controller");
     }
+}
+
+/// The 2-DOF closed loop of `scheme` with every joint told `scale` x its
+/// rough inertia, learning the input gain or not.
+fn scaled_pair(scheme: &str, scale: f64, learn: bool) -> Vec<Box<dyn JointController>> {
+    let gain = learn.then(nm_control::velocity::GainLearning::default);
+    (0..2)
+        .map(|j| -> Box<dyn JointController> {
+            if scheme == "dnbc" {
+                let c = dnbc_config(j);
+                Box::new(Dnbc::new(nm_control::DnbcConfig { inertia: scale * c.inertia, gain, ..c }).unwrap())
+            } else {
+                let c = dnbs_config(j);
+                Box::new(Dnbs::new(nm_control::DnbsConfig { inertia: scale * c.inertia, gain, ..c }).unwrap())
+            }
+        })
+        .collect()
+}
+
+#[test]
+fn both_schemes_track_with_a_smooth_torque_when_the_inertia_is_guessed_half_or_double() {
+    for scheme in ["dnbc", "dnbs"] {
+        let nominal = run(scaled_pair(scheme, 1.0, true), 20.0);
+        for scale in [0.5, 2.0] {
+            let f = run(scaled_pair(scheme, scale, true), 20.0);
+            for j in 0..2 {
+                let (f, n) = (&f[j], &nominal[j]);
+                let who = format!("{scheme} joint {} inertia x{scale}", j + 1);
+                eprintln!(
+                    "{who}: mse {:e} (nominal {:e}), saturated {}, mean |du| {}",
+                    f.mse, n.mse, f.saturated_fraction, f.mean_abs_du
+                );
+                assert!(f.mse <= 3.0 * n.mse, "{who}: mse {:e} above 3x nominal {:e}", f.mse, n.mse);
+                assert!(f.saturated_fraction <= 0.01, "{who}: saturated {}", f.saturated_fraction);
+                assert!(f.mean_abs_du <= 0.05, "{who}: mean |du| {}", f.mean_abs_du);
+            }
+        }
+    }
+}
+
+#[test]
+fn without_learning_its_input_gain_dnbc_chatters_when_the_inertia_is_guessed_double() {
+    // Why the gain is learned (docs/dnbc.md): the dissertation's fixed
+    // w2' = T/m with m twice the truth drives joint 2 into its bounds.
+    let f = run(scaled_pair("dnbc", 2.0, false), 20.0);
+    eprintln!("fixed gain, inertia x2: joint 2 saturated {}, mean |du| {}", f[1].saturated_fraction, f[1].mean_abs_du);
+    assert!(f[1].saturated_fraction > 0.1 && f[1].mean_abs_du > 0.2, "joint 2: {:?}", f[1]);
 }

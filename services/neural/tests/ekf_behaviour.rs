@@ -371,3 +371,17 @@ fn set_weights_and_set_covariance_refuse_bad_input() {
     // Eigenvalues of [[2, .5], [.5, 1]]: 1.5 -+ sqrt(0.5).
     assert!((t.min_eigenvalue_p() - (1.5 - 0.5f64.sqrt())).abs() < 1e-14);
 }
+
+#[test]
+fn clamp_weight_projects_one_weight_and_refuses_bad_intervals() {
+    let mut t = EkfTrainer::new(&[0.5, -2.0], EkfConfig::uniform(2, 1.0, 0.0, 1.0, 1.0)).unwrap();
+    let p = t.covariance().clone();
+    assert!(t.clamp_weight(1, -1.0, 1.0), "moved onto the interval");
+    assert_eq!(t.weights(), &[0.5, -1.0]);
+    assert!(!t.clamp_weight(0, 0.0, 1.0), "already inside: unchanged");
+    for (i, lo, hi) in [(2, 0.0, 1.0), (0, 1.0, 0.0), (0, f64::NAN, 1.0), (0, 0.0, f64::INFINITY)] {
+        assert!(!t.clamp_weight(i, lo, hi), "({i}, {lo}, {hi}) must be refused");
+    }
+    assert_eq!(t.weights(), &[0.5, -1.0]);
+    assert_eq!(t.covariance(), &p, "P is untouched");
+}

@@ -32,6 +32,10 @@ pub struct RunArgs {
     /// Override the launch file's control period, s (benchmarks: e.g. 0.0001 for 10 kHz).
     #[arg(long)]
     pub period: Option<f64>,
+    /// Tell every controller an `inertia` this many times the launch file's
+    /// (the plant is unchanged): how robust a tuning is to a wrong guess.
+    #[arg(long, value_name = "FACTOR")]
+    pub inertia_scale: Option<f64>,
     /// Mesh name (default: the launch file's name plus a random suffix). Selects the
     /// iceoryx2 prefix, so meshes with different names never see each other.
     #[arg(long)]
@@ -67,6 +71,9 @@ fn resolve(args: &RunArgs) -> anyhow::Result<Launch> {
     }
     if let Some(p) = args.period {
         launch.run.period = p;
+    }
+    if let Some(f) = args.inertia_scale {
+        launch.scale_inertia(f).map_err(|e| anyhow::anyhow!("--inertia-scale: {e}"))?;
     }
     let v = &mut launch.viewer;
     if args.no_viewer {

@@ -149,8 +149,7 @@ pub fn sim(args: &SimArgs) -> anyhow::Result<()> {
         launch.run.duration = d;
     }
     if let Some(f) = args.inertia_scale {
-        anyhow::ensure!(f > 0.0 && f.is_finite(), "--inertia-scale must be positive and finite, not {f}");
-        launch.scale_inertia(f);
+        launch.scale_inertia(f).map_err(|e| anyhow::anyhow!("--inertia-scale: {e}"))?;
     }
     launch.validate(&args.launch.display().to_string())?;
     std::fs::create_dir_all(&args.out).with_context(|| format!("cannot create {}", args.out.display()))?;

@@ -1,0 +1,44 @@
+#!/usr/bin/env bash
+# Measure the expected figures every system test checks its runs against
+# (MSE within 3x either way, effort per joint) and write tests/expected.toml.
+#
+#   launch/expected_figures.sh
+#
+# Lockstep launch files run under `neuromesh sim` (a lockstep mesh computes
+# the same bits: tests/system_robots.rs); the serial ANAT runs as a realtime
+# mesh against the virtual device, the way its system test runs it. Uses
+# target/release/neuromesh (or $CARGO_TARGET_DIR/release/neuromesh): build it
+# first with `cargo build --release -p neuromesh`.
+set -euo pipefail
+cd "$(dirname "$0")/.."
+bin="${CARGO_TARGET_DIR:-target}/release/neuromesh"
+out=$(mktemp -d)
+trap 'rm -rf "$out"' EXIT
+runs=()
+for f in two_dof two_dof_dnbs two_dof_mixed pa10_dnbc pa10_dnbs anat_dnbc anat_dnbs; do
+  "$bin" sim "launch/$f.toml" --out "$out/$f" > /dev/null
+  runs+=("$f|neuromesh sim launch/$f.toml --out DIR")
+done
+"$bin" run launch/anat_serial.toml --quiet --out "$out/anat_serial" > /dev/null
+runs+=("anat_serial|neuromesh run launch/anat_serial.toml --out DIR (realtime, virtual device)")
+python3 - "$out" "${runs[@]}" > tests/expected.toml <<'PY'
+import datetime, json, sys
+out, runs = sys.argv[1], sys.argv[2:]
+print("# Expected figures per launch file and joint, measured by launch/expected_figures.sh.")
+print("# Every system test checks its run's MSE within 3x of these, both ways (a sudden")
+print("# 10x improvement is a change to explain too), and its effort against the SPEC §8")
+print("# rule. Effort figures are after the first second. Re-measure with the script when")
+print("# a change is meant to move them, and say why in the commit.")
+print(f'measured = "{datetime.date.today().isoformat()}"')
+for r in runs:
+    name, command = r.split("|", 1)
+    res = json.load(open(f"{out}/{name}/results.json"))
+    fmt = lambda key, f: "[" + ", ".join(f.format(j[key]) for j in res) + "]"
+    print(f"\n[{name}]")
+    print(f'command = "{command}"')
+    print(f"mse = {fmt('mse', '{:.4e}')}")
+    print(f"saturated = {fmt('saturated_fraction', '{:.4f}')}")
+    print(f"mean_du = {fmt('mean_abs_du', '{:.4f}')}")
+    print(f"max_abs_torque = {fmt('max_abs_torque', '{:.2f}')}")
+PY
+echo "wrote tests/expected.toml"
