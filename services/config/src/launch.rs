@@ -327,8 +327,10 @@ pub enum Fallback {
     /// PD hold at the position where the fallback engaged, on top of the last
     /// applied torque (which was holding the load): `u_last - kp (q - q_hold) - kd dq`.
     Brake,
-    /// Gravity compensation from the plant model plus the PD hold:
-    /// `g(q) - kp (q - q_hold) - kd dq` (simulated plants only).
+    /// Gravity compensation from the robot file's model plus the PD hold:
+    /// `g(q) - kp (q - q_hold) - kd dq`. On the simulated plant and the
+    /// virtual ANAT the model is the plant's; on a real ANAT it is the robot
+    /// file's, and the launcher warns ([`Launch::model_warnings`]).
     Gravity,
     /// Zero torque (on a vertical arm the joint falls).
     Zero,
@@ -710,6 +712,34 @@ impl Launch {
             }
         }
         Ok(())
+    }
+
+    /// Warnings for fallbacks that use a model which is not the plant's:
+    /// `fallback = "gravity"` computes g(q) from the robot file. On the
+    /// simulated plant and the virtual ANAT device that model *is* the plant;
+    /// on a real ANAT (a serial port other than "virtual") it is only as good
+    /// as the robot file, and a made-up one (`synthetic = true`) may not hold
+    /// the arm at all. One message naming the joints, or none.
+    pub fn model_warnings(&self) -> Vec<String> {
+        let real = self.plant.backend == Backend::Anat
+            && self.plant.serial.as_ref().is_some_and(|s| s.port != VIRTUAL_PORT);
+        let joints: Vec<String> = (0..self.joint.len())
+            .filter(|&j| self.joint[j].fallback == Fallback::Gravity)
+            .map(|j| (j + 1).to_string())
+            .collect();
+        if !real || joints.is_empty() {
+            return vec![];
+        }
+        let robot = &self.run.robot;
+        let what = if self.robot().synthetic {
+            "whose parameters are synthetic (our own choice, not measured on this robot): its gravity torque may not hold the arm"
+        } else {
+            "not identified on this robot: the gravity torque is only as good as that file"
+        };
+        vec![format!(
+            "joint {}: fallback = \"gravity\" uses the model of {robot}, {what}; identify the robot's masses or use fallback = \"brake\"",
+            joints.join(", ")
+        )]
     }
 
     /// Number of ticks of the run: round(duration / period).

@@ -108,6 +108,9 @@ fn mesh_name(args: &RunArgs) -> anyhow::Result<String> {
 pub fn run(args: &RunArgs) -> anyhow::Result<()> {
     nm_runtime::install_stop_handler();
     let launch = resolve(args)?;
+    for w in launch.model_warnings() {
+        eprintln!("neuromesh: warning: {}: {w}", args.launch.display());
+    }
     // Every mesh process inherits the launcher's CPUs (and re-applies them once set up).
     nm_runtime::set_affinity(&launch.run.affinity)
         .map_err(|e| anyhow::anyhow!("{}: run.affinity: {e}", args.launch.display()))?;

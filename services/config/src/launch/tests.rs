@@ -141,3 +141,23 @@ fn serial_settings_are_checked_by_key() {
     let e = err_of(&SERIAL.replace("max_bad_periods = 5", "max_bad_periods = 5\njoint = [{ pwm = \"analog\" }]"));
     assert!(e.to_string().contains("analog"), "{e}");
 }
+
+#[test]
+fn a_gravity_fallback_on_a_real_anat_with_a_synthetic_model_is_warned_about() {
+    let serial = include_str!("../../../../launch/anat_serial.toml");
+    let virtual_device = parse(serial, "anat_serial.toml").unwrap();
+    assert_eq!(virtual_device.model_warnings(), Vec::<String>::new(), "the virtual device simulates the robot file");
+    let real = serial.replace("port = \"virtual\"", "port = \"/dev/ttyUSB0\"").replace(
+        "[plant.virtual]\nline_rate = true       # answer at the pace of a real 115200 baud line\nfaults = { rate = 0.0, seed = 1 }",
+        "",
+    );
+    assert_ne!(real, serial);
+    let w = parse(&real, "anat_serial.toml").unwrap().model_warnings();
+    assert_eq!(w.len(), 1, "{w:?}");
+    assert!(w[0].starts_with("joint 1, 2, 3, 4, 5: fallback = \"gravity\""), "{}", w[0]);
+    assert!(w[0].contains("robots/anat.toml") && w[0].contains("synthetic"), "{}", w[0]);
+    let braking = real.replace("fallback = \"gravity\"", "fallback = \"brake\"");
+    assert!(parse(&braking, "anat_serial.toml").unwrap().model_warnings().is_empty());
+    let pa10 = include_str!("../../../../launch/pa10_dnbc.toml");
+    assert!(parse(pa10, "pa10_dnbc.toml").unwrap().model_warnings().is_empty(), "the simulated plant is the model");
+}
