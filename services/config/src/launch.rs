@@ -721,8 +721,8 @@ impl Launch {
     /// as the robot file, and a made-up one (`synthetic = true`) may not hold
     /// the arm at all. One message naming the joints, or none.
     pub fn model_warnings(&self) -> Vec<String> {
-        let real = self.plant.backend == Backend::Anat
-            && self.plant.serial.as_ref().is_some_and(|s| s.port != VIRTUAL_PORT);
+        let real =
+            self.plant.backend == Backend::Anat && self.plant.serial.as_ref().is_some_and(|s| s.port != VIRTUAL_PORT);
         let joints: Vec<String> = (0..self.joint.len())
             .filter(|&j| self.joint[j].fallback == Fallback::Gravity)
             .map(|j| (j + 1).to_string())
