@@ -114,3 +114,30 @@ fn with_iceoryx2s_event_wakeup_the_lockstep_mesh_still_computes_exactly_what_one
         let _ = std::fs::remove_dir_all(d);
     }
 }
+
+#[test]
+fn the_realism_keys_at_their_defaults_change_no_bit_and_each_one_set_changes_the_run() {
+    // `neuromesh sim` computes what a lockstep mesh does (the test above).
+    let q0 = "q0 = [0.05, 0.05, 0.05, 0.05, 0.05, 0.05, 0.05]\n";
+    let run = |tag: &str, keys: &str| {
+        let launch = launch_edit("launch/pa10_dnbc.toml", tag, &[(q0, &format!("{q0}{keys}"))], "");
+        let out = std::env::temp_dir().join(unique_mesh(tag));
+        sim(launch.to_str().unwrap(), &out);
+        let series = std::fs::read(out.join("timeseries.csv")).unwrap();
+        let _ = std::fs::remove_dir_all(&out);
+        series
+    };
+    let shipped = run("shipped", "");
+    let defaults = "delay_ticks = 0\nmotor_lag = 0.0\nencoder_noise = 0.0\ntorque_ripple = 0.0\nfriction_scale = 1.0\npayload = 0.0\nseed = 7\n";
+    assert!(run("defaults", defaults) == shipped, "the defaults written out changed the run");
+    for key in [
+        "delay_ticks = 1",
+        "motor_lag = 0.002",
+        "encoder_noise = 1.0",
+        "torque_ripple = 0.02",
+        "friction_scale = 2.0",
+        "payload = 1.0",
+    ] {
+        assert!(run("key", &format!("{key}\n")) != shipped, "{key} changed nothing");
+    }
+}

@@ -214,7 +214,7 @@ pub enum Trajectory {
 
 /// `[plant]`: what the gateway drives — the simulated plant (its initial
 /// state; default: at rest at q = 0) or the ANAT over its serial link.
-#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct PlantSection {
     /// Initial joint positions, one per joint (empty: all zero). With the
@@ -229,6 +229,112 @@ pub struct PlantSection {
     /// `serial.port = "virtual"`: the virtual ANAT device the launcher starts.
     #[serde(default, rename = "virtual", skip_serializing_if = "Option::is_none")]
     pub virtual_device: Option<VirtualDeviceSection>,
+    /// What a real arm adds to the simulated plant (all off by default: the
+    /// dissertation's model; [`Realism`], docs/plant-realism.md).
+    #[serde(default)]
+    pub delay_ticks: u32,
+    #[serde(default)]
+    pub motor_lag: f64,
+    #[serde(default)]
+    pub encoder_noise: f64,
+    #[serde(default)]
+    pub torque_ripple: f64,
+    #[serde(default = "default_scale")]
+    pub friction_scale: f64,
+    #[serde(default)]
+    pub payload: f64,
+    #[serde(default = "default_seed")]
+    pub seed: u64,
+}
+
+fn default_scale() -> f64 {
+    1.0
+}
+fn default_seed() -> u64 {
+    1
+}
+
+impl Default for PlantSection {
+    fn default() -> Self {
+        let r = Realism::default();
+        Self {
+            q0: vec![],
+            backend: Backend::default(),
+            serial: None,
+            virtual_device: None,
+            delay_ticks: r.delay_ticks,
+            motor_lag: r.motor_lag,
+            encoder_noise: r.encoder_noise,
+            torque_ripple: r.torque_ripple,
+            friction_scale: r.friction_scale,
+            payload: r.payload,
+            seed: r.seed,
+        }
+    }
+}
+
+impl PlantSection {
+    /// The realism keys of `[plant]` as one value.
+    pub fn realism(&self) -> Realism {
+        Realism {
+            delay_ticks: self.delay_ticks,
+            motor_lag: self.motor_lag,
+            encoder_noise: self.encoder_noise,
+            torque_ripple: self.torque_ripple,
+            friction_scale: self.friction_scale,
+            payload: self.payload,
+            seed: self.seed,
+        }
+    }
+}
+
+/// `[plant]` keys that make the simulated plant more like a real arm.
+/// Default: none of it, and the plant is exactly the robot file's model.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Realism {
+    /// A command acts this many periods after it was computed (drives, fieldbus).
+    pub delay_ticks: u32,
+    /// First-order lag of the torque, time constant in s (current loop, amplifier).
+    pub motor_lag: f64,
+    /// White noise on each encoder reading, RMS in counts (joints without an
+    /// encoder in the robot file: counts of 2 pi / 409,600 rad or 10 µm).
+    pub encoder_noise: f64,
+    /// Torque ripple: the applied torque is u (1 + torque_ripple sin(36 q)).
+    pub torque_ripple: f64,
+    /// The plant's viscous and Coulomb friction, times this (an unknown friction).
+    pub friction_scale: f64,
+    /// A point mass on the last link, kg (an unknown payload), at its centre of mass.
+    pub payload: f64,
+    /// Seed of the noise (lockstep runs repeat bit for bit).
+    pub seed: u64,
+}
+
+impl Default for Realism {
+    fn default() -> Self {
+        Self {
+            delay_ticks: 0,
+            motor_lag: 0.0,
+            encoder_noise: 0.0,
+            torque_ripple: 0.0,
+            friction_scale: 1.0,
+            payload: 0.0,
+            seed: 1,
+        }
+    }
+}
+
+impl Realism {
+    /// True if nothing is added: the plant is exactly the robot file's model.
+    pub fn is_ideal(&self) -> bool {
+        let d = Self::default();
+        Self { seed: d.seed, ..*self } == d
+    }
+
+    /// True if a key acts on the torque going in or the readings coming out
+    /// (delay, lag, noise, ripple), not only on the model (friction, payload).
+    pub fn acts_on_signals(&self) -> bool {
+        self.delay_ticks > 0 || self.motor_lag > 0.0 || self.encoder_noise > 0.0 || self.torque_ripple > 0.0
+    }
 }
 
 /// Which plant the gateway drives.
@@ -307,6 +413,8 @@ pub enum Scheme {
     Dnbc,
     /// Neural backstepping, no identifier (SPEC §5).
     Dnbs,
+    /// Independent-joint PID, the classical baseline (docs/pid.md).
+    Pid,
 }
 
 impl Scheme {
@@ -314,6 +422,7 @@ impl Scheme {
         match self {
             Scheme::Dnbc => "dnbc",
             Scheme::Dnbs => "dnbs",
+            Scheme::Pid => "pid",
         }
     }
 }
@@ -416,6 +525,55 @@ pub struct DnbsSection {
     pub gain: GainSection,
 }
 
+/// `[joint.pid]`: PID gains (see docs/pid.md), explicit (`kp`, `ki`, `kd`)
+/// or from a bandwidth (`bandwidth` = wn, rad/s, and `damping`, default 1)
+/// on `inertia`: kp = m wn², kd = 2 zeta m wn, ki = m wn³/10.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct PidSection {
+    /// Rough inertia (kg m² or kg): the bandwidth rule and the feedforward.
+    pub inertia: f64,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub bandwidth: Option<f64>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub damping: Option<f64>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub kp: Option<f64>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub ki: Option<f64>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub kd: Option<f64>,
+    /// Add the reference acceleration through `inertia` (default false).
+    #[serde(default)]
+    pub feedforward: bool,
+    pub max_abs_q: f64,
+    pub max_abs_dq: f64,
+}
+
+impl PidSection {
+    /// (kp, ki, kd), or the key that is wrong and why: either all three
+    /// gains, or `bandwidth` (with an optional `damping`), not both.
+    pub fn gains(&self) -> Result<(f64, f64, f64), (&'static str, String)> {
+        match (self.bandwidth, self.kp, self.ki, self.kd) {
+            (Some(wn), None, None, None) => {
+                if !(wn > 0.0 && wn.is_finite()) {
+                    return Err(("bandwidth", format!("must be positive and finite, got {wn}")));
+                }
+                let zeta = self.damping.unwrap_or(1.0);
+                if !(zeta > 0.0 && zeta.is_finite()) {
+                    return Err(("damping", format!("must be positive and finite, got {zeta}")));
+                }
+                Ok(nm_control::PidConfig::gains_from_bandwidth(self.inertia, wn, zeta))
+            }
+            (None, Some(kp), Some(ki), Some(kd)) if self.damping.is_none() => Ok((kp, ki, kd)),
+            (Some(_), ..) => {
+                Err(("bandwidth", "give either bandwidth (and damping) or kp, ki and kd, not both".to_string()))
+            }
+            _ => Err(("kp", "give kp, ki and kd, or bandwidth (and damping)".to_string())),
+        }
+    }
+}
+
 /// One `[[joint]]`, in joint order (the first is joint 1).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
@@ -438,6 +596,8 @@ pub struct JointSection {
     pub dnbc: Option<DnbcSection>,
     #[serde(default)]
     pub dnbs: Option<DnbsSection>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub pid: Option<PidSection>,
 }
 
 fn default_fallback() -> Fallback {
@@ -710,6 +870,9 @@ impl Launch {
             if let Some(d) = &mut j.dnbs {
                 d.inertia *= factor;
             }
+            if let Some(d) = &mut j.pid {
+                d.inertia *= factor;
+            }
         }
         Ok(())
     }
@@ -773,6 +936,24 @@ impl Launch {
         })
     }
 
+    /// The PID configuration of joint `j` (0-based): [`PidError::Missing`]
+    /// without a `[joint.pid]` section, [`PidError::Gains`] if its gains
+    /// are given neither way or both ways.
+    pub fn pid_config(&self, j: usize) -> Result<nm_control::PidConfig, PidError> {
+        let d = self.joint[j].pid.ok_or(PidError::Missing(MissingGains { joint: j + 1, scheme: Scheme::Pid }))?;
+        let (kp, ki, kd) = d.gains().map_err(|(key, message)| PidError::Gains { joint: j + 1, key, message })?;
+        Ok(nm_control::PidConfig {
+            kp,
+            ki,
+            kd,
+            u0: self.u0(j),
+            inertia: d.inertia,
+            feedforward: d.feedforward,
+            max_abs_q: d.max_abs_q,
+            max_abs_dq: d.max_abs_dq,
+        })
+    }
+
     /// The DNBC configuration of joint `j` (0-based), or [`MissingGains`] if
     /// it has no `[joint.dnbc]` section.
     pub fn dnbc_config(&self, j: usize) -> Result<DnbcConfig, MissingGains> {
@@ -806,7 +987,7 @@ impl From<EkfSection> for EkfSettings {
 mod error;
 mod validate;
 
-pub use error::{MissingGains, ParseClockModeError, RobotReadError};
+pub use error::{MissingGains, ParseClockModeError, PidError, RobotReadError};
 
 #[cfg(test)]
 mod tests;

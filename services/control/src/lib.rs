@@ -11,10 +11,12 @@
 pub mod dnbc;
 pub mod dnbs;
 pub mod metrics;
+pub mod pid;
 pub mod velocity;
 
 pub use dnbc::{Dnbc, DnbcConfig};
 pub use dnbs::{Dnbs, DnbsConfig};
+pub use pid::{Pid, PidConfig};
 
 /// What a joint's sensors read at tick k.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -68,7 +70,7 @@ pub struct Output {
     pub status: Status,
 }
 
-/// The interface every per-joint scheme implements (DNBC, DNBS).
+/// The interface every per-joint scheme implements (DNBC, DNBS, PID).
 pub trait JointController {
     /// One control period: measurement and reference of tick k in, u(k) out.
     /// `period` is T in seconds. Never panics on any input; never returns |u| > u0.
@@ -101,7 +103,7 @@ pub trait JointController {
 /// to a snapshot file).
 #[derive(Debug, Clone, PartialEq)]
 pub struct LearnedState {
-    /// "dnbc" or "dnbs".
+    /// "dnbc", "dnbs" or "pid".
     pub scheme: String,
     /// Per network: weights (length L) and covariance (L x L, row-major).
     pub nets: Vec<(Vec<f64>, Vec<f64>)>,
@@ -122,6 +124,8 @@ pub enum RestoreError {
     Net { net: usize, error: nm_neural::StateError },
     /// DNBS: the period the weights were learned at is not finite and > 0.
     Period(f64),
+    /// A memory value (0-based index) is not finite.
+    Memory { index: usize },
 }
 
 impl core::fmt::Display for RestoreError {
@@ -135,6 +139,7 @@ impl core::fmt::Display for RestoreError {
             }
             Self::Net { net, error } => write!(f, "network {net}: {error}"),
             Self::Period(t) => write!(f, "snapshot has no valid period (T = {t} s, must be finite and > 0)"),
+            Self::Memory { index } => write!(f, "snapshot memory value {index} is not finite"),
         }
     }
 }

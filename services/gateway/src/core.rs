@@ -5,7 +5,9 @@
 use nm_config::Fallback;
 use nm_dynamics::{ArmSimulator, Dynamics};
 
+mod realism;
 mod tick;
+pub use realism::{plant_robot, RealisticPlant, RIPPLE_ORDER};
 pub use tick::{Exchange, Tick};
 
 /// A plant the gateway drives: read sensors, apply torques for one period.

@@ -52,11 +52,19 @@ pub fn gateway_plant(launch: &Launch, port: Option<&str>) -> anyhow::Result<Box<
 /// The simulated plant a launch file names: the robot's serial chain, its
 /// encoders, the `[plant]` initial state, RK4 with the run's sub-steps.
 pub fn build_plant(launch: &Launch) -> anyhow::Result<Box<dyn Plant>> {
-    let robot = launch.robot();
+    let realism = launch.plant.realism();
+    let robot = core::plant_robot(launch.robot(), &realism);
     let chain = robot.chain().map_err(|e| anyhow::anyhow!("robot {}: {e}", robot.name))?;
-    let encoders: Vec<Encoder> = robot.encoder_resolutions().into_iter().map(Encoder::with_resolution).collect();
+    let resolutions = robot.encoder_resolutions();
+    let encoders: Vec<Encoder> = resolutions.iter().copied().map(Encoder::with_resolution).collect();
     let n = robot.joints();
-    Ok(Box::new(ArmSimulator::new(chain, &launch.q0(), &vec![0.0; n], &encoders, launch.run.substeps)))
+    let plant: Box<dyn Plant> =
+        Box::new(ArmSimulator::new(chain, &launch.q0(), &vec![0.0; n], &encoders, launch.run.substeps));
+    if realism.is_ideal() || !realism.acts_on_signals() {
+        return Ok(plant);
+    }
+    let prismatic: Vec<bool> = robot.link.iter().map(|l| l.joint == nm_config::robot::JointKind::Prismatic).collect();
+    Ok(Box::new(core::RealisticPlant::new(plant, realism, &resolutions, &prismatic)))
 }
 
 /// Run the gateway until the launch file's duration is done (Ok) or something fails.

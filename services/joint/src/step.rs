@@ -16,6 +16,7 @@ pub fn build_controller(launch: &Launch, j: usize) -> anyhow::Result<Box<dyn Joi
             let cfg = launch.dnbs_config(j).map_err(|e| anyhow::anyhow!("missing [joint.{}]", e.key()))?;
             Ok(Box::new(Dnbs::new(cfg)?))
         }
+        Scheme::Pid => Ok(Box::new(nm_control::Pid::new(launch.pid_config(j)?)?)),
     }
 }
 

@@ -57,3 +57,23 @@ impl fmt::Display for MissingGains {
 }
 
 impl std::error::Error for MissingGains {}
+
+/// Joint `joint`'s PID gains cannot be built ([`Launch::pid_config`](super::Launch::pid_config)).
+#[derive(Debug, Clone, PartialEq)]
+pub enum PidError {
+    /// No `[joint.pid]` section.
+    Missing(MissingGains),
+    /// The gains are given neither as kp, ki, kd nor as a bandwidth, or both ways; `key` is the offending key.
+    Gains { joint: usize, key: &'static str, message: String },
+}
+
+impl fmt::Display for PidError {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        match self {
+            Self::Missing(m) => m.fmt(f),
+            Self::Gains { joint, key, message } => write!(f, "joint {joint}: pid.{key}: {message}"),
+        }
+    }
+}
+
+impl std::error::Error for PidError {}

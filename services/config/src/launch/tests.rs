@@ -161,3 +161,31 @@ fn a_gravity_fallback_on_a_real_anat_with_a_synthetic_model_is_warned_about() {
     let pa10 = include_str!("../../../../launch/pa10_dnbc.toml");
     assert!(parse(pa10, "pa10_dnbc.toml").unwrap().model_warnings().is_empty(), "the simulated plant is the model");
 }
+
+#[test]
+fn the_realism_keys_are_range_checked_and_refused_on_the_serial_link() {
+    let pa10 = include_str!("../../../../launch/pa10_dnbc.toml");
+    let q0 = "q0 = [0.05, 0.05, 0.05, 0.05, 0.05, 0.05, 0.05]\n";
+    let with = |keys: &str| parse(&pa10.replace(q0, &format!("{q0}{keys}\n")), "pa10_dnbc.toml");
+    let r = with("delay_ticks = 2\nmotor_lag = 0.003\nencoder_noise = 1.5\ntorque_ripple = 0.05\nfriction_scale = 0.5\npayload = 2.0").unwrap();
+    let got = r.plant.realism();
+    assert_eq!((got.delay_ticks, got.motor_lag, got.payload), (2, 0.003, 2.0));
+    assert!(!got.is_ideal() && got.acts_on_signals());
+    assert!(parse(pa10, "pa10_dnbc.toml").unwrap().plant.realism().is_ideal());
+    for (keys, key) in [
+        ("motor_lag = -0.001", "plant.motor_lag"),
+        ("encoder_noise = nan", "plant.encoder_noise"),
+        ("torque_ripple = 1.0", "plant.torque_ripple"),
+        ("friction_scale = -1.0", "plant.friction_scale"),
+        ("payload = inf", "plant.payload"),
+        ("delay_ticks = 5000", "plant.delay_ticks"),
+    ] {
+        let e = with(keys).unwrap_err();
+        assert_eq!(e.key, key, "{keys}: {e}");
+    }
+    let serial = include_str!("../../../../launch/anat_serial.toml");
+    let e =
+        parse(&serial.replace("[plant.serial]", "delay_ticks = 1\n\n[plant.serial]"), "anat_serial.toml").unwrap_err();
+    assert_eq!(e.key, "plant", "{e}");
+    assert!(e.to_string().contains("simulated plant only"), "{e}");
+}

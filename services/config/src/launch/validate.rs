@@ -110,7 +110,40 @@ impl Launch {
         Ok(())
     }
 
+    /// The realism keys: in range, and only on the simulated plant.
+    fn validate_realism(&self) -> Result<(), (String, String)> {
+        let p = &self.plant;
+        let r = p.realism();
+        if p.backend != super::Backend::Sim && !r.is_ideal() {
+            return Err((
+                "plant".into(),
+                "delay_ticks, motor_lag, encoder_noise, torque_ripple, friction_scale and payload act on the \
+                 simulated plant only (backend = \"sim\")"
+                    .into(),
+            ));
+        }
+        if r.delay_ticks > 1000 {
+            return Err(("plant.delay_ticks".into(), format!("must be at most 1000 periods, got {}", r.delay_ticks)));
+        }
+        let non_negative = [
+            ("plant.motor_lag", r.motor_lag),
+            ("plant.encoder_noise", r.encoder_noise),
+            ("plant.friction_scale", r.friction_scale),
+            ("plant.payload", r.payload),
+        ];
+        for (key, v) in non_negative {
+            if !(v >= 0.0 && v.is_finite()) {
+                return Err((key.into(), format!("must be finite and >= 0, got {v}")));
+            }
+        }
+        if !(0.0..1.0).contains(&r.torque_ripple) {
+            return Err(("plant.torque_ripple".into(), format!("must be in [0, 1), got {}", r.torque_ripple)));
+        }
+        Ok(())
+    }
+
     fn validate_plant(&self, n: usize) -> Result<(), (String, String)> {
+        self.validate_realism()?;
         let p = &self.plant;
         let Some(serial) = &p.serial else {
             if p.backend == super::Backend::Anat {
@@ -198,11 +231,18 @@ impl Launch {
         let missing = |e: MissingGains| {
             (e.key().to_string(), format!("missing: a {0} joint needs its [joint.{0}] section", e.key()))
         };
+        let scheme = self.joint[j].scheme.name();
         let checked = match self.joint[j].scheme {
             Scheme::Dnbc => self.dnbc_config(j).map_err(missing)?.validate(),
             Scheme::Dnbs => self.dnbs_config(j).map_err(missing)?.validate(),
+            Scheme::Pid => {
+                let cfg = self.pid_config(j).map_err(|e| match e {
+                    PidError::Missing(m) => missing(m),
+                    PidError::Gains { key, message, .. } => (format!("pid.{key}"), message),
+                })?;
+                return cfg.validate().map_err(|e| (format!("pid.{}", pid_key(&e)), e.to_string()));
+            }
         };
-        let scheme = self.joint[j].scheme.name();
         checked.map_err(|e| (format!("{scheme}.{}", error_key(&e)), error_message(&e)))
     }
 }
@@ -220,5 +260,12 @@ fn error_key(e: &nm_control::dnbc::DnbcConfigError) -> String {
         E::GainOutOfRange(k) | E::NotPositive(k) => (*k).to_string(),
         E::Ekf(b, _) => (*b).to_string(),
         E::Gain(_) => "gain".to_string(),
+    }
+}
+
+fn pid_key(e: &nm_control::pid::PidConfigError) -> &'static str {
+    use nm_control::pid::PidConfigError as E;
+    match e {
+        E::NotPositive(k) | E::Negative(k) => k,
     }
 }

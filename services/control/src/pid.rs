@@ -1,0 +1,192 @@
+//! PID — the independent-joint controller a control engineer reaches for
+//! first, as the baseline the neural schemes are compared with (issue 18).
+//!
+//! ```text
+//! e(k)  = x1d(k) - x1(k)
+//! u(k)  = kp e(k) + ki I(k) + kd (v_ref(k) - x2(k)) + m a_ref(k)   (feedforward optional)
+//!         v_ref = (x1d(k+1) - x1d(k)) / T,  a_ref = (x1d(k+2) - 2 x1d(k+1) + x1d(k)) / T^2
+//! I(k+1) = I(k) + T e(k), unless u is on its bound and e would push it further
+//! ```
+//!
+//! The derivative acts on the measured velocity (and the reference's), never
+//! on the differentiated error, so a reference step does not kick. The
+//! integral stops while the torque sits on its bound in the direction the
+//! error pushes (conditional integration), and `ki I` alone is kept within
+//! the bound: no wind-up. Gains are explicit, or from a bandwidth `wn` and
+//! damping `zeta` on the rough inertia `m`: `kp = m wn^2`, `kd = 2 zeta m wn`,
+//! `ki = m wn^3 / 10` (docs/pid.md).
+
+use crate::{bound, plausible, JointController, Measurement, Output, Reference, Status};
+
+/// Gains and settings of one PID joint controller.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct PidConfig {
+    /// Proportional gain, N m/rad (N/m).
+    pub kp: f64,
+    /// Integral gain, N m/(rad s).
+    pub ki: f64,
+    /// Derivative gain on the velocity error, N m s/rad.
+    pub kd: f64,
+    /// Actuator bound u0 (N m or N).
+    pub u0: f64,
+    /// Rough inertia m (kg m² or kg): the feedforward `m a_ref`.
+    pub inertia: f64,
+    /// Add the reference acceleration through `inertia`.
+    pub feedforward: bool,
+    /// Plausibility box for measurements.
+    pub max_abs_q: f64,
+    pub max_abs_dq: f64,
+}
+
+impl PidConfig {
+    /// The gains of the bandwidth rule: `kp = m wn^2`, `kd = 2 zeta m wn`,
+    /// `ki = m wn^3 / 10`.
+    pub fn gains_from_bandwidth(inertia: f64, wn: f64, zeta: f64) -> (f64, f64, f64) {
+        (inertia * wn * wn, 2.0 * zeta * inertia * wn, inertia * wn.powi(3) / 10.0)
+    }
+
+    /// `kp`, `kd` > 0, `ki` >= 0, `u0`, `inertia` and the box > 0, all finite.
+    pub fn validate(&self) -> Result<(), PidConfigError> {
+        let positive = [
+            ("kp", self.kp),
+            ("kd", self.kd),
+            ("u0", self.u0),
+            ("inertia", self.inertia),
+            ("max_abs_q", self.max_abs_q),
+            ("max_abs_dq", self.max_abs_dq),
+        ];
+        for (name, v) in positive {
+            if !(v > 0.0 && v.is_finite()) {
+                return Err(PidConfigError::NotPositive(name));
+            }
+        }
+        if !(self.ki >= 0.0 && self.ki.is_finite()) {
+            return Err(PidConfigError::Negative("ki"));
+        }
+        Ok(())
+    }
+}
+
+/// Why a PID configuration is refused (the key is given).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum PidConfigError {
+    NotPositive(&'static str),
+    Negative(&'static str),
+}
+
+impl core::fmt::Display for PidConfigError {
+    fn fmt(&self, f: &mut core::fmt::Formatter<'_>) -> core::fmt::Result {
+        match self {
+            Self::NotPositive(k) => write!(f, "{k} must be positive and finite"),
+            Self::Negative(k) => write!(f, "{k} must be finite and >= 0"),
+        }
+    }
+}
+
+impl std::error::Error for PidConfigError {}
+
+/// The PID controller of one joint.
+pub struct Pid {
+    cfg: PidConfig,
+    /// The integral of the position error, rad s.
+    integral: f64,
+    u_prev: f64,
+}
+
+impl Pid {
+    pub fn new(cfg: PidConfig) -> Result<Self, PidConfigError> {
+        cfg.validate()?;
+        Ok(Self { cfg, integral: 0.0, u_prev: 0.0 })
+    }
+
+    /// The configuration in use.
+    pub fn config(&self) -> &PidConfig {
+        &self.cfg
+    }
+
+    fn hold(&self, m: &Measurement, r: &Reference) -> Output {
+        Output {
+            u: self.u_prev,
+            chi1: f64::NAN,
+            chi2: f64::NAN,
+            tracking_error: m.q - r.0[0],
+            ident_error: f64::NAN,
+            surface: f64::NAN,
+            status: Status::MeasurementRejected,
+        }
+    }
+}
+
+impl JointController for Pid {
+    fn step(&mut self, m: Measurement, r: Reference, period: f64) -> Output {
+        let reference_ok = r.0.iter().all(|v| v.is_finite());
+        if !plausible(&m, self.cfg.max_abs_q, self.cfg.max_abs_dq) || !reference_ok || !(period > 0.0) {
+            return self.hold(&m, &r);
+        }
+        let c = &self.cfg;
+        let [x1d0, x1d1, x1d2] = r.0;
+        let e = x1d0 - m.q;
+        let v_ref = (x1d1 - x1d0) / period;
+        let ff = if c.feedforward { c.inertia * (x1d2 - 2.0 * x1d1 + x1d0) / (period * period) } else { 0.0 };
+        let without_i = c.kp * e + c.kd * (v_ref - m.dq) + ff;
+        let v = without_i + c.ki * self.integral;
+        let u = bound(v, c.u0);
+        // Conditional integration: not while the bound holds u back in the
+        // direction this error pushes; and ki I alone never beyond the bound.
+        let blocked = v.abs() > c.u0 && v.signum() == e.signum();
+        if !blocked && c.ki > 0.0 {
+            let limit = c.u0 / c.ki;
+            self.integral = (self.integral + period * e).clamp(-limit, limit);
+        }
+        self.u_prev = u;
+        Output {
+            u,
+            chi1: f64::NAN,
+            chi2: f64::NAN,
+            tracking_error: -e,
+            ident_error: f64::NAN,
+            surface: m.dq - v_ref,
+            status: Status::Ok,
+        }
+    }
+
+    /// Nothing is predicted, so nothing is lost: the integral is kept.
+    fn resync(&mut self) {}
+
+    fn u0(&self) -> f64 {
+        self.cfg.u0
+    }
+
+    fn trace_p(&self) -> f64 {
+        0.0
+    }
+
+    fn weight_norm(&self) -> f64 {
+        0.0
+    }
+
+    fn covariance_resets(&self) -> u64 {
+        0
+    }
+
+    /// No EKF: nothing to be indefinite.
+    fn covariance_health(&self) -> crate::CovarianceHealth {
+        crate::CovarianceHealth { min_eigenvalue: f64::INFINITY, max_asymmetry: 0.0 }
+    }
+
+    /// The integral and the last output (a warm restart does not re-wind the integral from zero).
+    fn snapshot(&self) -> crate::LearnedState {
+        crate::LearnedState { scheme: "pid".into(), nets: vec![], memory: vec![self.integral, self.u_prev] }
+    }
+
+    fn restore(&mut self, s: &crate::LearnedState) -> Result<(), crate::RestoreError> {
+        crate::check_shape(s, "pid", 0, 2)?;
+        if let Some(index) = s.memory.iter().position(|v| !v.is_finite()) {
+            return Err(crate::RestoreError::Memory { index });
+        }
+        let limit = if self.cfg.ki > 0.0 { self.cfg.u0 / self.cfg.ki } else { 0.0 };
+        self.integral = s.memory[0].clamp(-limit, limit);
+        self.u_prev = bound(s.memory[1], self.cfg.u0);
+        Ok(())
+    }
+}
