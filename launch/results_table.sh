@@ -12,7 +12,7 @@ cd "$(dirname "$0")/.."
 bin="${CARGO_TARGET_DIR:-target}/release/neuromesh"
 out=$(mktemp -d)
 trap 'rm -rf "$out"' EXIT
-names=(two_dof two_dof_dnbs two_dof_mixed pa10_dnbc pa10_dnbs anat_dnbc anat_dnbs)
+names=(two_dof two_dof_dnbs two_dof_mixed two_dof_pid pa10_dnbc pa10_dnbs anat_dnbc anat_dnbs)
 for f in "${names[@]}"; do
   "$bin" run "launch/$f.toml" --clock lockstep --quiet --out "$out/run-$f" > /dev/null
   "$bin" sim "launch/$f.toml" --out "$out/sim-$f" > "$out/sim-$f.txt"

@@ -44,6 +44,16 @@ fn dnbs_mesh_tracks_as_expected() {
 }
 
 #[test]
+fn the_pid_baseline_runs_as_a_mesh_and_tracks_as_expected() {
+    let (e, _) = lockstep_run("launch/two_dof_pid.toml", "pid");
+    let results = check_complete_run(&e.out, "two_dof_pid", Against::Expected, &["pid", "pid"], 8000);
+    for r in results.as_array().unwrap() {
+        assert!(r["published_mse"].is_null(), "the dissertation has no PID figure: {r}");
+    }
+    let _ = std::fs::remove_dir_all(&e.out);
+}
+
+#[test]
 fn a_mixed_mesh_runs_one_scheme_per_joint_and_tracks() {
     let (e, _) = lockstep_run("launch/two_dof_mixed.toml", "mixed");
     check_full_run(&e, "two_dof_mixed", ["dnbc", "dnbs"], [DNBC[0], DNBS[1]]);

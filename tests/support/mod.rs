@@ -213,7 +213,7 @@ pub enum Against {
 
 /// Checks a finished run's results.json against its launch file's expected
 /// figures (`name`, see [`expected`]) and the SPEC §8 rules: every joint at
-/// or below the published MSE, the effort rule (at most 1 % of the ticks
+/// or below the published MSE (if the scheme has one), the effort rule (at most 1 % of the ticks
 /// saturated, mean |du| at most 5 % of the limit, after the first second),
 /// inside its position limits, every tick run. Returns results.json.
 pub fn check_complete_run(
@@ -234,7 +234,10 @@ pub fn check_complete_run(
         assert_eq!(r["joint"].as_u64(), Some(j as u64 + 1));
         assert_eq!(r["scheme"].as_str(), Some(schemes[j]), "{who}");
         let (mse, e) = (f("mse"), want.mse[j]);
-        assert!(mse > 0.0 && mse <= f("published_mse"), "{who}: mse {mse:e} vs published {:e}", f("published_mse"));
+        // The baseline PID has no published figure (null).
+        if let Some(p) = r["published_mse"].as_f64() {
+            assert!(mse > 0.0 && mse <= p, "{who}: mse {mse:e} vs published {p:e}");
+        }
         match against {
             Against::Expected => assert!(
                 mse <= 3.0 * e && mse >= e / 3.0,

@@ -39,17 +39,16 @@ pub struct PidConfig {
 }
 
 impl PidConfig {
-    /// The gains of the bandwidth rule: `kp = m wn^2`, `kd = 2 zeta m wn`,
-    /// `ki = m wn^3 / 10`.
+    /// The gains `(kp, ki, kd)` of the bandwidth rule: `kp = m wn^2`,
+    /// `ki = m wn^3 / 10`, `kd = 2 zeta m wn`.
     pub fn gains_from_bandwidth(inertia: f64, wn: f64, zeta: f64) -> (f64, f64, f64) {
-        (inertia * wn * wn, 2.0 * zeta * inertia * wn, inertia * wn.powi(3) / 10.0)
+        (inertia * wn * wn, inertia * wn.powi(3) / 10.0, 2.0 * zeta * inertia * wn)
     }
 
-    /// `kp`, `kd` > 0, `ki` >= 0, `u0`, `inertia` and the box > 0, all finite.
+    /// `kp` > 0, `ki`, `kd` >= 0, `u0`, `inertia` and the box > 0, all finite.
     pub fn validate(&self) -> Result<(), PidConfigError> {
         let positive = [
             ("kp", self.kp),
-            ("kd", self.kd),
             ("u0", self.u0),
             ("inertia", self.inertia),
             ("max_abs_q", self.max_abs_q),
@@ -60,8 +59,10 @@ impl PidConfig {
                 return Err(PidConfigError::NotPositive(name));
             }
         }
-        if !(self.ki >= 0.0 && self.ki.is_finite()) {
-            return Err(PidConfigError::Negative("ki"));
+        for (name, v) in [("ki", self.ki), ("kd", self.kd)] {
+            if !(v >= 0.0 && v.is_finite()) {
+                return Err(PidConfigError::Negative(name));
+            }
         }
         Ok(())
     }
@@ -188,5 +189,58 @@ impl JointController for Pid {
         self.integral = s.memory[0].clamp(-limit, limit);
         self.u_prev = bound(s.memory[1], self.cfg.u0);
         Ok(())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_bandwidth_rule_gives_kp_ki_kd_in_that_order() {
+        let (kp, ki, kd) = PidConfig::gains_from_bandwidth(2.0, 10.0, 0.7);
+        assert_eq!((kp, ki, kd), (200.0, 200.0, 28.0));
+    }
+
+    #[test]
+    fn the_integral_stops_while_the_bound_holds_the_torque_back() {
+        let cfg = PidConfig {
+            kp: 100.0,
+            ki: 50.0,
+            kd: 1.0,
+            u0: 5.0,
+            inertia: 1.0,
+            feedforward: false,
+            max_abs_q: 10.0,
+            max_abs_dq: 50.0,
+        };
+        let mut c = Pid::new(cfg).unwrap();
+        // A joint stuck 1 rad below its reference: the torque sits on +u0 and
+        // the integral must not grow behind it.
+        for _ in 0..1000 {
+            assert_eq!(c.step(Measurement::new(0.0, 0.0), Reference([1.0; 3]), 0.01).u, 5.0);
+        }
+        assert_eq!(c.integral, 0.0, "wound up behind the bound");
+        // Released below the reference: no wound-up integral drives it past.
+        let u = c.step(Measurement::new(1.0, 0.0), Reference([1.0; 3]), 0.01).u;
+        assert_eq!(u, 0.0);
+    }
+
+    #[test]
+    fn feedforward_adds_the_reference_acceleration_through_the_inertia() {
+        let cfg = PidConfig {
+            kp: 1.0,
+            ki: 0.0,
+            kd: 0.0,
+            u0: 100.0,
+            inertia: 2.0,
+            feedforward: true,
+            max_abs_q: 10.0,
+            max_abs_dq: 50.0,
+        };
+        let mut c = Pid::new(cfg).unwrap();
+        // x1d = 0, 0.01, 0.04 at T = 0.1: acceleration (0.04 - 0.02 + 0) / 0.01 = 2.
+        let u = c.step(Measurement::new(0.0, 0.0), Reference([0.0, 0.01, 0.04]), 0.1).u;
+        assert!((u - 4.0).abs() < 1e-12, "u = {u}");
     }
 }

@@ -1,12 +1,12 @@
-//! One suite for the `JointController` trait, run for every scheme (DNBC, DNBS):
+//! One suite for the `JointController` trait, run for every scheme (DNBC, DNBS, PID):
 //! the bound holds on any input, the loop converges on the nominal 2-DOF plant
 //! with a usable torque, bad measurements are refused without poisoning the
 //! weights, and the EKF covariances stay symmetric positive definite.
 
 mod common;
 
-use common::closed_loop::{dnbc_config, dnbc_pair, dnbs_config, dnbs_pair, run, LIMITS, PERIOD};
-use nm_control::{Dnbc, Dnbs, JointController, Measurement, Reference, RestoreError, Status};
+use common::closed_loop::{dnbc_config, dnbc_pair, dnbs_config, dnbs_pair, pid_config, pid_pair, run, LIMITS, PERIOD};
+use nm_control::{Dnbc, Dnbs, JointController, Measurement, Pid, Reference, RestoreError, Status};
 use nm_neural::StateError;
 
 type Factory = fn(usize) -> Box<dyn JointController>;
@@ -27,7 +27,11 @@ fn dnbs(j: usize) -> Box<dyn JointController> {
     Box::new(Dnbs::new(dnbs_config(j)).unwrap())
 }
 
-const SCHEMES: [(&str, Factory); 2] = [("dnbc", dnbc), ("dnbs", dnbs)];
+fn pid(j: usize) -> Box<dyn JointController> {
+    Box::new(Pid::new(pid_config(j)).unwrap())
+}
+
+const SCHEMES: [(&str, Factory); 3] = [("dnbc", dnbc), ("dnbs", dnbs), ("pid", pid)];
 
 /// A deterministic SplitMix64 stream of f64 in [-1, 1).
 struct Rng(u64);
@@ -70,10 +74,14 @@ fn output_never_exceeds_u0_on_any_input() {
 
 #[test]
 fn both_schemes_track_the_two_dof_reference_with_smooth_torque() {
-    // Published real-time figures (SPEC §8), rad², and the launch files
-    // whose gains common::closed_loop copies.
-    let published = [("dnbc", [8.3325e-6, 1.5e-3], "two_dof"), ("dnbs", [4.1611e-5, 1.3e-3], "two_dof_dnbs")];
-    for ((name, bound, launch), pair) in published.iter().zip([dnbc_pair(), dnbs_pair()]) {
+    // Published real-time figures (SPEC §8), rad² (the baseline PID is held
+    // to DNBC's), and the launch files whose gains common::closed_loop copies.
+    let published = [
+        ("dnbc", [8.3325e-6, 1.5e-3], "two_dof"),
+        ("dnbs", [4.1611e-5, 1.3e-3], "two_dof_dnbs"),
+        ("pid", [8.3325e-6, 1.5e-3], "two_dof_pid"),
+    ];
+    for ((name, bound, launch), pair) in published.iter().zip([dnbc_pair(), dnbs_pair(), pid_pair()]) {
         let f = run(pair, 20.0);
         let want = expected_mse(launch);
         for j in 0..2 {
@@ -259,6 +267,17 @@ fn a_mismatched_or_corrupt_snapshot_is_refused_and_changes_nothing() {
             matches!(c.restore(&other), Err(RestoreError::Scheme { .. })),
             "{name}: took another scheme's snapshot"
         );
+        if before.nets.is_empty() {
+            // PID: nothing learned but its integral and last output.
+            let mut short = before.clone();
+            short.memory.pop();
+            assert!(matches!(c.restore(&short), Err(RestoreError::Shape { .. })), "{name}: took a short memory");
+            let mut nan = before.clone();
+            nan.memory[0] = f64::NAN;
+            assert_eq!(c.restore(&nan), Err(RestoreError::Memory { index: 0 }), "{name}: took a NaN integral");
+            assert_eq!(c.snapshot(), before, "{name}: a refused snapshot changed the controller");
+            continue;
+        }
         let mut short = before.clone();
         short.nets[0].0.pop();
         let e = c.restore(&short);

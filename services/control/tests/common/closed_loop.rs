@@ -5,7 +5,7 @@
 
 use nm_control::dnbc::EkfSettings;
 use nm_control::metrics::{Figures, JointMetrics};
-use nm_control::{Dnbc, DnbcConfig, Dnbs, DnbsConfig, JointController, Measurement, Reference};
+use nm_control::{Dnbc, DnbcConfig, Dnbs, DnbsConfig, JointController, Measurement, Pid, PidConfig, Reference};
 use nm_dynamics::{ArmSimulator, TwoDofArm, TwoDofParams, TWO_DOF_ENCODERS};
 use nm_trajectory::Trajectory;
 
@@ -48,6 +48,25 @@ pub fn dnbs_config(joint: usize) -> DnbsConfig {
         max_abs_dq: 50.0,
         gain: Some(Default::default()),
     }
+}
+
+/// The PID gains of launch/two_dof_pid.toml (wn = 200 rad/s, damping 1; keep the two in step).
+pub fn pid_config(joint: usize) -> PidConfig {
+    let (kp, ki, kd) = PidConfig::gains_from_bandwidth(INERTIA[joint], 200.0, 1.0);
+    PidConfig {
+        kp,
+        ki,
+        kd,
+        u0: LIMITS[joint],
+        inertia: INERTIA[joint],
+        feedforward: false,
+        max_abs_q: 10.0,
+        max_abs_dq: 50.0,
+    }
+}
+
+pub fn pid_pair() -> Vec<Box<dyn JointController>> {
+    (0..2).map(|j| Box::new(Pid::new(pid_config(j)).unwrap()) as Box<dyn JointController>).collect()
 }
 
 pub fn dnbc_pair() -> Vec<Box<dyn JointController>> {
