@@ -10,7 +10,7 @@ mod mesh;
 mod tools;
 
 use mesh::{ctl, run};
-use tools::{bench, plot, sim};
+use tools::{bench, compare, plot, sim};
 
 use clap::{Parser, Subcommand};
 
@@ -31,6 +31,9 @@ enum Command {
     Run(run::RunArgs),
     /// Run a launch file in one process, no IPC (tuning; the compute lower bound).
     Sim(sim::SimArgs),
+    /// Every scheme (DNBC, DNBS, PID) under every condition (nominal, delay, motor lag, encoder
+    /// noise, payload, inertia x2) on a launch file's robot, in one process: a table, compare.json, compare.png.
+    Compare(compare::CompareArgs),
     /// Control a running mesh: status, kill or restart a joint's controller, stop.
     Ctl(ctl::CtlArgs),
     /// A run's results as PNG figures: per joint tracking, error and torque (no viewer needed).
@@ -53,6 +56,7 @@ fn main() -> std::process::ExitCode {
     let (who, result) = match &cli.command {
         Command::Run(a) => ("neuromesh", run::run(a)),
         Command::Sim(a) => ("neuromesh sim", sim::sim(a)),
+        Command::Compare(a) => ("neuromesh compare", compare::compare(a)),
         Command::Ctl(a) => ("neuromesh ctl", ctl::ctl(a)),
         Command::Bench(a) => ("neuromesh bench", bench::bench(a)),
         Command::AnatDevice(a) => ("anat device", nm_anat_device::run(a)),

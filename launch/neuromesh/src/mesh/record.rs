@@ -13,7 +13,7 @@ use nm_trajectory::Trajectory;
 use serde::Serialize;
 
 /// One joint's line of `results.json`.
-#[derive(Debug, Serialize)]
+#[derive(Debug, Clone, Serialize)]
 pub struct JointResult {
     pub joint: usize,
     pub scheme: String,

@@ -1,6 +1,8 @@
-//! Offline tools, no mesh: a launch file run in one process (`sim`), a run's
-//! figures as PNGs (`plot`), the benchmarks (`bench`, forwarded to `nm-bench`).
+//! Offline tools, no mesh: a launch file run in one process (`sim`), every
+//! scheme under every condition in one process (`compare`), a run's figures
+//! as PNGs (`plot`), the benchmarks (`bench`, forwarded to `nm-bench`).
 
 pub mod bench;
+pub mod compare;
 pub mod plot;
 pub mod sim;

@@ -33,7 +33,7 @@ const FONTS: [&str; 4] = [
     "/usr/share/fonts/liberation-sans/LiberationSans-Regular.ttf",
 ];
 
-fn load_font(given: Option<&Path>) -> anyhow::Result<()> {
+pub(crate) fn load_font(given: Option<&Path>) -> anyhow::Result<()> {
     let path = match given {
         Some(p) => p.to_path_buf(),
         None => FONTS.iter().map(PathBuf::from).find(|p| p.exists()).ok_or_else(|| {

@@ -15,7 +15,7 @@ use nm_joint::step::{build_controller, Stepper};
 use nm_runtime::{monotonic_ns, Histogram};
 use nm_trajectory::Trajectory;
 
-use crate::mesh::record::{table, write_results, Recorder};
+use crate::mesh::record::{table, write_results, JointResult, Recorder, RunResult};
 
 /// Arguments of `neuromesh sim`.
 #[derive(Debug, Clone, clap::Args)]
@@ -152,21 +152,34 @@ pub fn sim(args: &SimArgs) -> anyhow::Result<()> {
         launch.scale_inertia(f).map_err(|e| anyhow::anyhow!("--inertia-scale: {e}"))?;
     }
     launch.validate(&args.launch.display().to_string())?;
-    std::fs::create_dir_all(&args.out).with_context(|| format!("cannot create {}", args.out.display()))?;
+    let (joints, run) = run_in_process(&launch, &args.out, args.time_steps)?;
+    println!("{}", table(&joints, &run));
+    println!("results: {}", args.out.join("results.json").display());
+    Ok(())
+}
+
+/// Run a checked launch file in this process and write results.json,
+/// run.json and timeseries.csv (and step_ns.json with `time_steps`) into `out`.
+pub fn run_in_process(
+    launch: &nm_config::Launch,
+    out: &std::path::Path,
+    time_steps: bool,
+) -> anyhow::Result<(Vec<JointResult>, RunResult)> {
+    std::fs::create_dir_all(out).with_context(|| format!("cannot create {}", out.display()))?;
     let n = launch.joint.len();
     let joints = (0..n)
         .map(|j| {
-            Ok(Stepper::new(build_controller(&launch, j).with_context(|| format!("joint {}", j + 1))?, j as u32 + 1))
+            Ok(Stepper::new(build_controller(launch, j).with_context(|| format!("joint {}", j + 1))?, j as u32 + 1))
         })
         .collect::<anyhow::Result<Vec<_>>>()?;
-    let trajectory = nm_reference::trajectory(&launch);
-    let recorder = Recorder::new(&launch, trajectory.clone(), &args.out)?;
+    let trajectory = nm_reference::trajectory(launch);
+    let recorder = Recorder::new(launch, trajectory.clone(), out)?;
     let plant_ns = Rc::new(RefCell::new(step_histogram()));
-    let mut plant = nm_gateway::build_plant(&launch)?;
-    if args.time_steps {
+    let mut plant = nm_gateway::build_plant(launch)?;
+    if time_steps {
         plant = Box::new(TimedPlant { plant, ns: plant_ns.clone() });
     }
-    let timing = args.time_steps.then(|| (0..n).map(|_| step_histogram()).collect());
+    let timing = time_steps.then(|| (0..n).map(|_| step_histogram()).collect());
     let mut x = InProcess {
         joints,
         trajectory,
@@ -175,9 +188,9 @@ pub fn sim(args: &SimArgs) -> anyhow::Result<()> {
         recorder,
         timing,
     };
-    Tick::new(&launch, plant).run(&mut x)?;
-    let (joints, run) = x.recorder.finish(&launch, "in-process", &[])?;
-    write_results(&args.out, &joints, &run)?;
+    Tick::new(launch, plant).run(&mut x)?;
+    let (joints, run) = x.recorder.finish(launch, "in-process", &[])?;
+    write_results(out, &joints, &run)?;
     if let Some(timing) = &x.timing {
         let controllers = timing
             .iter()
@@ -189,11 +202,9 @@ pub fn sim(args: &SimArgs) -> anyhow::Result<()> {
             })
             .collect();
         let t = StepTimes { plant: Quantiles::of(&plant_ns.borrow()), controllers };
-        let path = args.out.join("step_ns.json");
+        let path = out.join("step_ns.json");
         std::fs::write(&path, serde_json::to_string_pretty(&t)? + "\n")
             .with_context(|| format!("cannot write {}", path.display()))?;
     }
-    println!("{}", table(&joints, &run));
-    println!("results: {}", args.out.join("results.json").display());
-    Ok(())
+    Ok((joints, run))
 }
