@@ -292,9 +292,8 @@ pub fn compare(args: &CompareArgs) -> anyhow::Result<()> {
         duration: launch.run.duration,
         period: launch.run.period,
         conditions: CONDITIONS.iter().map(|(n, m)| Condition { name: n.to_string(), meaning: m.to_string() }).collect(),
-        pid_sweep: format!(
-            "per condition, wn = 5·√2^i rad/s up to wn T = 0.75 (damping 1, kp = m wn², kd = 2 m wn, ki = m wn³/10 on each joint's rough inertia); the wn with the lowest geometric-mean MSE over the joints among those inside the effort rule on every joint"
-        ),
+        pid_sweep: "per condition, wn = 5·√2^i rad/s up to wn T = 0.75 (damping 1, kp = m wn², kd = 2 m wn, ki = m wn³/10 on each joint's rough inertia); the wn with the lowest geometric-mean MSE over the joints among those inside the effort rule on every joint"
+            .to_string(),
         rows,
     };
     print_table(&c);
