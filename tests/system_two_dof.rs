@@ -143,3 +143,39 @@ fn a_run_becomes_one_png_figure_per_joint() {
     let o = std::process::Command::new(NEUROMESH).arg("plot").arg("/nonexistent-run").output().unwrap();
     assert!(!o.status.success() && String::from_utf8_lossy(&o.stderr).contains("/nonexistent-run"));
 }
+
+#[test]
+fn compare_runs_every_scheme_under_every_condition_and_writes_its_table() {
+    let out = std::env::temp_dir().join(unique_mesh("compare"));
+    let o = std::process::Command::new(NEUROMESH)
+        .current_dir(repo())
+        .args(["compare", "launch/two_dof.toml", "--duration", "2", "--out"])
+        .arg(&out)
+        .output()
+        .unwrap();
+    let stdout = String::from_utf8_lossy(&o.stdout);
+    assert!(o.status.success(), "compare failed: {}\n{stdout}", String::from_utf8_lossy(&o.stderr));
+    assert!(stdout.contains("condition") && stdout.contains("effort rule"), "{stdout}");
+    let c = json(&out, "compare.json");
+    let rows = c["rows"].as_array().unwrap();
+    let row = |scheme: &str, cond: &str| {
+        rows.iter()
+            .find(|r| r["scheme"] == scheme && r["condition"] == cond)
+            .unwrap_or_else(|| panic!("no {scheme} / {cond} row"))
+    };
+    let conditions = ["nominal", "delay", "motor_lag", "encoder_noise", "payload", "inertia_x2"];
+    assert_eq!(rows.len(), 3 * conditions.len());
+    for cond in conditions {
+        for scheme in ["dnbc", "dnbs", "pid"] {
+            assert_eq!(row(scheme, cond)["joints"].as_array().unwrap().len(), 2, "{scheme} / {cond}");
+        }
+        assert!(row("pid", cond)["bandwidth"].as_f64().unwrap() > 0.0, "the sweep chose no bandwidth");
+    }
+    assert_eq!(row("dnbs", "nominal")["gains_from"], "launch/two_dof_dnbs.toml", "DNBS's gains come from the file beside");
+    // The conditions act: one period of delay costs DNBC far more than nothing.
+    let mse = |r: &serde_json::Value| r["joints"][1]["mse"].as_f64().unwrap();
+    assert!(mse(row("dnbc", "delay")) > 10.0 * mse(row("dnbc", "nominal")));
+    assert!(std::fs::metadata(out.join("compare.png")).unwrap().len() > 10_000, "no figure");
+    assert!(out.join("runs/dnbc-delay/timeseries.csv").exists(), "the runs themselves are kept");
+    let _ = std::fs::remove_dir_all(&out);
+}
