@@ -171,7 +171,11 @@ fn compare_runs_every_scheme_under_every_condition_and_writes_its_table() {
         }
         assert!(row("pid", cond)["bandwidth"].as_f64().unwrap() > 0.0, "the sweep chose no bandwidth");
     }
-    assert_eq!(row("dnbs", "nominal")["gains_from"], "launch/two_dof_dnbs.toml", "DNBS's gains come from the file beside");
+    assert_eq!(
+        row("dnbs", "nominal")["gains_from"],
+        "launch/two_dof_dnbs.toml",
+        "DNBS's gains come from the file beside"
+    );
     // The conditions act: one period of delay costs DNBC far more than nothing.
     let mse = |r: &serde_json::Value| r["joints"][1]["mse"].as_f64().unwrap();
     assert!(mse(row("dnbc", "delay")) > 10.0 * mse(row("dnbc", "nominal")));
