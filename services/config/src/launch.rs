@@ -471,6 +471,9 @@ pub struct DnbcSection {
     /// The velocity block's input gain learned on-line (docs/dnbc.md).
     #[serde(default)]
     pub gain: GainSection,
+    /// Periods of actuation delay the controller compensates (0 or 1; docs/dnbc.md).
+    #[serde(default)]
+    pub delay_ticks: u32,
 }
 
 /// `[joint.dnbc] gain = { learn, p0, q, min, max }`: the input gain
@@ -974,6 +977,7 @@ impl Launch {
             // trajectory shape is 0 at t = 0), not where the plant is.
             chi1_0: self.reference.offsets.get(j).copied().unwrap_or(0.0),
             gain: d.gain.learning(),
+            delay_ticks: d.delay_ticks,
         })
     }
 }

@@ -74,6 +74,9 @@ pub struct DnbcConfig {
     pub chi1_0: f64,
     /// Learn the input gain on-line (`None`: the dissertation's fixed `w2' = T/m`).
     pub gain: Option<GainLearning>,
+    /// Periods between computing a command and its acting on the plant that
+    /// the controller compensates (0 or 1; docs/dnbc.md "Delay").
+    pub delay_ticks: u32,
 }
 
 /// Why a DNBC configuration is refused.
@@ -87,6 +90,8 @@ pub enum DnbcConfigError {
     Ekf(&'static str, EkfConfigError),
     /// The input-gain learning settings are invalid.
     Gain(GainError),
+    /// A compensated delay other than 0 or 1 period.
+    Delay(u32),
 }
 
 impl core::fmt::Display for DnbcConfigError {
@@ -96,6 +101,7 @@ impl core::fmt::Display for DnbcConfigError {
             Self::NotPositive(k) => write!(f, "{k} must be positive and finite"),
             Self::Ekf(b, e) => write!(f, "{b}: {e}"),
             Self::Gain(e) => write!(f, "{e}"),
+            Self::Delay(d) => write!(f, "delay_ticks = {d}: DNBC compensates 0 or 1 period of delay"),
         }
     }
 }
@@ -120,6 +126,9 @@ pub struct Dnbc {
     /// after a lost prediction, the measurement itself).
     started: bool,
     u_prev: f64,
+    /// delay_ticks = 1: the torque the plant reported applied last step (it
+    /// acted during the period the pending prediction spans).
+    applied_prev: f64,
 }
 
 fn ekf(len: usize, s: &EkfSettings, name: &'static str) -> Result<EkfTrainer, DnbcConfigError> {
@@ -155,6 +164,9 @@ impl DnbcConfig {
             .validate()
             .map_err(|e| DnbcConfigError::Ekf("ekf1", e))?;
         crate::velocity::ekf_config(&self.ekf2, None).validate().map_err(|e| DnbcConfigError::Ekf("ekf2", e))?;
+        if self.delay_ticks > 1 {
+            return Err(DnbcConfigError::Delay(self.delay_ticks));
+        }
         self.gain.map_or(Ok(()), |g| g.validate()).map_err(DnbcConfigError::Gain)
     }
 }
@@ -176,6 +188,7 @@ impl Dnbc {
             chi1: None,
             started: false,
             u_prev: 0.0,
+            applied_prev: f64::NAN,
         })
     }
 
@@ -244,11 +257,62 @@ impl Dnbc {
     }
 }
 
+impl Dnbc {
+    /// The block-control law at state (x1, x2) with the identifier's
+    /// estimates (chi1, chi2) and the reference window r: (u, surface).
+    fn law(&self, x: (f64, f64), chi: (f64, f64), r: [f64; 3], period: f64) -> (f64, f64) {
+        let [x1d0, x1d1, x1d2] = r;
+        let (drift1, z1) = self.drift1(x.0);
+        let x2d = self.pseudo_control(drift1, chi.0, x1d0, x1d1, period);
+        let chi1_next = x.0 + period * x.1 + self.ekf1.predict(&z1);
+        let x2d_next = self.pseudo_control(self.drift1(chi1_next).0, chi1_next, x1d1, x1d2, period);
+        let surface = chi.1 - x2d;
+        let (drift2, _) = self.vel.drift(x.0, x.1);
+        let u_eq = (x2d_next + self.cfg.k2 * surface - drift2) / self.vel.input_gain(period);
+        (bound(u_eq, self.cfg.u0), surface)
+    }
+
+    /// delay_ticks = 1: the command computed now acts during the next
+    /// period, while the previous one acts during this. The identifier
+    /// predicts the next state with the torque in flight (and learns against
+    /// it), and the law is the undelayed one, one step ahead: at that
+    /// predicted state, against the reference one period later (its third
+    /// value extrapolated, quadratically).
+    fn step_delayed(&mut self, m: Measurement, r: Reference, period: f64) -> Output {
+        let applied = std::mem::replace(&mut self.applied_prev, m.applied);
+        let chi2 = self.vel.learn(m.dq, applied, period);
+        let (chi1, chi2) = match (self.chi1.take(), chi2) {
+            (Some(chi1), Some(chi2)) => {
+                self.ekf1.update(&self.z1_prev, m.q - chi1);
+                (chi1, chi2)
+            }
+            _ if self.started => (m.q, m.dq),
+            _ => (self.cfg.chi1_0, 0.0),
+        };
+        let (x1, x2) = (m.q, m.dq);
+        let (_, z1) = self.drift1(x1);
+        let chi1_next = x1 + period * x2 + self.ekf1.predict(&z1);
+        let (drift2, z2) = self.vel.drift(x1, x2);
+        let chi2_next = self.vel.commit(z2, drift2, self.u_prev, period);
+        let [x1d0, x1d1, x1d2] = r.0;
+        let ahead = [x1d1, x1d2, 3.0 * x1d2 - 3.0 * x1d1 + x1d0];
+        let (u, surface) = self.law((chi1_next, chi2_next), (chi1_next, chi2_next), ahead, period);
+        self.chi1 = Some(chi1_next);
+        self.z1_prev = z1;
+        self.u_prev = u;
+        self.started = true;
+        Output { u, chi1, chi2, tracking_error: x1 - x1d0, ident_error: m.q - chi1, surface, status: Status::Ok }
+    }
+}
+
 impl JointController for Dnbc {
     fn step(&mut self, m: Measurement, r: Reference, period: f64) -> Output {
         let reference_ok = r.0.iter().all(|v| v.is_finite());
         if !plausible(&m, self.cfg.max_abs_q, self.cfg.max_abs_dq) || !reference_ok || !(period > 0.0) {
             return self.hold(&m, &r);
+        }
+        if self.cfg.delay_ticks == 1 {
+            return self.step_delayed(m, r, period);
         }
         let (chi1, chi2, e1) = self.learn(&m, period);
         let [x1d0, x1d1, x1d2] = r.0;

@@ -260,6 +260,7 @@ fn error_key(e: &nm_control::dnbc::DnbcConfigError) -> String {
         E::GainOutOfRange(k) | E::NotPositive(k) => (*k).to_string(),
         E::Ekf(b, _) => (*b).to_string(),
         E::Gain(_) => "gain".to_string(),
+        E::Delay(_) => "delay_ticks".to_string(),
     }
 }
 

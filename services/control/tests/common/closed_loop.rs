@@ -29,6 +29,7 @@ pub fn dnbc_config(joint: usize) -> DnbcConfig {
         max_abs_dq: 50.0,
         chi1_0: 0.0,
         gain: Some(Default::default()),
+        delay_ticks: 0,
     }
 }
 
