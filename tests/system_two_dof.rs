@@ -163,7 +163,7 @@ fn compare_runs_every_scheme_under_every_condition_and_writes_its_table() {
             .find(|r| r["scheme"] == scheme && r["condition"] == cond)
             .unwrap_or_else(|| panic!("no {scheme} / {cond} row"))
     };
-    let conditions = ["nominal", "delay", "motor_lag", "encoder_noise", "payload", "inertia_x2"];
+    let conditions = ["nominal", "delay", "delay_known", "motor_lag", "encoder_noise", "payload", "inertia_x2"];
     assert_eq!(rows.len(), 3 * conditions.len());
     for cond in conditions {
         for scheme in ["dnbc", "dnbs", "pid"] {

@@ -526,6 +526,9 @@ pub struct DnbsSection {
     /// The input gain learned on-line, the control scaled by it (docs/dnbs.md).
     #[serde(default)]
     pub gain: GainSection,
+    /// Periods of actuation delay the controller compensates (0 or 1; docs/dnbs.md).
+    #[serde(default)]
+    pub delay_ticks: u32,
 }
 
 /// `[joint.pid]`: PID gains (see docs/pid.md), explicit (`kp`, `ki`, `kd`)
@@ -936,6 +939,7 @@ impl Launch {
             max_abs_q: d.max_abs_q,
             max_abs_dq: d.max_abs_dq,
             gain: d.gain.learning(),
+            delay_ticks: d.delay_ticks,
         })
     }
 

@@ -66,6 +66,8 @@ pub struct DnbsConfig {
     /// Learn the input gain on-line and scale the control by it (`None`:
     /// the nominal law's inertia is taken as exact). docs/dnbs.md.
     pub gain: Option<GainLearning>,
+    /// Periods of actuation delay compensated (0 or 1; docs/dnbs.md "Delay").
+    pub delay_ticks: u32,
 }
 
 /// The gain estimator's velocity predictor: DNBC's second block with its
@@ -101,6 +103,9 @@ impl DnbsConfig {
         for (name, s, len) in [("ekf1", &self.ekf1, Z1_LEN), ("ekf2", &self.ekf2, Z2_LEN)] {
             EkfConfig::uniform(len, s.p0, s.q, s.r, s.eta).validate().map_err(|e| ConfigError::Ekf(name, e))?;
         }
+        if self.delay_ticks > 1 {
+            return Err(ConfigError::Delay(self.delay_ticks));
+        }
         self.gain.map_or(Ok(()), |g| g.validate()).map_err(ConfigError::Gain)
     }
 }
@@ -117,8 +122,13 @@ pub struct Dnbs {
     /// Sample period the initial weights were built for (set at the first step).
     period: Option<f64>,
     u_prev: f64,
-    /// The input-gain estimator (None: the gain is taken as exact).
+    /// The input-gain estimator and, with a delay, the predictor of the next
+    /// velocity (None: no delay and the gain taken as exact).
     vel: Option<VelocityModel>,
+    /// delay_ticks = 1: the outputs of the last two steps (oldest first),
+    /// judged two periods later, and the torque reported applied last step.
+    in_flight: [Option<([f64; Z1_LEN], [f64; Z2_LEN], f64, f64)>; 2],
+    applied_prev: f64,
     /// +1: the convergent convention (docs/dnbs.md); -1: the dissertation's
     /// literal `w - eta K e1` on the first network, kept only to show it diverge.
     sign1: f64,
@@ -153,13 +163,16 @@ impl Dnbs {
             prev: None,
             period: None,
             u_prev: 0.0,
-            vel: match cfg.gain {
-                Some(g) => Some(
-                    VelocityModel::new(cfg.inertia, VELOCITY_BETA_Q, cfg.beta_dq, &VELOCITY_EKF, Some(g))
+            vel: if cfg.gain.is_some() || cfg.delay_ticks > 0 {
+                Some(
+                    VelocityModel::new(cfg.inertia, VELOCITY_BETA_Q, cfg.beta_dq, &VELOCITY_EKF, cfg.gain)
                         .map_err(|e| ConfigError::Ekf("gain", e))?,
-                ),
-                None => None,
+                )
+            } else {
+                None
             },
+            in_flight: [None; 2],
+            applied_prev: f64::NAN,
             sign1: 1.0,
         })
     }
@@ -227,8 +240,49 @@ impl Dnbs {
         [&self.net1, &self.net2].into_iter().chain(self.vel.as_ref().map(VelocityModel::ekf))
     }
 
+    /// delay_ticks = 1: the command computed now acts during the next period.
+    /// The law is the undelayed one, one step ahead: at the state predicted
+    /// for the next sample (the velocity block with the torque in flight),
+    /// against the reference one period later (third value extrapolated);
+    /// each step's outputs are judged by the sample two periods later.
+    fn step_delayed(&mut self, m: Measurement, r: Reference, t: f64) -> Output {
+        let judged = self.in_flight[0].take();
+        self.in_flight[0] = self.in_flight[1].take();
+        if let Some((z1, z2, alpha1, u)) = judged {
+            if u.abs() < self.cfg.u0 * (1.0 - 1e-9) {
+                self.net1.update(&z1, self.sign1 * (r.0[0] - m.q) / (2.0 * t));
+                self.net2.update(&z2, -self.cfg.inertia * (m.dq - alpha1) / t);
+            }
+        }
+        let applied = std::mem::replace(&mut self.applied_prev, m.applied);
+        let vel = self.vel.as_mut().expect("a delayed DNBS always has its velocity block");
+        vel.learn(m.dq, applied, t);
+        let (drift, zv) = vel.drift(m.q, m.dq);
+        let x2 = vel.commit(zv, drift, self.u_prev, t);
+        let g = vel.gain_ratio();
+        let x1 = m.q + t * m.dq;
+        let [r0, r1, r2] = r.0;
+        let ahead = Reference([r1, r2, 3.0 * r2 - 3.0 * r1 + r0]);
+        let z1 = self.z1(x1, &ahead);
+        let alpha1 = self.net1.predict(&z1);
+        let z2 = self.z2(x1, x2, alpha1);
+        let u = bound(self.net2.predict(&z2) / g, self.cfg.u0);
+        self.in_flight[1] = Some((z1, z2, alpha1, u));
+        self.u_prev = u;
+        Output {
+            u,
+            chi1: f64::NAN,
+            chi2: f64::NAN,
+            tracking_error: m.q - r0,
+            ident_error: f64::NAN,
+            surface: x2 - alpha1,
+            status: Status::Ok,
+        }
+    }
+
     fn hold(&mut self, m: &Measurement, r: &Reference) -> Output {
         self.prev = None;
+        self.in_flight = [None; 2];
         if let Some(v) = &mut self.vel {
             v.forget();
         }
@@ -253,6 +307,10 @@ impl JointController for Dnbs {
         if self.period != Some(period) {
             self.nominal_weights(period);
             self.prev = None;
+            self.in_flight = [None; 2];
+        }
+        if self.cfg.delay_ticks == 1 {
+            return self.step_delayed(m, r, period);
         }
         self.learn(&m, &r, period);
         let z1 = self.z1(m.q, &r);
@@ -284,6 +342,7 @@ impl JointController for Dnbs {
 
     fn resync(&mut self) {
         self.prev = None;
+        self.in_flight = [None; 2];
         if let Some(v) = &mut self.vel {
             v.forget();
         }
@@ -312,6 +371,7 @@ impl JointController for Dnbs {
         self.period = Some(period);
         self.u_prev = crate::bound(s.memory[1], self.cfg.u0);
         self.prev = None;
+        self.in_flight = [None; 2];
         Ok(())
     }
 

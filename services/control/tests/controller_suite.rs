@@ -350,3 +350,33 @@ fn without_learning_its_input_gain_dnbc_chatters_when_the_inertia_is_guessed_dou
     eprintln!("fixed gain, inertia x2: joint 2 saturated {}, mean |du| {}", f[1].saturated_fraction, f[1].mean_abs_du);
     assert!(f[1].saturated_fraction > 0.1 && f[1].mean_abs_du > 0.2, "joint 2: {:?}", f[1]);
 }
+
+#[test]
+fn told_of_a_one_period_delay_both_neural_schemes_track_smoothly_and_untold_they_chatter() {
+    use common::closed_loop::run_delayed;
+    for scheme in ["dnbc", "dnbs"] {
+        let nominal = run(scaled_pair(scheme, 1.0, true), 20.0);
+        let told: Vec<Box<dyn JointController>> = (0..2)
+            .map(|j| -> Box<dyn JointController> {
+                if scheme == "dnbc" {
+                    Box::new(Dnbc::new(nm_control::DnbcConfig { delay_ticks: 1, ..dnbc_config(j) }).unwrap())
+                } else {
+                    Box::new(Dnbs::new(nm_control::DnbsConfig { delay_ticks: 1, ..dnbs_config(j) }).unwrap())
+                }
+            })
+            .collect();
+        let f = run_delayed(told, 20.0);
+        let untold = run_delayed(scaled_pair(scheme, 1.0, true), 20.0);
+        for j in 0..2 {
+            let who = format!("{scheme} joint {}", j + 1);
+            let (f, n, u) = (&f[j], &nominal[j], &untold[j]);
+            eprintln!(
+                "{who}, delay 1: told mse {:e} (no delay {:e}), saturated {}, mean |du| {}; untold saturated {}",
+                f.mse, n.mse, f.saturated_fraction, f.mean_abs_du, u.saturated_fraction
+            );
+            assert!(f.mse <= 10.0 * n.mse, "{who}: mse {:e} above 10x the undelayed {:e}", f.mse, n.mse);
+            assert!(f.saturated_fraction <= 0.01 && f.mean_abs_du <= 0.05, "{who}: {f:?}");
+            assert!(u.saturated_fraction > 0.1, "{who}: the untold controller did not chatter: the test shows nothing");
+        }
+    }
+}

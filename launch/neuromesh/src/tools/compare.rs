@@ -32,9 +32,10 @@ pub struct CompareArgs {
 }
 
 /// The conditions, in table order: a name, and what it does to a launch file.
-const CONDITIONS: [(&str, &str); 6] = [
+const CONDITIONS: [(&str, &str); 7] = [
     ("nominal", "the launch file as it is"),
-    ("delay", "[plant] delay_ticks = 1: every command acts one period late"),
+    ("delay", "[plant] delay_ticks = 1: every command acts one period late; the controllers are not told"),
+    ("delay_known", "the same delay, and every DNBC and DNBS joint told delay_ticks = 1 (PID: as delay)"),
     ("motor_lag", "[plant] motor_lag = T: a first-order torque lag of one period"),
     ("encoder_noise", "[plant] encoder_noise = 2: white noise of 2 counts RMS on every encoder"),
     ("payload", "[plant] payload = the last link's mass: the last link carries twice its mass"),
@@ -62,6 +63,17 @@ fn condition(launch: &Launch, name: &str) -> anyhow::Result<Launch> {
     match name {
         "nominal" => {}
         "delay" => l.plant.delay_ticks = 1,
+        "delay_known" => {
+            l.plant.delay_ticks = 1;
+            for j in &mut l.joint {
+                if let Some(d) = &mut j.dnbc {
+                    d.delay_ticks = 1;
+                }
+                if let Some(d) = &mut j.dnbs {
+                    d.delay_ticks = 1;
+                }
+            }
+        }
         "motor_lag" => l.plant.motor_lag = l.run.period,
         "encoder_noise" => l.plant.encoder_noise = 2.0,
         "payload" => l.plant.payload = l.robot().link.last().map_or(0.0, |link| link.mass),

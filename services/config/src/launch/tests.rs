@@ -189,3 +189,19 @@ fn the_realism_keys_are_range_checked_and_refused_on_the_serial_link() {
     assert_eq!(e.key, "plant", "{e}");
     assert!(e.to_string().contains("simulated plant only"), "{e}");
 }
+
+#[test]
+fn a_compensated_delay_other_than_0_or_1_is_refused_by_key() {
+    let l = parse(
+        &GOOD.replace("k1 = 0.95             # position block", "delay_ticks = 1\nk1 = 0.95 # position block"),
+        "two_dof.toml",
+    )
+    .unwrap();
+    assert_eq!(l.dnbc_config(0).unwrap().delay_ticks, 1);
+    let e = parse(
+        &GOOD.replace("k1 = 0.95             # position block", "delay_ticks = 2\nk1 = 0.95 # position block"),
+        "two_dof.toml",
+    )
+    .unwrap_err();
+    assert_eq!((e.joint, e.key.as_str()), (Some(1), "dnbc.delay_ticks"), "{e}");
+}

@@ -48,6 +48,7 @@ pub fn dnbs_config(joint: usize) -> DnbsConfig {
         max_abs_q: 10.0,
         max_abs_dq: 50.0,
         gain: Some(Default::default()),
+        delay_ticks: 0,
     }
 }
 
@@ -98,6 +99,23 @@ pub fn run_on(
     start: f64,
     duration: f64,
 ) -> Vec<Figures> {
+    run_delayed_on(sim, ctl, start, duration, false)
+}
+
+/// [`run`] on a plant whose drives apply each command one period late.
+pub fn run_delayed(mut ctl: Vec<Box<dyn JointController>>, duration: f64) -> Vec<Figures> {
+    run_delayed_on(&mut new_plant(), &mut ctl, 0.0, duration, true)
+}
+
+/// [`run_on`], the commands applied one period late if `delayed`.
+pub fn run_delayed_on(
+    sim: &mut ArmSimulator<TwoDofArm>,
+    ctl: &mut [Box<dyn JointController>],
+    start: f64,
+    duration: f64,
+    delayed: bool,
+) -> Vec<Figures> {
+    let mut in_flight = [0.0; 2];
     let tr = Trajectory::two_dof();
     let mut met: Vec<_> = (0..2).map(|j| JointMetrics::new(LIMITS[j], start + 1.0)).collect();
     let first = (start / PERIOD).round() as u64;
@@ -112,7 +130,8 @@ pub fn run_on(
             u[j] = ctl[j].step(Measurement::new(qm[j], dqm[j]), r, PERIOD).u;
             met[j].add(t, sim.q()[j] - r.0[0], u[j]);
         }
-        if !sim.step(&u, PERIOD) {
+        let acting = if delayed { std::mem::replace(&mut in_flight, u) } else { u };
+        if !sim.step(&acting, PERIOD) {
             // The arm left any sane state (a diverging controller): report infinite error.
             return met.iter().map(|m| Figures { mse: f64::INFINITY, ..m.figures() }).collect();
         }
