@@ -110,6 +110,10 @@ impl DnbsConfig {
     }
 }
 
+/// One step's regressors, virtual control and control, kept until the
+/// sample that judges them.
+type Outputs = ([f64; Z1_LEN], [f64; Z2_LEN], f64, f64);
+
 /// The DNBS controller of one joint.
 pub struct Dnbs {
     cfg: DnbsConfig,
@@ -127,7 +131,7 @@ pub struct Dnbs {
     vel: Option<VelocityModel>,
     /// delay_ticks = 1: the outputs of the last two steps (oldest first),
     /// judged two periods later, and the torque reported applied last step.
-    in_flight: [Option<([f64; Z1_LEN], [f64; Z2_LEN], f64, f64)>; 2],
+    in_flight: [Option<Outputs>; 2],
     applied_prev: f64,
     /// +1: the convergent convention (docs/dnbs.md); -1: the dissertation's
     /// literal `w - eta K e1` on the first network, kept only to show it diverge.
