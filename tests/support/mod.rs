@@ -176,11 +176,10 @@ pub fn json(out: &std::path::Path, name: &str) -> serde_json::Value {
 }
 
 /// The expected figures of one launch file (tests/expected.toml, measured by
-/// launch/expected_figures.sh): per joint MSE and effort.
+/// launch/expected_figures.sh): per joint MSE (the file also records the
+/// effort, which the tests hold to the SPEC §8 rule instead).
 pub struct Expected {
     pub mse: Vec<f64>,
-    pub saturated: Vec<f64>,
-    pub mean_du: Vec<f64>,
 }
 
 /// The expected figures of `name` (the launch file's stem, e.g. "two_dof").
@@ -198,7 +197,7 @@ pub fn expected(name: &str) -> Expected {
             .map(|v| v.as_float().unwrap_or_else(|| panic!("{}: [{name}] {key}: {v} is not a number", path.display())))
             .collect()
     };
-    Expected { mse: list("mse"), saturated: list("saturated"), mean_du: list("mean_du") }
+    Expected { mse: list("mse") }
 }
 
 /// What a run's MSE is held to.

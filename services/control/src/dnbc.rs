@@ -203,12 +203,6 @@ impl Dnbc {
         z
     }
 
-    /// The learned input gain as a multiple of the a-priori T/m (1 if
-    /// fixed): the controller now sees the joint's inertia as `inertia / g`.
-    pub fn gain_ratio(&self) -> f64 {
-        self.vel.gain_ratio()
-    }
-
     /// The position block's drift at x1, `x1 + w1^T z1(x1)`, with its regressor.
     fn drift1(&self, x1: f64) -> (f64, [f64; Z1_LEN]) {
         let z1 = self.z1(x1);
@@ -226,8 +220,10 @@ impl Dnbc {
     /// If the plant reports that another control than ours was applied (a
     /// fallback), the velocity prediction is corrected to the applied one
     /// first, so the network does not learn the difference as plant behaviour.
-    fn learn(&mut self, m: &Measurement, period: f64) -> (f64, f64, f64) {
-        let chi2 = self.vel.learn(m.dq, m.applied, period);
+    /// `applied` is the torque that acted over the period the pending
+    /// prediction spans (without delay: the one reported with `m`).
+    fn learn(&mut self, m: &Measurement, applied: f64, period: f64) -> (f64, f64, f64) {
+        let chi2 = self.vel.learn(m.dq, applied, period);
         let (chi1, chi2) = match (self.chi1.take(), chi2) {
             (Some(chi1), Some(chi2)) => {
                 self.ekf1.update(&self.z1_prev, m.q - chi1);
@@ -245,31 +241,36 @@ impl Dnbc {
         let chi1 = self.chi1.take().unwrap_or(f64::NAN);
         let chi2 = self.vel.pending().unwrap_or(f64::NAN);
         self.vel.forget();
-        Output {
-            u: self.u_prev,
-            chi1,
-            chi2,
-            tracking_error: m.q - r.0[0],
-            ident_error: f64::NAN,
-            surface: f64::NAN,
-            status: Status::MeasurementRejected,
-        }
+        Output::rejected(self.u_prev, chi1, chi2, m.q - r.0[0])
     }
 }
 
+/// What the block-control law computes at a state: the bounded control, the
+/// sliding surface, and the identifier's regressors and predictions there.
+struct Law {
+    u: f64,
+    surface: f64,
+    z1: [f64; Z1_LEN],
+    chi1_next: f64,
+    drift2: f64,
+    z2: [f64; crate::velocity::LEN],
+}
+
 impl Dnbc {
-    /// The block-control law at state (x1, x2) with the identifier's
-    /// estimates (chi1, chi2) and the reference window r: (u, surface).
-    fn law(&self, x: (f64, f64), chi: (f64, f64), r: [f64; 3], period: f64) -> (f64, f64) {
+    /// The block-control law at state x = (x1, x2) with the identifier's
+    /// estimates chi = (chi1, chi2) and the reference window r: block 1 now,
+    /// and one step ahead at the identifier's prediction of x1; block 2
+    /// drives the sliding surface S_D = chi2 - x2d.
+    fn law(&self, x: (f64, f64), chi: (f64, f64), r: [f64; 3], period: f64) -> Law {
         let [x1d0, x1d1, x1d2] = r;
         let (drift1, z1) = self.drift1(x.0);
         let x2d = self.pseudo_control(drift1, chi.0, x1d0, x1d1, period);
         let chi1_next = x.0 + period * x.1 + self.ekf1.predict(&z1);
         let x2d_next = self.pseudo_control(self.drift1(chi1_next).0, chi1_next, x1d1, x1d2, period);
         let surface = chi.1 - x2d;
-        let (drift2, _) = self.vel.drift(x.0, x.1);
+        let (drift2, z2) = self.vel.drift(x.0, x.1);
         let u_eq = (x2d_next + self.cfg.k2 * surface - drift2) / self.vel.input_gain(period);
-        (bound(u_eq, self.cfg.u0), surface)
+        Law { u: bound(u_eq, self.cfg.u0), surface, z1, chi1_next, drift2, z2 }
     }
 
     /// delay_ticks = 1: the command computed now acts during the next
@@ -280,28 +281,19 @@ impl Dnbc {
     /// value extrapolated, quadratically).
     fn step_delayed(&mut self, m: Measurement, r: Reference, period: f64) -> Output {
         let applied = std::mem::replace(&mut self.applied_prev, m.applied);
-        let chi2 = self.vel.learn(m.dq, applied, period);
-        let (chi1, chi2) = match (self.chi1.take(), chi2) {
-            (Some(chi1), Some(chi2)) => {
-                self.ekf1.update(&self.z1_prev, m.q - chi1);
-                (chi1, chi2)
-            }
-            _ if self.started => (m.q, m.dq),
-            _ => (self.cfg.chi1_0, 0.0),
-        };
+        let (chi1, chi2, e1) = self.learn(&m, applied, period);
         let (x1, x2) = (m.q, m.dq);
         let (_, z1) = self.drift1(x1);
         let chi1_next = x1 + period * x2 + self.ekf1.predict(&z1);
         let (drift2, z2) = self.vel.drift(x1, x2);
         let chi2_next = self.vel.commit(z2, drift2, self.u_prev, period);
-        let [x1d0, x1d1, x1d2] = r.0;
-        let ahead = [x1d1, x1d2, 3.0 * x1d2 - 3.0 * x1d1 + x1d0];
-        let (u, surface) = self.law((chi1_next, chi2_next), (chi1_next, chi2_next), ahead, period);
+        let ahead = r.one_period_later().0;
+        let Law { u, surface, .. } = self.law((chi1_next, chi2_next), (chi1_next, chi2_next), ahead, period);
         self.chi1 = Some(chi1_next);
         self.z1_prev = z1;
         self.u_prev = u;
         self.started = true;
-        Output { u, chi1, chi2, tracking_error: x1 - x1d0, ident_error: m.q - chi1, surface, status: Status::Ok }
+        Output { u, chi1, chi2, tracking_error: x1 - r.0[0], ident_error: e1, surface, status: Status::Ok }
     }
 }
 
@@ -314,26 +306,14 @@ impl JointController for Dnbc {
         if self.cfg.delay_ticks == 1 {
             return self.step_delayed(m, r, period);
         }
-        let (chi1, chi2, e1) = self.learn(&m, period);
-        let [x1d0, x1d1, x1d2] = r.0;
-        let (x1, x2) = (m.q, m.dq);
-        // Block 1 now, and one step ahead at the identifier's prediction of x1.
-        let (drift1, z1) = self.drift1(x1);
-        let x2d = self.pseudo_control(drift1, chi1, x1d0, x1d1, period);
-        let chi1_next = x1 + period * x2 + self.ekf1.predict(&z1);
-        let x2d_next = self.pseudo_control(self.drift1(chi1_next).0, chi1_next, x1d1, x1d2, period);
-        // Block 2: drive the sliding surface S_D = chi2 - x2d.
-        let surface = chi2 - x2d;
-        let (drift2, z2) = self.vel.drift(x1, x2);
-        let w2_prime = self.vel.input_gain(period);
-        let u_eq = (x2d_next + self.cfg.k2 * surface - drift2) / w2_prime;
-        let u = bound(u_eq, self.cfg.u0);
+        let (chi1, chi2, e1) = self.learn(&m, m.applied, period);
+        let Law { u, surface, z1, chi1_next, drift2, z2 } = self.law((m.q, m.dq), (chi1, chi2), r.0, period);
         self.vel.commit(z2, drift2, u, period);
         self.chi1 = Some(chi1_next);
         self.z1_prev = z1;
         self.u_prev = u;
         self.started = true;
-        Output { u, chi1, chi2, tracking_error: x1 - x1d0, ident_error: e1, surface, status: Status::Ok }
+        Output { u, chi1, chi2, tracking_error: m.q - r.0[0], ident_error: e1, surface, status: Status::Ok }
     }
 
     fn resync(&mut self) {

@@ -37,7 +37,7 @@ use nm_neural::{EkfConfig, EkfTrainer, HighOrderTerms};
 
 use crate::dnbc::{DnbcConfigError as ConfigError, EkfSettings};
 use crate::velocity::{GainLearning, VelocityModel};
-use crate::{bound, plausible, JointController, Measurement, Output, Reference, Status};
+use crate::{bound, plausible, JointController, Measurement, Output, Reference};
 
 /// Gains and settings of one DNBS joint controller.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -224,19 +224,20 @@ impl Dnbs {
     /// (on the PA10's start-up offset that turned into a limit cycle at the
     /// bounds).
     fn learn(&mut self, m: &Measurement, r: &Reference, t: f64) {
-        let saturated = self.u_prev.abs() >= self.cfg.u0 * (1.0 - 1e-9);
-        if let (Some((z1, z2, alpha1)), false) = (self.prev, saturated) {
-            let e1 = r.0[0] - m.q;
-            let e2 = m.dq - alpha1;
-            self.net1.update(&z1, self.sign1 * e1 / (2.0 * t));
-            self.net2.update(&z2, -self.cfg.inertia * e2 / t);
+        if let Some((z1, z2, alpha1)) = self.prev {
+            self.train((z1, z2, alpha1, self.u_prev), m, r, t);
         }
     }
 
-    /// The learned input gain as a multiple of the nominal law's (1 if not
-    /// learned): the controller sees the joint's inertia as `inertia / g`.
-    pub fn gain_ratio(&self) -> f64 {
-        self.vel.as_ref().map_or(1.0, VelocityModel::gain_ratio)
+    /// One update of both networks from the outputs `judged` (regressors,
+    /// virtual control, control) and the sample that judges them; none after
+    /// a control on the bound (see [`learn`](Self::learn)).
+    fn train(&mut self, judged: Outputs, m: &Measurement, r: &Reference, t: f64) {
+        let (z1, z2, alpha1, u) = judged;
+        if u.abs() < self.cfg.u0 * (1.0 - 1e-9) {
+            self.net1.update(&z1, self.sign1 * (r.0[0] - m.q) / (2.0 * t));
+            self.net2.update(&z2, -self.cfg.inertia * (m.dq - alpha1) / t);
+        }
     }
 
     /// Every EKF: the two networks, then the gain estimator's if any.
@@ -252,11 +253,8 @@ impl Dnbs {
     fn step_delayed(&mut self, m: Measurement, r: Reference, t: f64) -> Output {
         let judged = self.in_flight[0].take();
         self.in_flight[0] = self.in_flight[1].take();
-        if let Some((z1, z2, alpha1, u)) = judged {
-            if u.abs() < self.cfg.u0 * (1.0 - 1e-9) {
-                self.net1.update(&z1, self.sign1 * (r.0[0] - m.q) / (2.0 * t));
-                self.net2.update(&z2, -self.cfg.inertia * (m.dq - alpha1) / t);
-            }
+        if let Some(judged) = judged {
+            self.train(judged, &m, &r, t);
         }
         let applied = std::mem::replace(&mut self.applied_prev, m.applied);
         let vel = self.vel.as_mut().expect("a delayed DNBS always has its velocity block");
@@ -265,23 +263,14 @@ impl Dnbs {
         let x2 = vel.commit(zv, drift, self.u_prev, t);
         let g = vel.gain_ratio();
         let x1 = m.q + t * m.dq;
-        let [r0, r1, r2] = r.0;
-        let ahead = Reference([r1, r2, 3.0 * r2 - 3.0 * r1 + r0]);
+        let ahead = r.one_period_later();
         let z1 = self.z1(x1, &ahead);
         let alpha1 = self.net1.predict(&z1);
         let z2 = self.z2(x1, x2, alpha1);
         let u = bound(self.net2.predict(&z2) / g, self.cfg.u0);
         self.in_flight[1] = Some((z1, z2, alpha1, u));
         self.u_prev = u;
-        Output {
-            u,
-            chi1: f64::NAN,
-            chi2: f64::NAN,
-            tracking_error: m.q - r0,
-            ident_error: f64::NAN,
-            surface: x2 - alpha1,
-            status: Status::Ok,
-        }
+        Output::without_identifier(u, m.q - r.0[0], x2 - alpha1)
     }
 
     fn hold(&mut self, m: &Measurement, r: &Reference) -> Output {
@@ -290,15 +279,7 @@ impl Dnbs {
         if let Some(v) = &mut self.vel {
             v.forget();
         }
-        Output {
-            u: self.u_prev,
-            chi1: f64::NAN,
-            chi2: f64::NAN,
-            tracking_error: m.q - r.0[0],
-            ident_error: f64::NAN,
-            surface: f64::NAN,
-            status: Status::MeasurementRejected,
-        }
+        Output::rejected(self.u_prev, f64::NAN, f64::NAN, m.q - r.0[0])
     }
 }
 
@@ -333,15 +314,7 @@ impl JointController for Dnbs {
         };
         self.prev = Some((z1, z2, alpha1));
         self.u_prev = u;
-        Output {
-            u,
-            chi1: f64::NAN,
-            chi2: f64::NAN,
-            tracking_error: m.q - r.0[0],
-            ident_error: f64::NAN,
-            surface: m.dq - alpha1,
-            status: Status::Ok,
-        }
+        Output::without_identifier(u, m.q - r.0[0], m.dq - alpha1)
     }
 
     fn resync(&mut self) {

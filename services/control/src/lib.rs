@@ -42,6 +42,15 @@ impl Measurement {
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Reference(pub [f64; 3]);
 
+impl Reference {
+    /// The window one period later, x1d(k+1..k+3), its last value
+    /// extrapolated quadratically (the delay-compensating laws' reference).
+    pub fn one_period_later(&self) -> Self {
+        let [r0, r1, r2] = self.0;
+        Self([r1, r2, 3.0 * r2 - 3.0 * r1 + r0])
+    }
+}
+
 /// Why a step's output is what it is.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum Status {
@@ -68,6 +77,27 @@ pub struct Output {
     /// Second-block error (sliding surface).
     pub surface: f64,
     pub status: Status,
+}
+
+impl Output {
+    /// A rejected sample's output: `u` (the last output) held, nothing learned.
+    pub fn rejected(u: f64, chi1: f64, chi2: f64, tracking_error: f64) -> Self {
+        Self {
+            u,
+            chi1,
+            chi2,
+            tracking_error,
+            ident_error: f64::NAN,
+            surface: f64::NAN,
+            status: Status::MeasurementRejected,
+        }
+    }
+
+    /// The output of a scheme without an identifier (DNBS, PID): chi and the
+    /// identification error are NaN.
+    pub fn without_identifier(u: f64, tracking_error: f64, surface: f64) -> Self {
+        Self { u, chi1: f64::NAN, chi2: f64::NAN, tracking_error, ident_error: f64::NAN, surface, status: Status::Ok }
+    }
 }
 
 /// The interface every per-joint scheme implements (DNBC, DNBS, PID).

@@ -16,7 +16,7 @@
 //! damping `zeta` on the rough inertia `m`: `kp = m wn^2`, `kd = 2 zeta m wn`,
 //! `ki = m wn^3 / 10` (docs/pid.md).
 
-use crate::{bound, plausible, JointController, Measurement, Output, Reference, Status};
+use crate::{bound, plausible, JointController, Measurement, Output, Reference};
 
 /// Gains and settings of one PID joint controller.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -106,15 +106,7 @@ impl Pid {
     }
 
     fn hold(&self, m: &Measurement, r: &Reference) -> Output {
-        Output {
-            u: self.u_prev,
-            chi1: f64::NAN,
-            chi2: f64::NAN,
-            tracking_error: m.q - r.0[0],
-            ident_error: f64::NAN,
-            surface: f64::NAN,
-            status: Status::MeasurementRejected,
-        }
+        Output::rejected(self.u_prev, f64::NAN, f64::NAN, m.q - r.0[0])
     }
 }
 
@@ -140,15 +132,7 @@ impl JointController for Pid {
             self.integral = (self.integral + period * e).clamp(-limit, limit);
         }
         self.u_prev = u;
-        Output {
-            u,
-            chi1: f64::NAN,
-            chi2: f64::NAN,
-            tracking_error: -e,
-            ident_error: f64::NAN,
-            surface: m.dq - v_ref,
-            status: Status::Ok,
-        }
+        Output::without_identifier(u, -e, m.dq - v_ref)
     }
 
     /// Nothing is predicted, so nothing is lost: the integral is kept.

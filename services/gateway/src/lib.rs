@@ -60,7 +60,7 @@ pub fn build_plant(launch: &Launch) -> anyhow::Result<Box<dyn Plant>> {
     let n = robot.joints();
     let plant: Box<dyn Plant> =
         Box::new(ArmSimulator::new(chain, &launch.q0(), &vec![0.0; n], &encoders, launch.run.substeps));
-    if realism.is_ideal() || !realism.acts_on_signals() {
+    if !realism.acts_on_signals() {
         return Ok(plant);
     }
     let prismatic: Vec<bool> = robot.link.iter().map(|l| l.joint == nm_config::robot::JointKind::Prismatic).collect();

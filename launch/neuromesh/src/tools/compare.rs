@@ -190,31 +190,24 @@ struct Condition {
 /// geometric-mean MSE among those inside the effort rule on every joint
 /// (none inside: the lowest bandwidth, flagged).
 fn pid_row(base: &Launch, cond: &str, out: &Path) -> anyhow::Result<Row> {
-    let mut best: Option<(f64, f64, Vec<JointResult>)> = None;
-    let mut fallback: Option<(f64, Vec<JointResult>)> = None;
-    let scratch = out.join("runs").join(format!("pid-{cond}-sweep"));
-    for wn in pid_bandwidths(base.run.period) {
-        let l = condition(&with_pid(base, wn)?, cond)?;
-        let (joints, _) = run_in_process(&l, &scratch, false)?;
-        if fallback.is_none() {
-            fallback = Some((wn, joints.clone()));
-        }
-        if within_effort_rule(&joints) {
-            let score = mean_log_mse(&joints);
-            if best.as_ref().is_none_or(|(s, ..)| score < *s) {
-                best = Some((score, wn, joints));
-            }
-        }
+    // Each bandwidth's run goes to its own directory; the chosen one is kept
+    // as runs/pid-<condition> (its series too), the others are removed.
+    let sweep = out.join("runs").join(format!("pid-{cond}-sweep"));
+    let mut runs: Vec<(f64, PathBuf, Vec<JointResult>)> = vec![];
+    for (i, wn) in pid_bandwidths(base.run.period).into_iter().enumerate() {
+        let dir = sweep.join(i.to_string());
+        let (joints, _) = run_in_process(&condition(&with_pid(base, wn)?, cond)?, &dir, false)?;
+        runs.push((wn, dir, joints));
     }
-    let _ = std::fs::remove_dir_all(&scratch);
-    let (wn, inside) = match best {
-        Some((_, wn, _)) => (wn, true),
-        None => (fallback.context("no PID bandwidth to sweep at this period")?.0, false),
-    };
-    // Run the chosen one again into its own directory (nothing lost: its series too).
-    let l = condition(&with_pid(base, wn)?, cond)?;
-    let (joints, _) = run_in_process(&l, &out.join("runs").join(format!("pid-{cond}")), false)?;
-    debug_assert_eq!(inside, within_effort_rule(&joints));
+    let inside = runs
+        .iter()
+        .filter(|(.., j)| within_effort_rule(j))
+        .min_by(|a, b| mean_log_mse(&a.2).total_cmp(&mean_log_mse(&b.2)));
+    let (wn, dir, joints) = inside.or(runs.first()).context("no PID bandwidth to sweep at this period")?.clone();
+    let kept = out.join("runs").join(format!("pid-{cond}"));
+    let _ = std::fs::remove_dir_all(&kept);
+    std::fs::rename(&dir, &kept).with_context(|| format!("cannot move {} to {}", dir.display(), kept.display()))?;
+    let _ = std::fs::remove_dir_all(&sweep);
     Ok(Row {
         scheme: "pid".into(),
         condition: cond.into(),
@@ -323,13 +316,9 @@ pub fn compare(args: &CompareArgs) -> anyhow::Result<()> {
 /// joints (log scale); a bar outside the effort rule is drawn hollow.
 fn draw(path: &Path, c: &Comparison) -> anyhow::Result<()> {
     use plotters::prelude::*;
-    let schemes: Vec<String> = {
-        let mut s: Vec<String> = c.rows.iter().map(|r| r.scheme.clone()).collect();
-        s.dedup();
-        s.sort();
-        s.dedup();
-        s
-    };
+    let mut schemes: Vec<String> = c.rows.iter().map(|r| r.scheme.clone()).collect();
+    schemes.sort();
+    schemes.dedup();
     let colours = [RGBColor(31, 119, 180), RGBColor(255, 127, 14), RGBColor(44, 160, 44)];
     let values: Vec<f64> = c.rows.iter().map(|r| mean_log_mse(&r.joints) / std::f64::consts::LN_10).collect();
     let (lo, hi) = values.iter().fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), v| (a.min(*v), b.max(*v)));
