@@ -97,17 +97,18 @@ impl Ports {
         Ok(())
     }
 
-    /// Take joint j's command for `tick` if it has arrived (older ones are discarded).
+    /// Take joint j's command for `tick` if it has arrived (older ones are
+    /// discarded). None newer can be queued (tick + 1's state is not out), so
+    /// the look stops at the match: one receive per joint and tick.
     pub fn take_command(&self, j: usize, tick: u64) -> anyhow::Result<Option<JointCommand>> {
-        let mut found = None;
         while let Some(s) =
             self.joints[j].command.receive().with_context(|| format!("gateway: joint {} command", j + 1))?
         {
             if s.tick == tick {
-                found = Some(*s);
+                return Ok(Some(*s));
             }
         }
-        Ok(found)
+        Ok(None)
     }
 
     /// Publish a joint's fallback transition, if any, on mesh/events (rare: not every tick).
@@ -133,6 +134,17 @@ impl Ports {
         match &self.signal {
             Some(s) => Seen::Answers(s.answers()),
             None => Seen::Notifications(self.commands_in.try_wait(|_| {}).unwrap_or(0)),
+        }
+    }
+
+    /// Whether the commands are worth a look, given the wake-up's state: with
+    /// the futex once the count has reached the joints (a late answer to the
+    /// tick before may count too: then a look finds one missing and the
+    /// gateway sleeps on for the next answer); with the event always.
+    pub fn worth_looking(&self, seen: Seen, joints: usize) -> bool {
+        match seen {
+            Seen::Answers(n) => n as usize >= joints,
+            Seen::Notifications(_) => true,
         }
     }
 

@@ -212,17 +212,24 @@ impl core::Exchange for Gateway<'_> {
             // command that lands after the look also changes what the sleep
             // below compares against (no lost wake-up).
             let seen = self.ports.wakeup_seen();
-            for (j, slot) in got.iter_mut().enumerate() {
-                if slot.is_none() {
-                    *slot = self.ports.take_command(j, k)?;
+            let now = monotonic_ns();
+            let last_look = now >= limit || stop_requested();
+            // With the futex the count says when every joint has answered:
+            // the commands are looked at then (and once more at the deadline,
+            // for a controller that died between its command and its count),
+            // not on every wake-up.
+            if last_look || self.ports.worth_looking(seen, got.len()) {
+                for (j, slot) in got.iter_mut().enumerate() {
+                    if slot.is_none() {
+                        *slot = self.ports.take_command(j, k)?;
+                    }
+                }
+                if got.iter().all(Option::is_some) {
+                    self.rtt = monotonic_ns() - self.sent;
+                    return Ok(());
                 }
             }
-            if got.iter().all(Option::is_some) {
-                self.rtt = monotonic_ns() - self.sent;
-                return Ok(());
-            }
-            let now = monotonic_ns();
-            if now >= limit || stop_requested() {
+            if last_look {
                 break;
             }
             if now < spin_until {

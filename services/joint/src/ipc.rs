@@ -92,13 +92,11 @@ impl Ports {
         Ok(())
     }
 
-    /// The newest state sample (the service keeps only the latest).
+    /// The newest state sample: the service keeps only the latest (a buffer
+    /// of one, overflowing), so one receive is enough — a state that lands
+    /// after it is taken on the next pass of the loop.
     pub fn latest_state(&self) -> anyhow::Result<Option<JointState>> {
-        let mut latest = None;
-        while let Some(s) = self.state.receive().with_context(|| format!("joint {}: state", self.joint))? {
-            latest = Some(*s);
-        }
-        Ok(latest)
+        Ok(self.state.receive().with_context(|| format!("joint {}: state", self.joint))?.map(|s| *s))
     }
 
     pub fn send_command(&self, c: JointCommand) -> anyhow::Result<()> {

@@ -11,6 +11,7 @@ pub mod step;
 use std::path::PathBuf;
 
 use anyhow::{bail, Context};
+use ipc_types::mesh::REFERENCE_LEAD;
 use ipc_types::{event_kind, process_kind, state_flags, Mesh};
 use nm_config::Launch;
 use nm_control::JointController;
@@ -150,6 +151,10 @@ fn await_references(ports: &Ports, refs: &mut ReferenceRing, joint: u32) -> anyh
     })
 }
 
+/// Steps between looks for a gain change (`ctl set`): at 1 kHz a change
+/// waits at most 16 ms, and the tick path saves a server receive per step.
+const TUNE_EVERY: u64 = 16;
+
 /// The loop: sleep until woken; when the state of a new tick and its reference
 /// are both in, compute and publish the command; now and then, hand a
 /// snapshot to the writer thread (after the command is out).
@@ -161,6 +166,7 @@ fn serve(
 ) -> anyhow::Result<()> {
     let mut pending = None;
     let mut seen = ports.tick_sequence();
+    let mut steps = 0u64;
     loop {
         if stop_requested() {
             return Ok(());
@@ -172,16 +178,27 @@ fn serve(
             ports.wait_tick(seen, std::time::Duration::from_millis(100));
         }
         seen = ports.tick_sequence();
-        ports.drain_references(&mut refs)?;
         if let Some(s) = ports.latest_state()? {
             if stepper.is_new(s.tick) {
                 pending = Some(s);
             }
         }
         let Some(state) = pending else { continue };
+        // The generator keeps REFERENCE_LEAD ticks of windows ahead and never
+        // changes one it has sent, so the ring is topped up only when its
+        // lead is half gone (or this tick's window is missing): one receive
+        // every ~100 ticks instead of one per tick, the queue (REFERENCE_BUFFER)
+        // far from full in between.
+        if refs.get(state.tick).is_none() || refs.newest().is_none_or(|n| n < state.tick + REFERENCE_LEAD / 2) {
+            ports.drain_references(&mut refs)?;
+        }
         let Some(window) = refs.get(state.tick) else { continue };
-        // A gain change is taken here, between two steps, never inside one.
-        ports.take_tune(|r| stepper.tune(r, state.tick))?;
+        // A gain change is taken here, between two steps, never inside one;
+        // looked for every TUNE_EVERY steps (a request waits in the service).
+        if steps.is_multiple_of(TUNE_EVERY) {
+            ports.take_tune(|r| stepper.tune(r, state.tick))?;
+        }
+        steps += 1;
         let command = stepper.step(&state, window);
         ports.send_command(command)?;
         pending = None;

@@ -170,6 +170,34 @@ pub fn set_affinity(cpus: &[usize]) -> Result<(), String> {
     }
 }
 
+/// The launcher's own placement under `run.affinity = cpus`: the CPUs this
+/// process may use that are not the control loop's, so the launcher (the
+/// recorder), the reference generator and the logger, which inherit it, stay
+/// off the control CPUs; the control processes pin themselves to `cpus` once
+/// set up ([`apply_run_knobs`]). Where no CPU is left outside (or `cpus` is
+/// empty) this is [`set_affinity`]`(cpus)`. Returns the CPUs taken.
+pub fn set_affinity_beside(cpus: &[usize]) -> Result<Vec<usize>, String> {
+    if cpus.is_empty() {
+        return Ok(Vec::new());
+    }
+    // SAFETY: cpu_set_t is plain data; sched_getaffinity writes at most its size.
+    let allowed = unsafe {
+        let mut set: libc::cpu_set_t = std::mem::zeroed();
+        if libc::sched_getaffinity(0, std::mem::size_of::<libc::cpu_set_t>(), &mut set) != 0 {
+            return Err(format!("cannot read this process's CPUs: {}", std::io::Error::last_os_error()));
+        }
+        (0..libc::CPU_SETSIZE as usize).filter(|&c| libc::CPU_ISSET(c, &set)).collect::<Vec<_>>()
+    };
+    // Pinning to `cpus` first checks them (a CPU the machine lacks is refused).
+    set_affinity(cpus)?;
+    let beside: Vec<usize> = allowed.into_iter().filter(|c| !cpus.contains(c)).collect();
+    if beside.is_empty() {
+        return Ok(cpus.to_vec());
+    }
+    set_affinity(&beside)?;
+    Ok(beside)
+}
+
 /// Once a control-loop process is set up, apply the launch file's run knobs:
 /// the CPU affinity, mlockall, and in realtime mode SCHED_FIFO at
 /// `run.rt_priority` (0: leave it alone). Warns, once, for each knob that is
@@ -257,5 +285,40 @@ pub fn exit_code(who: &str, result: anyhow::Result<()>) -> std::process::ExitCod
             eprintln!("{who}: error: {e:#}");
             std::process::ExitCode::FAILURE
         }
+    }
+}
+
+#[cfg(test)]
+mod placement_tests {
+    /// The calling thread's CPUs (affinity is per thread).
+    fn cpus() -> Vec<usize> {
+        // SAFETY: plain data out of the call.
+        unsafe {
+            let mut set: libc::cpu_set_t = std::mem::zeroed();
+            assert_eq!(libc::sched_getaffinity(0, std::mem::size_of::<libc::cpu_set_t>(), &mut set), 0);
+            (0..libc::CPU_SETSIZE as usize).filter(|&c| libc::CPU_ISSET(c, &set)).collect()
+        }
+    }
+
+    #[test]
+    fn the_launcher_goes_beside_the_control_cpus_and_on_them_only_when_none_is_left() {
+        std::thread::spawn(|| {
+            let before = cpus();
+            let control = [before[0]];
+            let took = super::set_affinity_beside(&control).unwrap();
+            let expected: Vec<usize> = before.iter().copied().filter(|&c| c != before[0]).collect();
+            if expected.is_empty() {
+                assert_eq!(took, control, "a one-CPU machine: everything on the control CPU");
+            } else {
+                assert_eq!(took, expected);
+            }
+            assert_eq!(cpus(), took, "the thread now runs where it said");
+            // Nothing left beside: on the control CPUs.
+            assert_eq!(super::set_affinity_beside(&took).unwrap(), took);
+            assert!(super::set_affinity_beside(&[1023]).is_err(), "a CPU the machine lacks is refused");
+            assert_eq!(super::set_affinity_beside(&[]).unwrap(), Vec::<usize>::new());
+        })
+        .join()
+        .unwrap();
     }
 }

@@ -124,8 +124,12 @@ pub fn run(args: &RunArgs) -> anyhow::Result<()> {
     for w in launch.model_warnings() {
         eprintln!("neuromesh: warning: {}: {w}", args.launch.display());
     }
-    // Every mesh process inherits the launcher's CPUs (and re-applies them once set up).
-    nm_runtime::set_affinity(&launch.run.affinity)
+    // run.affinity is the control loop's (gateway, controllers), which pin
+    // themselves once set up; the launcher, and the reference generator and
+    // logger it starts, run on the machine's other CPUs where it has any
+    // (docs/performance.md, "Placement"). A CPU the machine lacks is
+    // refused here, before anything starts.
+    nm_runtime::set_affinity_beside(&launch.run.affinity)
         .map_err(|e| anyhow::anyhow!("{}: run.affinity: {e}", args.launch.display()))?;
     std::fs::create_dir_all(&args.out).with_context(|| format!("cannot create {}", args.out.display()))?;
     let resolved = args.out.join("launch.resolved.toml");
