@@ -27,6 +27,8 @@ pub const PLANT_STATE_BUFFER: usize = 8192;
 /// Nodes allowed per service: the launcher, gateway, reference, up to MAX_JOINTS
 /// controllers (plus a restarted one each), observers.
 const MAX_NODES: usize = 4 * MAX_JOINTS + 8;
+/// Publishers and subscribers each of a joint's own services (see `Mesh::joint_pubsub`).
+const JOINT_SERVICE_PORTS: usize = 4;
 
 /// A service could not be opened, or the mesh could not be joined.
 #[derive(Debug)]
@@ -129,24 +131,42 @@ impl Mesh {
         Ok((text, name))
     }
 
-    /// A "latest value" pub/sub service: a subscriber sees the newest sample only,
-    /// and a (re)started subscriber gets it at once.
-    fn latest<T: Debug + ZeroCopySend + 'static>(&self, id: ServiceId) -> Result<PubSub<T>, MeshError> {
-        self.pubsub::<T>(id, 1, 1)
-    }
-
     fn pubsub<T: Debug + ZeroCopySend + 'static>(
         &self,
         id: ServiceId,
         buffer: usize,
         history: usize,
     ) -> Result<PubSub<T>, MeshError> {
+        self.pubsub_with_ports(id, buffer, history, MAX_JOINTS + 4, 8)
+    }
+
+    /// A joint's own service (state, reference, command): one publisher and
+    /// one subscriber, with room for a restarted process's port beside a dead
+    /// one's until dead-node cleanup removes it. Few ports matter on the tick
+    /// path: every send and receive walks the service's connection slots.
+    fn joint_pubsub<T: Debug + ZeroCopySend + 'static>(
+        &self,
+        id: ServiceId,
+        buffer: usize,
+        history: usize,
+    ) -> Result<PubSub<T>, MeshError> {
+        self.pubsub_with_ports(id, buffer, history, JOINT_SERVICE_PORTS, JOINT_SERVICE_PORTS)
+    }
+
+    fn pubsub_with_ports<T: Debug + ZeroCopySend + 'static>(
+        &self,
+        id: ServiceId,
+        buffer: usize,
+        history: usize,
+        publishers: usize,
+        subscribers: usize,
+    ) -> Result<PubSub<T>, MeshError> {
         let (text, name) = self.name_of(id)?;
         self.node
             .service_builder(&name)
             .publish_subscribe::<T>()
-            .max_publishers(MAX_JOINTS + 4)
-            .max_subscribers(8)
+            .max_publishers(publishers)
+            .max_subscribers(subscribers)
             .max_nodes(MAX_NODES)
             .subscriber_max_buffer_size(buffer)
             .history_size(history)
@@ -167,21 +187,23 @@ impl Mesh {
             .map_err(|e| err(text, e))
     }
 
-    /// `joint/<joint>/state` (latest value).
+    /// `joint/<joint>/state`, a "latest value": a subscriber sees the newest
+    /// sample only (a buffer of one), and a (re)started one gets it at once.
     pub fn joint_state(&self, joint: u32) -> Result<PubSub<JointState>, MeshError> {
-        self.latest(ServiceId::JointState(joint))
+        self.joint_pubsub(ServiceId::JointState(joint), 1, 1)
     }
 
     /// `joint/<joint>/reference`: a buffer of [`REFERENCE_BUFFER`] windows, with the
     /// same history so a restarted controller receives the windows ahead at once.
     pub fn joint_reference(&self, joint: u32) -> Result<PubSub<ReferenceWindow>, MeshError> {
-        self.pubsub(ServiceId::JointReference(joint), REFERENCE_BUFFER, REFERENCE_BUFFER)
+        self.joint_pubsub(ServiceId::JointReference(joint), REFERENCE_BUFFER, REFERENCE_BUFFER)
     }
 
     /// `joint/<joint>/command`: a short buffer, so a late command of tick k-1 does
-    /// not hide the command of tick k.
+    /// not hide the command of tick k; no history (nobody joins needing the
+    /// last command, and keeping it costs every send).
     pub fn joint_command(&self, joint: u32) -> Result<PubSub<JointCommand>, MeshError> {
-        self.pubsub(ServiceId::JointCommand(joint), 4, 1)
+        self.joint_pubsub(ServiceId::JointCommand(joint), 4, 0)
     }
 
     /// `joint/<joint>/wake` event.
