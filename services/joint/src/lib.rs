@@ -70,7 +70,8 @@ pub fn run(args: &Args) -> anyhow::Result<()> {
     }
     let mut refs = ReferenceRing::new();
     await_references(&ports, &mut refs, args.joint)?;
-    let _announcement = mesh.announce(process_kind::JOINT, args.joint)?;
+    // The writer thread is started first: it keeps the launcher's CPUs and
+    // normal scheduling (its file writes stay off the control CPUs).
     let writer = match &args.snapshots {
         Some(dir) => Some(
             snapshot::Writer::start(dir.clone(), who)
@@ -81,8 +82,11 @@ pub fn run(args: &Args) -> anyhow::Result<()> {
     let every = ((launch.run.snapshot_period / launch.run.period).round() as u64).max(1);
     // Only now, with node and ports set up: a (re)starting controller's set-up
     // (which also cleans up dead nodes) must not compete at real-time
-    // priority with the controllers that are running.
+    // priority with the controllers that are running. And before the
+    // announcement: the gateway's first tick must not find this process
+    // still moving to its CPU.
     nm_runtime::apply_run_knobs(&launch, &format!("joint {j}"));
+    let _announcement = mesh.announce(process_kind::JOINT, args.joint)?;
     serve(&ports, refs, Stepper::new(controller, args.joint), writer.map(|w| (w, every)))
 }
 
@@ -208,6 +212,7 @@ fn serve(
             }
         }
         if state.flags & state_flags::LAST_TICK != 0 {
+            nm_runtime::leave_realtime();
             return Ok(());
         }
     }

@@ -220,6 +220,13 @@ pub fn apply_run_knobs(launch: &Launch, who: &str) {
     }
 }
 
+/// Back to normal scheduling (SCHED_OTHER), e.g. once a controller has
+/// answered the last tick: its teardown must not hold up, at real-time
+/// priority on a shared CPU, the controllers still answering it. Best effort.
+pub fn leave_realtime() {
+    let _ = process::set_scheduler(libc::SCHED_OTHER, 0);
+}
+
 /// CLOCK_MONOTONIC in nanoseconds.
 pub fn monotonic_ns() -> u64 {
     let mut ts = libc::timespec { tv_sec: 0, tv_nsec: 0 };
