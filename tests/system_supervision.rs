@@ -387,3 +387,54 @@ fn with_the_futex_wakeup_a_controller_killed_asleep_or_while_the_gateway_waits_f
     assert!(event_time(&e.out, "joint 2: control handed back", kill).is_some(), "control came back");
     let _ = std::fs::remove_dir_all(&e.out);
 }
+
+/// The CPUs a process may run on (`Cpus_allowed_list` of /proc/PID/status).
+fn cpus_of(pid: u32) -> Vec<usize> {
+    let status = std::fs::read_to_string(format!("/proc/{pid}/status")).unwrap();
+    let list = status.lines().find_map(|l| l.strip_prefix("Cpus_allowed_list:")).expect("Cpus_allowed_list").trim();
+    list.split(',')
+        .flat_map(|r| match r.split_once('-') {
+            Some((a, b)) => (a.parse::<usize>().unwrap()..=b.parse().unwrap()).collect::<Vec<_>>(),
+            None => vec![r.parse().unwrap()],
+        })
+        .collect()
+}
+
+#[test]
+fn by_default_the_control_processes_share_one_cpu_and_the_rest_run_beside_it_also_after_a_restart() {
+    let _slot = realtime_slot();
+    let allowed = cpus_of(std::process::id());
+    let mut run = MeshRun::start(
+        "launch/two_dof.toml",
+        "placement",
+        &["--clock", "realtime", "--duration", "4"],
+        Duration::from_secs(40),
+    );
+    let placement = run.wait_line("placement:");
+    let procs = run.processes();
+    run.wait_line("running:");
+    let (control, beside) = match allowed.as_slice() {
+        [.., last] if allowed.len() > 1 => (vec![*last], allowed[..allowed.len() - 1].to_vec()),
+        _ => (allowed.clone(), allowed.clone()),
+    };
+    let pid_of = |name: &str| procs.iter().find(|(n, _)| n == name).unwrap_or_else(|| panic!("no {name}: {procs:?}")).1;
+    for name in ["gateway", "joint 1", "joint 2"] {
+        assert_eq!(cpus_of(pid_of(name)), control, "{name} ({placement})");
+    }
+    assert_eq!(cpus_of(run.pid()), beside, "the launcher ({placement})");
+    assert_eq!(cpus_of(pid_of("reference")), beside, "the reference generator ({placement})");
+    // A restarted controller goes back to the control CPU.
+    let mesh = run.mesh.clone();
+    let (ok, said) = ctl(&mesh, &["restart", "2"]);
+    assert!(ok, "{said}");
+    std::thread::sleep(Duration::from_millis(1500));
+    let (ok, status) = ctl(&mesh, &["status"]);
+    assert!(ok, "{status}");
+    let joint2 = status_pids(&status)[3];
+    assert_ne!(joint2, pid_of("joint 2"), "joint 2 restarted: {status}");
+    assert_eq!(cpus_of(joint2), control, "the restarted joint 2");
+    let e = run.wait();
+    assert!(e.success, "run failed\nstdout:\n{}\nstderr:\n{}", e.stdout, e.stderr);
+    assert_eq!(ipc_types::mesh::count_mesh_files(&mesh), 0, "the run left shared-memory files");
+    let _ = std::fs::remove_dir_all(&e.out);
+}

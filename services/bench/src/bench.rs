@@ -28,7 +28,7 @@ use std::process::{Child, Command, Stdio};
 use anyhow::{bail, Context};
 use serde::Serialize;
 
-use nm_config::Wakeup;
+use nm_config::{Placement, Wakeup};
 use nm_runtime::Histogram;
 
 /// Arguments of `neuromesh bench`.
@@ -127,8 +127,8 @@ pub struct Knobs {
     pub name: &'static str,
     /// SCHED_FIFO priority in realtime mode (0: normal scheduling).
     pub rt_priority: u32,
-    /// CPUs every process is pinned to (empty: none).
-    pub affinity: &'static [usize],
+    /// Where the control processes run (`run.placement`).
+    pub placement: Placement,
     pub mlockall: bool,
     /// The gateway busy-polls this long for commands before sleeping.
     pub spin_us: f64,
@@ -136,22 +136,32 @@ pub struct Knobs {
 
 /// What the shipped launch files run with.
 pub const DEFAULT_KNOBS: Knobs =
-    Knobs { name: "default", rt_priority: 20, affinity: &[], mlockall: false, spin_us: 0.0 };
+    Knobs { name: "default", rt_priority: 20, placement: Placement::ControlCpu, mlockall: false, spin_us: 0.0 };
 
 /// Each knob alone against the default, and the two that change the most together.
 const KNOB_SETS: [Knobs; 6] = [
     DEFAULT_KNOBS,
     Knobs { name: "normal-sched", rt_priority: 0, ..DEFAULT_KNOBS },
-    Knobs { name: "one-cpu", affinity: &[1], ..DEFAULT_KNOBS },
-    Knobs { name: "one-cpu+normal-sched", rt_priority: 0, affinity: &[1], ..DEFAULT_KNOBS },
+    Knobs { name: "spread", placement: Placement::Spread, ..DEFAULT_KNOBS },
+    Knobs { name: "spread+normal-sched", rt_priority: 0, placement: Placement::Spread, ..DEFAULT_KNOBS },
     Knobs { name: "mlockall", mlockall: true, ..DEFAULT_KNOBS },
     Knobs { name: "spin-100us", spin_us: 100.0, ..DEFAULT_KNOBS },
 ];
 
+/// The knobs with the other placement, for the lockstep table's second column.
+const SPREAD: Knobs = KNOB_SETS[2];
+
 impl Knobs {
+    /// The control CPUs this placement gives on this machine (empty:
+    /// unpinned): the mesh, the floors and the UDS baseline all use them.
+    fn cpus(&self) -> Vec<usize> {
+        self.placement.control_cpus(&nm_runtime::allowed_cpus().unwrap_or_default())
+    }
+
     fn apply_to(&self, l: &mut nm_config::Launch) {
         l.run.rt_priority = self.rt_priority;
-        l.run.affinity = self.affinity.to_vec();
+        l.run.placement = self.placement;
+        l.run.affinity = self.cpus();
         l.run.mlockall = self.mlockall;
         l.run.spin_us = self.spin_us;
     }
@@ -263,7 +273,7 @@ pub fn bench(args: &BenchArgs) -> anyhow::Result<()> {
     }
     // Lockstep throughput against the one-process bound.
     for (launch, n, period) in ROBOTS {
-        for k in [d, KNOB_SETS[2]] {
+        for k in [d, SPREAD] {
             for w in WAKEUPS {
                 cases.push(mesh(&ls(launch, n, period, k), w)?);
             }
@@ -413,7 +423,7 @@ fn os_floor(n: usize, period: f64, secs: f64, load: &'static str, knobs: Knobs) 
     counted(
         |_| ticks as f64,
         || {
-            let _restore = SchedGuard::pin(knobs.affinity)?;
+            let _restore = SchedGuard::pin(&knobs.cpus())?;
             let exe = std::env::current_exe()?;
             let mut peers: Vec<Child> = (0..n)
                 .map(|_| {
@@ -487,7 +497,7 @@ fn futex_floor(n: usize, period: f64, secs: f64, load: &'static str, knobs: Knob
     counted(
         |_| ticks as f64,
         || {
-            let _restore = SchedGuard::pin(knobs.affinity)?;
+            let _restore = SchedGuard::pin(&knobs.cpus())?;
             let path = PathBuf::from(format!("/dev/shm/nm_bench_{}_futex_floor", std::process::id()));
             let signal =
                 nm_runtime::TickSignal::create(&path).with_context(|| format!("cannot create {}", path.display()))?;
@@ -643,7 +653,7 @@ fn uds_mesh(s: &Setup) -> anyhow::Result<Case> {
         |c| ticks_of(c, s.secs),
         || {
             // The UDS gateway is this process: it takes the knobs for the case only.
-            let _restore = SchedGuard::pin(s.knobs.affinity)?;
+            let _restore = SchedGuard::pin(&s.knobs.cpus())?;
             let (h, tps, misses) = crate::uds::run(&l, &file, &dir.join("sockets"))?;
             Ok(Case { ticks_per_s: Some(tps), deadline_misses: Some(misses), ..s.case("uds").with_latency(&h) })
         },

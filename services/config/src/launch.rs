@@ -70,11 +70,17 @@ pub struct RunSection {
     /// A restarted controller resumes from its latest snapshot (false: starts cold).
     #[serde(default = "default_true")]
     pub warm_restart: bool,
-    /// CPUs every mesh process is pinned to (empty: the scheduler chooses).
-    /// One CPU for all turns each wake-up into a local context switch
-    /// instead of a cross-CPU interrupt (docs/performance.md, "Knobs").
+    /// The control processes' CPUs (gateway, controllers), explicitly; the
+    /// launcher, reference generator and logger run on the others. Empty:
+    /// `placement` decides (docs/performance.md, "Placement").
     #[serde(default)]
     pub affinity: Vec<usize>,
+    /// Where the control processes run when `affinity` is empty:
+    /// `"control-cpu"` (the default), all on one CPU — the last the launcher
+    /// may use — with everything else on the others; `"spread"`, wherever the
+    /// scheduler puts them. On a one-CPU machine both are "unpinned".
+    #[serde(default)]
+    pub placement: Placement,
     /// Lock each control process's memory (mlockall) once it is set up, so a
     /// page fault can never stall a tick.
     #[serde(default)]
@@ -89,6 +95,33 @@ pub struct RunSection {
     /// The payloads are on iceoryx2 either way.
     #[serde(default)]
     pub wakeup: Wakeup,
+}
+
+/// `run.placement`: where the control processes run when `run.affinity`
+/// does not say.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum Placement {
+    /// Gateway and controllers on one CPU (each wake-up a local context
+    /// switch, no cross-CPU interrupt), launcher, reference generator and
+    /// logger on the other CPUs. Measured faster in lockstep and at p99 on
+    /// every robot (docs/performance.md, "Placement").
+    #[default]
+    ControlCpu,
+    /// No pinning: the scheduler places every process.
+    Spread,
+}
+
+impl Placement {
+    /// The control processes' CPUs under this placement, given the CPUs the
+    /// launcher may use (`allowed`, ascending): the last of them when there
+    /// are two or more, none (unpinned) otherwise.
+    pub fn control_cpus(self, allowed: &[usize]) -> Vec<usize> {
+        match (self, allowed) {
+            (Placement::ControlCpu, [_, .., last]) => vec![*last],
+            _ => Vec::new(),
+        }
+    }
 }
 
 /// `run.wakeup`: the per-tick wake-up mechanism.

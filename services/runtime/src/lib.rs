@@ -170,6 +170,29 @@ pub fn set_affinity(cpus: &[usize]) -> Result<(), String> {
     }
 }
 
+/// The CPUs the calling thread may run on, ascending.
+pub fn allowed_cpus() -> Result<Vec<usize>, String> {
+    // SAFETY: cpu_set_t is plain data; sched_getaffinity writes at most its size.
+    unsafe {
+        let mut set: libc::cpu_set_t = std::mem::zeroed();
+        if libc::sched_getaffinity(0, std::mem::size_of::<libc::cpu_set_t>(), &mut set) != 0 {
+            return Err(format!("cannot read this process's CPUs: {}", std::io::Error::last_os_error()));
+        }
+        Ok((0..libc::CPU_SETSIZE as usize).filter(|&c| libc::CPU_ISSET(c, &set)).collect())
+    }
+}
+
+/// Turn `run.placement` into CPUs: where `run.affinity` is empty, it becomes
+/// the placement's control CPUs among the ones this process may use (the
+/// launcher and the bench call this before writing the launch file the mesh
+/// processes read, so they all pin to the same CPUs).
+pub fn resolve_placement(launch: &mut Launch) -> Result<(), String> {
+    if launch.run.affinity.is_empty() {
+        launch.run.affinity = launch.run.placement.control_cpus(&allowed_cpus()?);
+    }
+    Ok(())
+}
+
 /// The launcher's own placement under `run.affinity = cpus`: the CPUs this
 /// process may use that are not the control loop's, so the launcher (the
 /// recorder), the reference generator and the logger, which inherit it, stay
@@ -180,14 +203,7 @@ pub fn set_affinity_beside(cpus: &[usize]) -> Result<Vec<usize>, String> {
     if cpus.is_empty() {
         return Ok(Vec::new());
     }
-    // SAFETY: cpu_set_t is plain data; sched_getaffinity writes at most its size.
-    let allowed = unsafe {
-        let mut set: libc::cpu_set_t = std::mem::zeroed();
-        if libc::sched_getaffinity(0, std::mem::size_of::<libc::cpu_set_t>(), &mut set) != 0 {
-            return Err(format!("cannot read this process's CPUs: {}", std::io::Error::last_os_error()));
-        }
-        (0..libc::CPU_SETSIZE as usize).filter(|&c| libc::CPU_ISSET(c, &set)).collect::<Vec<_>>()
-    };
+    let allowed = allowed_cpus()?;
     // Pinning to `cpus` first checks them (a CPU the machine lacks is refused).
     set_affinity(cpus)?;
     let beside: Vec<usize> = allowed.into_iter().filter(|c| !cpus.contains(c)).collect();

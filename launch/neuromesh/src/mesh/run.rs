@@ -120,7 +120,9 @@ fn mesh_name(args: &RunArgs) -> anyhow::Result<String> {
 
 pub fn run(args: &RunArgs) -> anyhow::Result<()> {
     nm_runtime::install_stop_handler();
-    let launch = resolve(args)?;
+    let mut launch = resolve(args)?;
+    nm_runtime::resolve_placement(&mut launch)
+        .map_err(|e| anyhow::anyhow!("{}: run.placement: {e}", args.launch.display()))?;
     for w in launch.model_warnings() {
         eprintln!("neuromesh: warning: {}: {w}", args.launch.display());
     }
@@ -129,8 +131,9 @@ pub fn run(args: &RunArgs) -> anyhow::Result<()> {
     // logger it starts, run on the machine's other CPUs where it has any
     // (docs/performance.md, "Placement"). A CPU the machine lacks is
     // refused here, before anything starts.
-    nm_runtime::set_affinity_beside(&launch.run.affinity)
+    let beside = nm_runtime::set_affinity_beside(&launch.run.affinity)
         .map_err(|e| anyhow::anyhow!("{}: run.affinity: {e}", args.launch.display()))?;
+    println!("{}", placement_line(&launch.run.affinity, &beside));
     std::fs::create_dir_all(&args.out).with_context(|| format!("cannot create {}", args.out.display()))?;
     let resolved = args.out.join("launch.resolved.toml");
     std::fs::write(&resolved, launch.to_toml()).with_context(|| format!("cannot write {}", resolved.display()))?;
@@ -143,6 +146,20 @@ pub fn run(args: &RunArgs) -> anyhow::Result<()> {
     let result = Launcher::new(args, &launch, &mesh_name, resolved, snapshots).and_then(Launcher::run);
     remove_mesh_files(&mesh_name);
     result
+}
+
+/// What `run` says of where the processes run.
+fn placement_line(control: &[usize], beside: &[usize]) -> String {
+    let list = |c: &[usize]| c.iter().map(usize::to_string).collect::<Vec<_>>().join(",");
+    match (control, beside) {
+        ([], _) => "placement: unpinned (the scheduler places every process)".to_string(),
+        (c, b) if c == b => format!("placement: every process on CPU {} (no other CPU to put the rest on)", list(c)),
+        (c, b) => format!(
+            "placement: gateway and controllers on CPU {}, launcher, reference and logger on CPU {}",
+            list(c),
+            list(b)
+        ),
+    }
 }
 
 /// Two launchers must never share a mesh name; files a crashed run left are removed.

@@ -428,3 +428,16 @@ fn the_covariance_cap_is_read_and_one_at_or_below_p0_is_refused() {
     assert_eq!((e.joint, e.key.as_str()), (Some(1), "dnbs.ekf2"), "{e}");
     assert!(e.message.contains("p_cap"), "{e}");
 }
+
+#[test]
+fn the_control_cpu_placement_takes_the_last_cpu_of_two_or_more_and_spread_none() {
+    assert_eq!(Placement::default(), Placement::ControlCpu);
+    assert_eq!(Placement::ControlCpu.control_cpus(&[0, 1]), vec![1]);
+    assert_eq!(Placement::ControlCpu.control_cpus(&[2, 5, 7]), vec![7]);
+    assert!(Placement::ControlCpu.control_cpus(&[0]).is_empty(), "one CPU: unpinned");
+    assert!(Placement::Spread.control_cpus(&[0, 1, 2, 3]).is_empty());
+    let l = parse(&DNBS.replacen("[run]\n", "[run]\nplacement = \"spread\"\n", 1), "p.toml").unwrap();
+    assert_eq!(l.run.placement, Placement::Spread);
+    assert_eq!(parse(&l.to_toml(), "resolved").unwrap(), l, "round trip");
+    assert!(parse(&DNBS.replacen("[run]\n", "[run]\nplacement = \"one\"\n", 1), "p.toml").is_err());
+}
