@@ -43,7 +43,8 @@ fn realtime_run(launch: &str, tag: &str, secs: f64, kill_at: Option<f64>) -> End
     run.wait_line("running:");
     if let Some(at) = kill_at {
         std::thread::sleep(Duration::from_secs_f64(at));
-        let o = std::process::Command::new(NEUROMESH).args(["ctl", "--mesh", &run.mesh, "kill", "2"]).output().unwrap();
+        let o =
+            std::process::Command::new(&*NEUROMESH).args(["ctl", "--mesh", &run.mesh, "kill", "2"]).output().unwrap();
         assert!(o.status.success(), "ctl kill: {}", String::from_utf8_lossy(&o.stderr));
     }
     let mesh = run.mesh.clone();

@@ -127,7 +127,7 @@ fn a_bad_launch_file_is_refused_naming_file_joint_and_key() {
     let bad = bad.replace("robot = \"robots/two_dof.toml\"", &format!("robot = {:?}", robot.display().to_string()));
     let file = dir.join("bad.toml");
     std::fs::write(&file, bad).unwrap();
-    let out = std::process::Command::new(NEUROMESH)
+    let out = std::process::Command::new(&*NEUROMESH)
         .args(["run"])
         .arg(&file)
         .arg("--out")
@@ -148,7 +148,8 @@ fn a_bad_launch_file_is_refused_naming_file_joint_and_key() {
 fn a_run_becomes_one_png_figure_per_joint() {
     let out = std::env::temp_dir().join(unique_mesh("plot"));
     sim("launch/two_dof.toml", &out);
-    let o = std::process::Command::new(NEUROMESH).current_dir(repo()).arg("plot").arg(&out).output().expect("run plot");
+    let o =
+        std::process::Command::new(&*NEUROMESH).current_dir(repo()).arg("plot").arg(&out).output().expect("run plot");
     assert!(o.status.success(), "plot failed: {}", String::from_utf8_lossy(&o.stderr));
     for j in 1..=2 {
         let png = std::fs::read(out.join(format!("figures/joint{j}.png"))).expect("a figure per joint");
@@ -161,14 +162,14 @@ fn a_run_becomes_one_png_figure_per_joint() {
         assert!(png.len() > 50_000, "joint {j}: a {} byte image has no plot in it", png.len());
     }
     // A folder that is not a run is refused with its name.
-    let o = std::process::Command::new(NEUROMESH).arg("plot").arg("/nonexistent-run").output().unwrap();
+    let o = std::process::Command::new(&*NEUROMESH).arg("plot").arg("/nonexistent-run").output().unwrap();
     assert!(!o.status.success() && String::from_utf8_lossy(&o.stderr).contains("/nonexistent-run"));
 }
 
 #[test]
 fn compare_runs_every_scheme_under_every_condition_and_writes_its_table() {
     let out = std::env::temp_dir().join(unique_mesh("compare"));
-    let o = std::process::Command::new(NEUROMESH)
+    let o = std::process::Command::new(&*NEUROMESH)
         .current_dir(repo())
         .args(["compare", "launch/two_dof.toml", "--duration", "2", "--out"])
         .arg(&out)

@@ -10,6 +10,7 @@
 pub mod mesh;
 pub mod names;
 pub mod payloads;
+pub mod wire;
 
 pub use iceoryx2;
 pub use mesh::{Mesh, MeshError};

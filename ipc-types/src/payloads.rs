@@ -190,6 +190,8 @@ pub mod process_kind {
     pub const JOINT: u32 = 2;
     pub const REFERENCE: u32 = 3;
     pub const LOGGER: u32 = 4;
+    /// The bridge of a mesh across hosts (docs/distributed.md).
+    pub const BRIDGE: u32 = 5;
 }
 
 /// Every process → gateway and launcher: "my ports are up".
@@ -262,6 +264,13 @@ pub mod event_kind {
     /// it, an earlier `ctl set` (tick 0: from its first tick; joint; value;
     /// detail: the gain's code). Published by the controller.
     pub const GAIN_RESTORED: u32 = 10;
+    /// The link to another host of the mesh is lost (its bridge gone or the
+    /// network down): its joints are on their fallbacks until it returns
+    /// (joint: the host's first joint; value: its joints; detail: the host's
+    /// index in the launch file's `[hosts]`, by name). Published by the bridge.
+    pub const HOST_LOST: u32 = 11;
+    /// Another host's bridge is reachable (again); fields as [`HOST_LOST`].
+    pub const HOST_UP: u32 = 12;
 }
 
 /// The gains `ctl set` may change, by code (the code is the index + 1):

@@ -11,7 +11,17 @@ use std::sync::atomic::{AtomicU32, Ordering};
 use std::sync::mpsc;
 use std::time::{Duration, Instant};
 
-pub const NEUROMESH: &str = env!("CARGO_BIN_EXE_neuromesh");
+/// The `neuromesh` executable: the package's own in the neuromesh package's
+/// tests; beside `nm-bridge` in that package's (cargo builds both with
+/// `cargo test --workspace`).
+pub static NEUROMESH: std::sync::LazyLock<PathBuf> = std::sync::LazyLock::new(|| {
+    let exe = option_env!("CARGO_BIN_EXE_neuromesh")
+        .map(PathBuf::from)
+        .or_else(|| option_env!("CARGO_BIN_EXE_nm-bridge").map(|b| PathBuf::from(b).with_file_name("neuromesh")))
+        .expect("a test of the neuromesh or nm-bridge package");
+    assert!(exe.exists(), "{} is not built: `cargo test --release --workspace`", exe.display());
+    exe
+});
 
 /// The repository root (launch files are named relative to it).
 pub fn repo() -> PathBuf {
@@ -50,9 +60,16 @@ impl MeshRun {
     /// Start `neuromesh run <launch> --out <tmp> --mesh <unique> --quiet <extra…>`
     /// with a watchdog of `timeout`.
     pub fn start(launch: &str, tag: &str, extra: &[&str], timeout: Duration) -> Self {
-        let mesh = unique_mesh(tag);
-        let out = std::env::temp_dir().join(format!("neuromesh-test-{mesh}"));
-        let mut child = Command::new(NEUROMESH)
+        Self::start_named(launch, &unique_mesh(tag), extra, timeout)
+    }
+
+    /// [`MeshRun::start`] with the mesh name given (the hosts of one mesh
+    /// across hosts share it).
+    pub fn start_named(launch: &str, mesh: &str, extra: &[&str], timeout: Duration) -> Self {
+        let mesh = mesh.to_string();
+        let n = COUNTER.fetch_add(1, Ordering::SeqCst);
+        let out = std::env::temp_dir().join(format!("neuromesh-test-{mesh}-{n}"));
+        let mut child = Command::new(&*NEUROMESH)
             .current_dir(repo())
             .args(["run", launch, "--quiet", "--mesh", &mesh, "--out"])
             .arg(&out)
@@ -152,7 +169,7 @@ impl Drop for MeshRun {
 /// `neuromesh ctl --mesh MESH <args…>` (from the repository root): whether
 /// it succeeded, and what it printed (stdout then stderr).
 pub fn ctl(mesh: &str, args: &[&str]) -> (bool, String) {
-    let o = Command::new(NEUROMESH).current_dir(repo()).args(["ctl", "--mesh", mesh]).args(args).output().unwrap();
+    let o = Command::new(&*NEUROMESH).current_dir(repo()).args(["ctl", "--mesh", mesh]).args(args).output().unwrap();
     (o.status.success(), format!("{}{}", String::from_utf8_lossy(&o.stdout), String::from_utf8_lossy(&o.stderr)))
 }
 
@@ -316,8 +333,12 @@ pub fn check_complete_run(
 
 /// Run `neuromesh sim` (one process, no IPC) on a launch file.
 pub fn sim(launch: &str, out: &std::path::Path) {
-    let o =
-        Command::new(NEUROMESH).current_dir(repo()).args(["sim", launch, "--out"]).arg(out).output().expect("run sim");
+    let o = Command::new(&*NEUROMESH)
+        .current_dir(repo())
+        .args(["sim", launch, "--out"])
+        .arg(out)
+        .output()
+        .expect("run sim");
     assert!(o.status.success(), "sim failed: {}", String::from_utf8_lossy(&o.stderr));
 }
 

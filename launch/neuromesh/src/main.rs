@@ -42,7 +42,10 @@ enum Command {
     AnatDevice(nm_anat_device::DeviceArgs),
     /// Measure the mesh beside the OS wake-up floor, a Unix-socket mesh and the in-process bound
     /// (performance.json; runs `nm-bench`: `cargo build --release -p nm-bench`).
-    Bench(bench::BenchArgs),
+    Bench(bench::ForwardArgs),
+    /// The bridge of a mesh across hosts over Zenoh (started by `run` on a launch file with
+    /// [hosts]; runs `nm-bridge`: `cargo build --release -p nm-bridge`).
+    Bridge(bench::ForwardArgs),
     /// The gateway process: plant and clock (started by `run`).
     Gateway(nm_gateway::Args),
     /// One joint's controller process (started by `run`).
@@ -59,6 +62,7 @@ fn main() -> std::process::ExitCode {
         Command::Compare(a) => ("neuromesh compare", compare::compare(a)),
         Command::Ctl(a) => ("neuromesh ctl", ctl::ctl(a)),
         Command::Bench(a) => ("neuromesh bench", bench::bench(a)),
+        Command::Bridge(a) => ("neuromesh bridge", bench::bridge(a)),
         Command::AnatDevice(a) => ("anat device", nm_anat_device::run(a)),
         Command::Plot(a) => ("neuromesh plot", plot::plot(a)),
         Command::Gateway(a) => ("gateway", nm_gateway::run(a)),

@@ -95,6 +95,10 @@ pub struct RunSection {
     /// The payloads are on iceoryx2 either way.
     #[serde(default)]
     pub wakeup: Wakeup,
+    /// With `[hosts]`: the host the gateway runs on (and every process not
+    /// placed elsewhere); `neuromesh run` without `--host` starts its share.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub host: Option<String>,
 }
 
 /// `run.placement`: where the control processes run when `run.affinity`
@@ -672,6 +676,10 @@ pub struct JointSection {
     pub dnbs: Option<DnbsSection>,
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub pid: Option<PidSection>,
+    /// The `[hosts]` entry this joint's controller runs on (default: the
+    /// gateway's, `run.host`).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub host: Option<String>,
 }
 
 fn default_fallback() -> Fallback {
@@ -691,11 +699,28 @@ pub struct Launch {
     pub viewer: ViewerSection,
     pub reference: ReferenceSection,
     pub joint: Vec<JointSection>,
+    /// `[hosts.NAME]`: the machines of a mesh spread over several
+    /// (docs/distributed.md); empty: one host, no Zenoh session.
+    #[serde(default, skip_serializing_if = "std::collections::BTreeMap::is_empty")]
+    pub hosts: std::collections::BTreeMap<String, HostSection>,
     /// The robot file's content. In a launch file a user writes `run.robot`
     /// (a path); the resolved launch file the launcher hands its children
     /// carries the description inline, so every process sees the same robot.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub robot: Option<RobotFile>,
+}
+
+/// `[hosts.NAME]`: one machine of a mesh over several hosts, and how its
+/// bridge reaches the others over Zenoh (docs/distributed.md).
+#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct HostSection {
+    /// Zenoh endpoints this host's bridge listens on, e.g. `"tcp/10.0.0.1:7447"`.
+    #[serde(default)]
+    pub listen: Vec<String>,
+    /// Zenoh endpoints this host's bridge connects to.
+    #[serde(default)]
+    pub connect: Vec<String>,
 }
 
 /// `[viewer]`: the rerun logger (`nm-logger`, docs/viewer.md); off unless
@@ -795,6 +820,8 @@ struct RawLaunch {
     reference: ReferenceSection,
     joint: Vec<toml::Table>,
     #[serde(default)]
+    hosts: std::collections::BTreeMap<String, HostSection>,
+    #[serde(default)]
     robot: Option<toml::Table>,
 }
 
@@ -866,6 +893,7 @@ impl Launch {
             viewer: raw.viewer,
             reference: raw.reference,
             joint,
+            hosts: raw.hosts,
             robot: Some(robot),
         };
         let mut launch = launch;
@@ -988,6 +1016,27 @@ impl Launch {
             return u64::MAX;
         }
         (self.run.duration / self.run.period).round() as u64
+    }
+
+    /// The mesh spans several hosts (`[hosts]`, docs/distributed.md).
+    pub fn is_distributed(&self) -> bool {
+        !self.hosts.is_empty()
+    }
+
+    /// The gateway's host (`run.host`); None on one host.
+    pub fn gateway_host(&self) -> Option<&str> {
+        self.run.host.as_deref().filter(|_| self.is_distributed())
+    }
+
+    /// The host joint `j` (0-based) runs on: its `host`, else the gateway's
+    /// (None on one host).
+    pub fn joint_host(&self, j: usize) -> Option<&str> {
+        self.joint[j].host.as_deref().or(self.gateway_host())
+    }
+
+    /// The joints (0-based) whose controllers run on `host`.
+    pub fn joints_on<'a>(&'a self, host: &'a str) -> impl Iterator<Item = usize> + 'a {
+        (0..self.joint.len()).filter(move |&j| self.joint_host(j) == Some(host))
     }
 
     /// `run.duration = 0`: the mesh runs until `neuromesh ctl stop`.

@@ -99,14 +99,15 @@ pub fn run(args: &Args) -> anyhow::Result<()> {
     let signal = nm_runtime::TickSignal::for_launch(&launch, &path, true, "gateway")?;
     let ports = Ports::open(&mesh, n, signal)?;
     let _announcement = mesh.announce(process_kind::GATEWAY, 0)?;
-    wait_for_mesh(&ports, n, args.startup_timeout)?;
+    wait_for_mesh(&ports, &launch, args.startup_timeout)?;
     let mut tick = core::Tick::new(&launch, gateway_plant(&launch, args.port.as_deref())?);
     nm_runtime::apply_run_knobs(&launch, "gateway");
     tick.run(&mut Gateway::new(&launch, &ports))
 }
 
 /// Wait until every joint controller and the reference generator are up.
-fn wait_for_mesh(ports: &Ports, n: usize, timeout_s: f64) -> anyhow::Result<()> {
+fn wait_for_mesh(ports: &Ports, launch: &nm_config::Launch, timeout_s: f64) -> anyhow::Result<()> {
+    let n = launch.joint.len();
     let (mut joints, mut reference) = (vec![false; n], false);
     let waited = nm_runtime::wait_for(
         Duration::from_secs_f64(timeout_s),
@@ -127,7 +128,13 @@ fn wait_for_mesh(ports: &Ports, n: usize, timeout_s: f64) -> anyhow::Result<()> 
                 .iter()
                 .enumerate()
                 .filter(|(_, r)| !**r)
-                .map(|(j, _)| format!("joint {}", j + 1))
+                .map(|(j, _)| match launch.joint_host(j).filter(|h| Some(*h) != launch.gateway_host()) {
+                    Some(h) => format!(
+                        "joint {} (on host {h}: is `neuromesh run … --host {h}` running there, and its link up?)",
+                        j + 1
+                    ),
+                    None => format!("joint {}", j + 1),
+                })
                 .chain((!reference).then(|| "reference".to_string()))
                 .collect();
             bail!("gateway: after {timeout_s} s still waiting for {}", missing.join(", "));

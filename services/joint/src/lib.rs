@@ -60,8 +60,15 @@ pub fn run(args: &Args) -> anyhow::Result<()> {
     let start = warm_start(args, &launch, &who, controller.as_mut());
     let mesh = Mesh::join(&args.mesh.mesh, &format!("joint-{j}"))?;
     let path = ipc_types::mesh::tick_signal_path(&args.mesh.mesh);
-    let signal = nm_runtime::TickSignal::for_launch(&launch, &path, false, &format!("joint {j}"))?
-        .map(|s| (s, launch.joint.len() as u32));
+    // The answers of a tick are counted per host: on the gateway's host
+    // every joint's (the bridge counts the remote ones in), on another host
+    // (docs/distributed.md) the joints placed there, whose bridge waits for them.
+    let answers = match launch.joint_host(j - 1) {
+        Some(h) if Some(h) != launch.gateway_host() => launch.joints_on(h).count(),
+        _ => launch.joint.len(),
+    };
+    let signal =
+        nm_runtime::TickSignal::for_launch(&launch, &path, false, &format!("joint {j}"))?.map(|s| (s, answers as u32));
     let ports = Ports::open(&mesh, args.joint, signal)?;
     ports.event(start.0, start.1);
     for (gain, value) in &tuned {

@@ -337,6 +337,8 @@ fn describe_event(e: &ipc_types::MeshEvent) -> Option<(String, &'static str)> {
             format!("joint {j}: controller started with {} = {} (ctl set)", ipc_types::gain_key(e.detail), e.value),
             "INFO",
         ),
+        event_kind::HOST_LOST => (format!("host of joint {j}: link lost, its joints on their fallbacks"), "WARN"),
+        event_kind::HOST_UP => (format!("host of joint {j}: link up"), "INFO"),
         _ => return None,
     })
 }

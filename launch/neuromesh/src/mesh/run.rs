@@ -20,7 +20,7 @@ use nm_runtime::{monotonic_ns, sleep_for, stop_requested, wait_for, WaitEnd};
 use super::children::{describe, spawn, spawn_program, stop_all, MeshChild};
 use super::console::{EventLog, Progress};
 use super::record::{table, write_results, Recorder};
-use super::supervise::{Happening, Supervisor};
+use super::supervise::{Happening, HostShare, Supervisor};
 
 mod tune;
 use tune::PendingTune;
@@ -53,6 +53,11 @@ pub struct RunArgs {
     /// iceoryx2 prefix, so meshes with different names never see each other.
     #[arg(long)]
     pub mesh: Option<String>,
+    /// Of a launch file with `[hosts]`: start this host's share of the mesh
+    /// (its controllers and its bridge; docs/distributed.md). Without it, the
+    /// gateway's host (`run.host`) starts its share.
+    #[arg(long, value_name = "NAME")]
+    pub host: Option<String>,
     /// No progress display.
     #[arg(long)]
     pub quiet: bool,
@@ -105,17 +110,54 @@ fn resolve(args: &RunArgs) -> anyhow::Result<Launch> {
     Ok(launch)
 }
 
-fn mesh_name(args: &RunArgs) -> anyhow::Result<String> {
+fn mesh_name(args: &RunArgs, share: Option<&HostShare>) -> anyhow::Result<String> {
+    if let Some(s) = share {
+        // Every host of a mesh across hosts derives the same name; this
+        // host's own iceoryx2 mesh is named after it too, so two hosts on
+        // one machine (the tests) never share a service.
+        return Ok(format!("{}-{}", s.key, s.host));
+    }
     if let Some(m) = &args.mesh {
         if !ipc_types::names::valid_mesh_name(m) {
             bail!("--mesh {m:?}: use 1-48 characters of A-Z a-z 0-9 _ -");
         }
         return Ok(m.clone());
     }
-    let stem = args.launch.file_stem().map_or("mesh".into(), |s| s.to_string_lossy().to_string());
-    let stem: String = stem.chars().filter(|c| c.is_ascii_alphanumeric() || *c == '_' || *c == '-').take(32).collect();
     let salt = (monotonic_ns() ^ ((std::process::id() as u64) << 20)) & 0xff_ffff;
-    Ok(format!("{stem}-{salt:06x}"))
+    Ok(format!("{}-{salt:06x}", launch_stem(args)))
+}
+
+/// The launch file's name, as mesh-name characters.
+fn launch_stem(args: &RunArgs) -> String {
+    let stem = args.launch.file_stem().map_or("mesh".into(), |s| s.to_string_lossy().to_string());
+    stem.chars().filter(|c| c.is_ascii_alphanumeric() || *c == '_' || *c == '-').take(24).collect()
+}
+
+/// This launcher's share of a mesh across hosts (None: one host). The
+/// mesh's name across hosts is `--mesh`, or the launch file's name: the
+/// same on every host without a word between them.
+fn host_share(args: &RunArgs, launch: &Launch) -> anyhow::Result<Option<HostShare>> {
+    let file = args.launch.display();
+    let Some(gateway) = launch.gateway_host() else {
+        if let Some(h) = &args.host {
+            bail!("--host {h}: {file} has no [hosts]; it runs on one host");
+        }
+        return Ok(None);
+    };
+    let host = args.host.clone().unwrap_or_else(|| gateway.to_string());
+    if !launch.hosts.contains_key(&host) {
+        let known: Vec<&str> = launch.hosts.keys().map(String::as_str).collect();
+        bail!("--host {host}: {file} has no [hosts.{host}]; its hosts are {}", known.join(", "));
+    }
+    if host != gateway && launch.joints_on(&host).next().is_none() {
+        bail!("--host {host}: no [[joint]] of {file} is placed there (host = {host:?}); nothing to run");
+    }
+    let key = match &args.mesh {
+        Some(m) if ipc_types::names::valid_mesh_name(m) && m.len() <= 40 => m.clone(),
+        Some(m) => bail!("--mesh {m:?}: use 1-40 characters of A-Z a-z 0-9 _ - (a mesh across hosts)"),
+        None => launch_stem(args),
+    };
+    Ok(Some(HostShare { gateway: host == gateway, host, key }))
 }
 
 pub fn run(args: &RunArgs) -> anyhow::Result<()> {
@@ -140,10 +182,14 @@ pub fn run(args: &RunArgs) -> anyhow::Result<()> {
     // Snapshots are this run's own: never resume from an earlier run's.
     let snapshots = args.out.join("snapshots");
     let _ = std::fs::remove_dir_all(&snapshots);
-    let mesh_name = mesh_name(args)?;
+    let share = host_share(args, &launch)?;
+    let mesh_name = mesh_name(args, share.as_ref())?;
     refuse_running_mesh(&mesh_name)?;
     println!("mesh: {mesh_name}");
-    let result = Launcher::new(args, &launch, &mesh_name, resolved, snapshots).and_then(Launcher::run);
+    if let Some(s) = &share {
+        println!("host: {} of {} ({})", s.host, s.key, if s.gateway { "the gateway's" } else { "controllers" });
+    }
+    let result = Launcher::new(args, &launch, &mesh_name, resolved, snapshots, share).and_then(Launcher::run);
     remove_mesh_files(&mesh_name);
     result
 }
@@ -240,6 +286,8 @@ struct Launcher<'a> {
     tuned: Launch,
     /// A gain change sent on to a controller, not yet answered.
     tune: Option<PendingTune>,
+    /// This host's share of a mesh across hosts (None: one host).
+    share: Option<HostShare>,
 }
 
 /// A `ctl` request sent on to the process that carries it out (the
@@ -293,6 +341,7 @@ impl<'a> Launcher<'a> {
         name: &str,
         resolved: PathBuf,
         snapshots: PathBuf,
+        share: Option<HostShare>,
     ) -> anyhow::Result<Self> {
         let mesh = Mesh::join(name, "launcher")?;
         let watch = Watch::open(&mesh, launch.joint.len() as u32)?;
@@ -300,7 +349,7 @@ impl<'a> Launcher<'a> {
             args,
             launch,
             name: name.to_string(),
-            sup: Supervisor::new(launch, name, resolved.clone(), snapshots),
+            sup: Supervisor::new(launch, name, resolved.clone(), snapshots, share.as_ref()),
             resolved,
             mesh,
             watch,
@@ -311,16 +360,21 @@ impl<'a> Launcher<'a> {
             motion: None,
             tuned: launch.clone(),
             tune: None,
+            share,
         })
     }
 
     /// Start every process, watch the run, stop what is left, write the results.
     fn run(mut self) -> anyhow::Result<()> {
+        if self.share.as_ref().is_some_and(|s| !s.gateway) {
+            return self.run_controllers_host();
+        }
         let outcome = self.start_device().and_then(|()| self.start_mesh()).and_then(|()| self.watch_run());
         let device_status = self.stop_processes(outcome.is_ok());
         self.drain()?;
         self.drain_events();
-        let (joints, run) = self.rec.finish(self.launch, &self.name, &self.sup.joint_restarts())?;
+        let (joints, run) =
+            self.rec.finish(self.launch, &self.name, &self.sup.joint_restarts(self.launch.joint.len()))?;
         write_results(&self.args.out, &joints, &run)?;
         println!("{}", table(&joints, &run));
         println!("results: {}", self.args.out.join("results.json").display());
@@ -342,6 +396,50 @@ impl<'a> Launcher<'a> {
             End::Completed => {}
         }
         Ok(())
+    }
+
+    /// A controllers' host of a mesh across hosts: the bridge first (it makes
+    /// this host's tick signal and brings the windows), then the controllers
+    /// placed here; supervised until the bridge ends (after the last tick);
+    /// this host's part of the results in `host.json`.
+    fn run_controllers_host(mut self) -> anyhow::Result<()> {
+        let outcome = (|| {
+            self.sup.start(0, false)?;
+            self.wait_ready(process_kind::BRIDGE)?;
+            for i in 1..self.sup.procs.len() {
+                self.sup.start(i, false)?;
+            }
+            let pids: Vec<String> = self
+                .sup
+                .procs
+                .iter()
+                .map(|p| format!("{} {}", p.name, p.child.as_ref().map_or(0, |c| c.pid())))
+                .collect();
+            println!("processes: {}", pids.join(", "));
+            self.watch_run()
+        })();
+        self.stop_processes(outcome.is_ok());
+        self.drain_events();
+        let share = self.share.clone().expect("a controllers' host");
+        let joints: Vec<serde_json::Value> = self
+            .sup
+            .procs
+            .iter()
+            .filter(|p| p.joint > 0)
+            .map(|p| serde_json::json!({ "joint": p.joint, "restarts": p.restarts, "last_fault": p.last_fault }))
+            .collect();
+        let part = serde_json::json!({
+            "host": share.host,
+            "mesh": share.key,
+            "gateway_host": self.launch.gateway_host(),
+            "joints": joints,
+            "completed": outcome.is_ok(),
+        });
+        let path = self.args.out.join("host.json");
+        std::fs::write(&path, serde_json::to_string_pretty(&part)? + "\n")
+            .with_context(|| format!("cannot write {}", path.display()))?;
+        println!("host part: {}", path.display());
+        outcome.map(|_| ())
     }
 
     /// Stop every process still running, in order; the virtual device's exit
@@ -509,6 +607,7 @@ impl<'a> Launcher<'a> {
         let mut progress = Progress::new(self.launch.ticks(), !self.args.quiet);
         let mut last_cleanup = monotonic_ns();
         let mut logger_reported = false;
+        let mut said_running = false;
         loop {
             let _ = self.watch.plant_tick.timed_wait(|_| {}, Duration::from_millis(20));
             let before = self.rec.received;
@@ -518,6 +617,14 @@ impl<'a> Launcher<'a> {
             }
             progress.show(self.rec.received);
             self.drain_ready()?;
+            if !said_running
+                && self.share.as_ref().is_some_and(|s| !s.gateway)
+                && self.sup.procs.iter().all(|p| p.ready)
+            {
+                // A controllers' host records no plant: it is running once its processes are up.
+                println!("running: the bridge and every controller here are up");
+                said_running = true;
+            }
             self.drain_events();
             if self.serve_control()? {
                 progress.done();
@@ -617,6 +724,20 @@ impl<'a> Launcher<'a> {
                     let t = e.tick as f64 * self.rec.period();
                     self.log.line(t, &format!("plant fault at tick {}: {f}; motors stopped", e.tick));
                     self.log.plant_fault = Some(f);
+                    continue;
+                }
+                event_kind::HOST_LOST | event_kind::HOST_UP => {
+                    let host = self.launch.hosts.keys().nth(e.detail as usize).cloned().unwrap_or_default();
+                    let on: Vec<String> = (0..self.launch.joint.len())
+                        .filter(|&j| self.launch.joint_host(j) == Some(host.as_str()))
+                        .map(|j| (j + 1).to_string())
+                        .collect();
+                    let what = if e.kind == event_kind::HOST_LOST {
+                        format!("host {host}: link lost; joints {} on their fallbacks until it returns", on.join(", "))
+                    } else {
+                        format!("host {host}: link up (joints {})", on.join(", "))
+                    };
+                    self.log.line(self.rec.time(), &what);
                     continue;
                 }
                 _ => continue, // the launcher's own events are logged where they happen

@@ -35,6 +35,20 @@ pub struct Proc {
     pub gains: Vec<(Gain, f64)>,
     /// The gains of `gains` the running process said it has in force.
     in_force: Vec<Gain>,
+    /// Its end is this host's end of the run (the gateway; on a controller's
+    /// host of a mesh across hosts, the bridge).
+    ends_run: bool,
+}
+
+/// This launcher's share of a mesh across hosts (docs/distributed.md).
+#[derive(Debug, Clone)]
+pub struct HostShare {
+    /// This host's name in `[hosts]`.
+    pub host: String,
+    /// The mesh's name across hosts (the Zenoh keys).
+    pub key: String,
+    /// This is the gateway's host.
+    pub gateway: bool,
 }
 
 /// A process up this long is stable again: its next restart waits the initial back-off.
@@ -59,16 +73,34 @@ pub struct Supervisor {
 }
 
 impl Supervisor {
-    /// The mesh's processes, in start order: gateway, reference, joints.
-    pub fn new(launch: &Launch, mesh: &str, resolved: PathBuf, snapshots: PathBuf) -> Self {
+    /// This host's processes, in start order. One host: gateway, reference,
+    /// joints. The gateway's host of a mesh across hosts: gateway, reference,
+    /// the joints placed here, the bridge. Another host: the bridge, the
+    /// joints placed here.
+    pub fn new(launch: &Launch, mesh: &str, resolved: PathBuf, snapshots: PathBuf, share: Option<&HostShare>) -> Self {
         let never = Restart { policy: RestartPolicy::Never, ..Restart::default() };
-        let mut procs = vec![
-            Proc::new("gateway", "gateway", 0, vec![], never),
-            Proc::new("reference", "reference", 0, vec![], launch.supervise.reference),
-        ];
+        let bridge = |s: &HostShare, policy| {
+            let extra = vec!["--host".into(), s.host.clone(), "--key".into(), s.key.clone()];
+            Proc::new("bridge", "bridge", 0, extra, policy)
+        };
+        let mut procs = Vec::new();
+        match share {
+            Some(s) if !s.gateway => procs.push(Proc { ends_run: true, ..bridge(s, never) }),
+            _ => {
+                procs.push(Proc { ends_run: true, ..Proc::new("gateway", "gateway", 0, vec![], never) });
+                procs.push(Proc::new("reference", "reference", 0, vec![], launch.supervise.reference));
+            }
+        }
         for j in 1..=launch.joint.len() as u32 {
+            if share.is_some_and(|s| launch.joint_host(j as usize - 1) != Some(s.host.as_str())) {
+                continue;
+            }
             let extra = vec!["--joint".into(), j.to_string(), "--snapshots".into(), snapshots.display().to_string()];
             procs.push(Proc::new(&format!("joint {j}"), "joint", j, extra, launch.joint_restart(j as usize - 1)));
+        }
+        if let Some(s) = share.filter(|s| s.gateway) {
+            // Restarted like the reference: while it is down the remote joints are on their fallbacks.
+            procs.push(bridge(s, launch.supervise.reference));
         }
         Self { procs, mesh: mesh.to_string(), launch: resolved }
     }
@@ -168,7 +200,7 @@ impl Supervisor {
         let p = &mut self.procs[i];
         let status = p.child.as_mut()?.poll()?;
         p.child = None;
-        if p.kind == "gateway" {
+        if p.ends_run {
             p.state = process_state::STOPPED;
             return Some(Happening::GatewayEnded(if status.success() { Ok(()) } else { Err(describe(status)) }));
         }
@@ -266,9 +298,10 @@ impl Supervisor {
         (out, self.procs.len().min(MAX_PROCESSES) as u32)
     }
 
-    /// Restarts per joint (0-based), for results.json.
-    pub fn joint_restarts(&self) -> Vec<u32> {
-        self.procs.iter().filter(|p| p.joint > 0).map(|p| p.restarts).collect()
+    /// Restarts per joint (0-based) of the `joints` of the mesh, for
+    /// results.json (0 for a joint whose controller runs on another host).
+    pub fn joint_restarts(&self, joints: usize) -> Vec<u32> {
+        (1..=joints as u32).map(|j| self.joint_ref(j).map_or(0, |p| p.restarts)).collect()
     }
 
     /// The children still to be stopped at the end.
@@ -303,6 +336,7 @@ impl Proc {
             started_ns: 0,
             gains: Vec::new(),
             in_force: Vec::new(),
+            ends_run: false,
         }
     }
 }

@@ -441,3 +441,33 @@ fn the_control_cpu_placement_takes_the_last_cpu_of_two_or_more_and_spread_none()
     assert_eq!(parse(&l.to_toml(), "resolved").unwrap(), l, "round trip");
     assert!(parse(&DNBS.replacen("[run]\n", "[run]\nplacement = \"one\"\n", 1), "p.toml").is_err());
 }
+
+#[test]
+fn hosts_place_joints_and_every_name_and_endpoint_is_checked() {
+    let text = include_str!("../../../../launch/two_dof_remote.toml");
+    let l = parse(text, "r.toml").unwrap();
+    assert!(l.is_distributed());
+    assert_eq!((l.gateway_host(), l.joint_host(0), l.joint_host(1)), (Some("a"), Some("a"), Some("b")));
+    assert_eq!(l.joints_on("b").collect::<Vec<_>>(), vec![1]);
+    assert_eq!(parse(&l.to_toml(), "resolved").unwrap(), l, "round trip");
+    let one = parse(DNBS, "d.toml").unwrap();
+    assert!(!one.is_distributed() && one.gateway_host().is_none() && one.joint_host(0).is_none());
+    let refused = |from: &str, to: &str, key: &str, joint: Option<usize>| {
+        assert!(text.contains(from), "{from}");
+        let e = parse(&text.replacen(from, to, 1), "r.toml").unwrap_err();
+        assert_eq!((e.key.as_str(), e.joint), (key, joint), "{e}");
+        e.message
+    };
+    assert!(refused("host = \"b\"", "host = \"c\"", "host", Some(2)).contains("no [hosts.c]"));
+    assert!(refused("host = \"a\"", "host = \"z\"", "run.host", None).contains("a, b"));
+    assert!(refused(
+        "tcp/127.0.0.1:7447\"]\n\n[hosts.b]",
+        "udp/127.0.0.1:7447\"]\n\n[hosts.b]",
+        "hosts.a.listen",
+        None
+    )
+    .contains("tcp/HOST:PORT"));
+    assert!(refused("[run]\n", "[run]\nwakeup = \"event\"\n", "run.wakeup", None).contains("futex"));
+    let no_hosts = text[..text.find("[hosts.a]").unwrap()].to_string();
+    assert!(parse(&no_hosts, "r.toml").unwrap_err().message.contains("no [hosts] table"));
+}

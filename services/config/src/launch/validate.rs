@@ -89,6 +89,7 @@ impl Launch {
         self.validate_plant(n).map_err(|(key, msg)| fail(None, &key, msg))?;
         self.validate_disturbances(n).map_err(|(joint, key, msg)| fail(joint, &key, msg))?;
         self.validate_lock(n).map_err(|(key, msg)| fail(None, &key, msg))?;
+        self.validate_hosts().map_err(|(joint, key, msg)| fail(joint, &key, msg))?;
         let v = &self.viewer;
         if v.batch == 0 {
             return Err(fail(None, "viewer.batch", "must be at least 1".into()));
@@ -105,6 +106,61 @@ impl Launch {
         }
         if v.serve && v.port == v.web_port {
             return Err(fail(None, "viewer.web_port", format!("must differ from viewer.port ({})", v.port)));
+        }
+        Ok(())
+    }
+
+    /// `[hosts]`, `run.host` and each joint's `host`: every name placed is a
+    /// `[hosts]` entry, the gateway's host is named, endpoints are TCP (the
+    /// one Zenoh transport built in) and every host but the gateway's can
+    /// reach another.
+    fn validate_hosts(&self) -> Result<(), (Option<usize>, String, String)> {
+        let known = || self.hosts.keys().map(String::as_str).collect::<Vec<_>>().join(", ");
+        if self.hosts.is_empty() {
+            if let Some(h) = &self.run.host {
+                return Err((None, "run.host".into(), format!("{h:?} names a host, but there is no [hosts] table")));
+            }
+            if let Some((j, h)) = self.joint.iter().enumerate().find_map(|(j, s)| Some((j, s.host.as_ref()?))) {
+                return Err((Some(j + 1), "host".into(), format!("{h:?} names a host, but there is no [hosts] table")));
+            }
+            return Ok(());
+        }
+        if self.run.wakeup != Wakeup::Futex {
+            return Err((
+                None,
+                "run.wakeup".into(),
+                "a mesh across hosts needs the futex wake-up (the bridge carries it)".into(),
+            ));
+        }
+        let Some(gateway) = &self.run.host else {
+            return Err((
+                None,
+                "run.host".into(),
+                format!("with [hosts], name the gateway's host (one of {})", known()),
+            ));
+        };
+        if !self.hosts.contains_key(gateway) {
+            return Err((None, "run.host".into(), format!("no [hosts.{gateway}]; the hosts are {}", known())));
+        }
+        for (j, s) in self.joint.iter().enumerate() {
+            if let Some(h) = s.host.as_ref().filter(|h| !self.hosts.contains_key(*h)) {
+                return Err((Some(j + 1), "host".into(), format!("no [hosts.{h}]; the hosts are {}", known())));
+            }
+        }
+        for (name, h) in &self.hosts {
+            let key = |what: &str| format!("hosts.{name}.{what}");
+            for (what, list) in [("listen", &h.listen), ("connect", &h.connect)] {
+                if let Some(e) = list.iter().find(|e| !valid_tcp_endpoint(e)) {
+                    return Err((
+                        None,
+                        key(what),
+                        format!("{e:?}: expected \"tcp/HOST:PORT\" (TCP is the transport built in)"),
+                    ));
+                }
+            }
+            if h.listen.is_empty() && h.connect.is_empty() {
+                return Err((None, key("connect"), "a host needs an endpoint to listen on or connect to".into()));
+            }
         }
         Ok(())
     }
@@ -356,4 +412,11 @@ fn pid_key(e: &nm_control::pid::PidConfigError) -> &'static str {
     match e {
         E::NotPositive(k) | E::Negative(k) => k,
     }
+}
+
+/// `tcp/HOST:PORT` with a port number.
+fn valid_tcp_endpoint(e: &str) -> bool {
+    e.strip_prefix("tcp/")
+        .and_then(|a| a.rsplit_once(':'))
+        .is_some_and(|(h, p)| !h.is_empty() && p.parse::<u16>().is_ok())
 }
