@@ -11,6 +11,11 @@ impl Keys {
         Self { root: format!("neuromesh/{mesh}") }
     }
 
+    /// `neuromesh/<mesh>`.
+    pub fn root(&self) -> &str {
+        &self.root
+    }
+
     /// Joint `j`'s state (gateway's host → the controller's).
     pub fn state(&self, j: u32) -> String {
         format!("{}/joint/{j}/state", self.root)

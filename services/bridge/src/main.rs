@@ -62,8 +62,14 @@ fn run(args: &Args) -> anyhow::Result<()> {
     let Some(gateway) = launch.gateway_host().map(str::to_string) else {
         bail!("{}: no [hosts]: a mesh on one host needs no bridge", args.launch.display());
     };
-    let session = open_session(&launch, &args.host)?;
     let keys = keys::Keys::new(&args.key);
+    // The bridge is on the tick path of its remote joints: it runs at the
+    // control processes' priority, and so do the Zenoh threads the session
+    // starts (they inherit it), but beside the control CPU (docs/distributed.md).
+    let mut knobs = launch.clone();
+    knobs.run.affinity.clear();
+    nm_runtime::apply_run_knobs(&knobs, "bridge");
+    let session = open_session(&launch, &args.host, &keys)?;
     let result = if args.host == gateway {
         gateway_side::run(args, &launch, &session, &keys)
     } else {
@@ -75,7 +81,7 @@ fn run(args: &Args) -> anyhow::Result<()> {
 
 /// A Zenoh peer session on `host`'s endpoints from the launch file; no
 /// multicast scouting (a mesh talks only to the endpoints it names).
-fn open_session(launch: &nm_config::Launch, host: &str) -> anyhow::Result<zenoh::Session> {
+fn open_session(launch: &nm_config::Launch, host: &str, keys: &keys::Keys) -> anyhow::Result<zenoh::Session> {
     let Some(h) = launch.hosts.get(host) else {
         let known: Vec<&str> = launch.hosts.keys().map(String::as_str).collect();
         bail!("there is no [hosts.{host}] in the launch file; its hosts are {}", known.join(", "));
@@ -89,6 +95,16 @@ fn open_session(launch: &nm_config::Launch, host: &str) -> anyhow::Result<zenoh:
     set(&mut c, "scouting/multicast/enabled", "false")?;
     set(&mut c, "listen/endpoints", &list(&h.listen))?;
     set(&mut c, "connect/endpoints", &list(&h.connect))?;
+    // The per-tick messages (states, commands; the windows ride along) go
+    // out at once, never held for batching, ahead of anything else.
+    set(
+        &mut c,
+        "qos/publication",
+        &format!(
+            r#"[{{ key_exprs: ["{}/joint/**"], config: {{ express: true, priority: "real_time" }} }}]"#,
+            keys.root()
+        ),
+    )?;
     zenoh::Wait::wait(zenoh::open(c))
         .map_err(|e| {
             anyhow::anyhow!(

@@ -38,7 +38,8 @@ pub fn run(args: &Args, launch: &nm_config::Launch, session: &zenoh::Session, ke
             .spawn(move || outbound(&mesh, &host, &session, &Keys::new(&key), &local, watchdog, &last_tick))
             .context("bridge: cannot start its outbound thread")?
     };
-    let r = inbound(&mesh, &signal, session, keys, host, &local, &last_tick);
+    let here = Here { mesh: &mesh, signal: &signal, host, local: &local };
+    let r = inbound(&here, session, keys, &last_tick, &outbound);
     if last_tick.load(Ordering::SeqCst) == u64::MAX {
         // Stopped before the end: the outbound thread need not wait for a last tick.
         last_tick.store(0, Ordering::SeqCst);
@@ -49,17 +50,25 @@ pub fn run(args: &Args, launch: &nm_config::Launch, session: &zenoh::Session, ke
     r.and(out)
 }
 
+/// This host's side of the bridge: its mesh, tick signal, name and joints.
+#[derive(Clone, Copy)]
+struct Here<'a> {
+    mesh: &'a Mesh,
+    signal: &'a nm_runtime::TickSignal,
+    host: &'a str,
+    local: &'a [u32],
+}
+
 /// Gateway's host → the controllers here: the states (then the broadcast)
 /// and the reference windows.
 fn inbound(
-    mesh: &Mesh,
-    signal: &nm_runtime::TickSignal,
+    here: &Here,
     session: &zenoh::Session,
     keys: &Keys,
-    host: &str,
-    local: &[u32],
     last_tick: &AtomicU64,
+    outbound: &std::thread::JoinHandle<anyhow::Result<()>>,
 ) -> anyhow::Result<()> {
+    let Here { mesh, signal, host, local } = *here;
     let ctx = || "bridge: joint services".to_string();
     let mut states = Vec::new();
     let mut windows = Vec::new();
@@ -110,6 +119,15 @@ fn inbound(
                     windows[i].send_copy(w).context("bridge: reference")?;
                 }
             }
+        }
+    }
+    // The last state is out to the controllers: this host's ports and its
+    // liveliness stay until their last commands have gone (the other thread
+    // ends then), so neither a controller's last state nor the link vanishes
+    // under them.
+    if last_tick.load(Ordering::SeqCst) != u64::MAX {
+        while !outbound.is_finished() && !nm_runtime::stop_requested() {
+            std::thread::sleep(Duration::from_millis(1));
         }
     }
     Ok(())

@@ -75,6 +75,13 @@ pub struct RunResult {
     /// Realtime: the ticks on which some joint missed its deadline, by cause.
     pub miss_causes: MissCauses,
     pub mse_of: &'static str,
+    /// A mesh across hosts (docs/distributed.md): each joint's host.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub hosts: Option<Vec<String>>,
+    /// A mesh across hosts: per remote joint, the round trip through the
+    /// bridges (its state out of this host to its command back), µs.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub remote_round_trip_us: Option<serde_json::Value>,
 }
 
 /// Deadline misses by cause. A tick is the gateway's when it published the
@@ -348,6 +355,10 @@ impl Recorder {
             },
             miss_causes: std::mem::take(&mut self.causes),
             mse_of: "true joint positions of the simulated plant against the reference trajectory",
+            hosts: launch
+                .is_distributed()
+                .then(|| (0..self.n).map(|j| launch.joint_host(j).unwrap_or_default().to_string()).collect()),
+            remote_round_trip_us: None,
         };
         Ok((joints, run))
     }

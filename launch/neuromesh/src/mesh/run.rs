@@ -373,8 +373,14 @@ impl<'a> Launcher<'a> {
         let device_status = self.stop_processes(outcome.is_ok());
         self.drain()?;
         self.drain_events();
-        let (joints, run) =
+        let (joints, mut run) =
             self.rec.finish(self.launch, &self.name, &self.sup.joint_restarts(self.launch.joint.len()))?;
+        if self.share.is_some() {
+            // The bridge's round trips of the remote joints (written as it ended).
+            let bridge = std::fs::read_to_string(self.args.out.join("bridge.json")).ok();
+            let v = bridge.and_then(|t| serde_json::from_str::<serde_json::Value>(&t).ok());
+            run.remote_round_trip_us = v.map(|v| v["remote_round_trip_us"].clone());
+        }
         write_results(&self.args.out, &joints, &run)?;
         println!("{}", table(&joints, &run));
         println!("results: {}", self.args.out.join("results.json").display());
