@@ -29,6 +29,8 @@ impl Drop for HostMeshes {
 
 #[test]
 fn two_hosts_on_loopback_compute_in_lockstep_exactly_what_one_host_does() {
+    // One mesh across hosts at a time (each is two meshes on a 2-core machine).
+    let _slot = realtime_slot();
     let port = free_port().to_string();
     let launch = launch_edit("launch/two_dof_remote.toml", "remote", &[("7447", &port)], "");
     let launch = launch.to_str().unwrap();
@@ -53,6 +55,186 @@ fn two_hosts_on_loopback_compute_in_lockstep_exactly_what_one_host_does() {
         assert_eq!(ipc_types::mesh::count_mesh_files(&format!("{mesh}-{h}")), 0, "host {h} left shared-memory files");
     }
     for d in [&ea.out, &eb.out, &one] {
+        let _ = std::fs::remove_dir_all(d);
+    }
+}
+
+/// Two network namespaces joined by a veth pair (host a's end `va`, host
+/// b's `vb`), removed on drop: two machines on one.
+struct Netns {
+    a: String,
+    b: String,
+    va: String,
+    /// Host a's address on the pair.
+    addr_a: String,
+}
+
+fn ip(args: &[&str]) -> Result<(), String> {
+    let o = std::process::Command::new("ip").args(args).output().map_err(|e| format!("cannot run ip: {e}"))?;
+    if o.status.success() {
+        Ok(())
+    } else {
+        Err(format!("ip {}: {}", args.join(" "), String::from_utf8_lossy(&o.stderr).trim()))
+    }
+}
+
+impl Netns {
+    /// Needs root (CAP_NET_ADMIN) and iproute2; Err says which failed.
+    fn create() -> Result<Self, String> {
+        let id = std::process::id() % 10_000;
+        let net = format!("10.213.{}", id % 250);
+        let n =
+            Self { a: format!("nma{id}"), b: format!("nmb{id}"), va: format!("nva{id}"), addr_a: format!("{net}.1") };
+        let vb = format!("nvb{id}");
+        let (cidr_a, cidr_b) = (format!("{net}.1/24"), format!("{net}.2/24"));
+        let steps: Vec<Vec<&str>> = vec![
+            vec!["netns", "add", &n.a],
+            vec!["netns", "add", &n.b],
+            vec!["link", "add", &n.va, "type", "veth", "peer", "name", &vb],
+            vec!["link", "set", &n.va, "netns", &n.a],
+            vec!["link", "set", &vb, "netns", &n.b],
+            vec!["-n", &n.a, "addr", "add", &cidr_a, "dev", &n.va],
+            vec!["-n", &n.b, "addr", "add", &cidr_b, "dev", &vb],
+            vec!["-n", &n.a, "link", "set", &n.va, "up"],
+            vec!["-n", &n.b, "link", "set", &vb, "up"],
+            vec!["-n", &n.a, "link", "set", "lo", "up"],
+            vec!["-n", &n.b, "link", "set", "lo", "up"],
+        ];
+        for s in &steps {
+            ip(s)?; // on failure, drop removes what was made
+        }
+        Ok(n)
+    }
+
+    /// Host a's end of the link up or down.
+    fn link(&self, up: bool) {
+        ip(&["-n", &self.a, "link", "set", &self.va, if up { "up" } else { "down" }]).unwrap();
+    }
+
+    fn exec(&self, host: &str) -> [&str; 4] {
+        ["ip", "netns", "exec", if host == "a" { &self.a } else { &self.b }]
+    }
+}
+
+impl Drop for Netns {
+    fn drop(&mut self) {
+        let _ = ip(&["netns", "del", &self.a]); // takes its veth end, and so the pair
+        let _ = ip(&["netns", "del", &self.b]);
+    }
+}
+
+/// Both hosts of `launch` in their namespaces; both must succeed.
+fn run_two_hosts(ns: &Netns, launch: &str, extra: &[&str]) -> (Ended, Ended, String) {
+    let mesh = unique_mesh("ns").chars().take(36).collect::<String>();
+    let _files = HostMeshes(mesh.clone());
+    let with = |host: &str| -> Vec<&str> {
+        let mut v: Vec<&str> = if host == "b" { vec!["--host", "b"] } else { vec![] };
+        v.extend_from_slice(extra);
+        v
+    };
+    let mut b = MeshRun::start_prefixed(&ns.exec("b"), launch, &mesh, &with("b"), Duration::from_secs(240));
+    b.wait_line("processes:");
+    let a = MeshRun::start_prefixed(&ns.exec("a"), launch, &mesh, &with("a"), Duration::from_secs(240));
+    let ea = a.wait();
+    assert!(ea.success, "host a failed\nstdout:\n{}\nstderr:\n{}", ea.stdout, ea.stderr);
+    let eb = b.wait();
+    assert!(eb.success, "host b failed\nstdout:\n{}\nstderr:\n{}", eb.stdout, eb.stderr);
+    (ea, eb, mesh)
+}
+
+/// The longest run of ticks joint `j` (0-based) spent off its controller, s.
+fn longest_fallback(s: &Series, j: usize, period: f64) -> f64 {
+    let (mut longest, mut run) = (0usize, 0usize);
+    for &m in &s.mode[j] {
+        run = if m != 0 { run + 1 } else { 0 };
+        longest = longest.max(run);
+    }
+    longest as f64 * period
+}
+
+#[test]
+fn two_hosts_in_network_namespaces_match_one_host_and_ride_out_a_200_ms_link_cut() {
+    let ns = match Netns::create() {
+        Ok(n) => n,
+        Err(why) => {
+            eprintln!("skipped: two network namespaces joined by a veth pair need root and iproute2: {why}");
+            return;
+        }
+    };
+    let endpoint = format!("{}:{}", ns.addr_a, free_port());
+    let launch = launch_edit("launch/two_dof_remote.toml", "ns", &[("127.0.0.1:7447", &endpoint)], "");
+    let launch = launch.to_str().unwrap();
+    let period = 0.0025;
+    let _slot = realtime_slot();
+    // 1. Lockstep across the veth pair: what one host computes, byte for byte.
+    let (ea, eb, _) = run_two_hosts(&ns, launch, &["--clock", "lockstep", "--duration", "5"]);
+    assert_eq!(json(&eb.out, "host.json")["completed"], true);
+    let one = std::env::temp_dir().join(unique_mesh("ns-one"));
+    let o = std::process::Command::new(&*NEUROMESH)
+        .current_dir(repo())
+        .args(["sim", "launch/two_dof.toml", "--duration", "5", "--out"])
+        .arg(&one)
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let read = |d: &std::path::Path| std::fs::read_to_string(d.join("timeseries.csv")).unwrap();
+    assert!(read(&ea.out) == read(&one), "lockstep over the veth pair differs from one host's");
+    for d in [&ea.out, &eb.out, &one] {
+        let _ = std::fs::remove_dir_all(d);
+    }
+    // 2. Realtime: the tracking of one host, within 10 %.
+    let (ra, _rb, _) = run_two_hosts(&ns, launch, &["--clock", "realtime", "--duration", "4"]);
+    let single = MeshRun::start(
+        "launch/two_dof.toml",
+        "ns-one-rt",
+        &["--clock", "realtime", "--duration", "4"],
+        Duration::from_secs(60),
+    )
+    .wait();
+    assert!(single.success, "{}", single.stderr);
+    let (remote, local) = (json(&ra.out, "results.json"), json(&single.out, "results.json"));
+    for j in 0..2 {
+        let (m, l) = (remote[j]["mse"].as_f64().unwrap(), local[j]["mse"].as_f64().unwrap());
+        eprintln!("realtime, joint {}: MSE {m:e} across hosts, {l:e} on one", j + 1);
+        assert!((m / l - 1.0).abs() <= 0.10, "joint {}: MSE {m:e} across hosts against {l:e} on one", j + 1);
+    }
+    let rtt = &json(&ra.out, "run.json")["remote_round_trip_us"]["2"];
+    assert!(rtt["samples"].as_u64().unwrap_or(0) > 1000, "joint 2's round trip through the bridges is measured: {rtt}");
+    // 3. Realtime with the link cut for 200 ms: joint 2 on its fallback, back
+    //    under its controller within 500 ms of the link's return, the run whole.
+    let mesh = unique_mesh("cut").chars().take(36).collect::<String>();
+    let _files = HostMeshes(mesh.clone());
+    let rt = ["--clock", "realtime", "--duration", "6"];
+    let mut b = MeshRun::start_prefixed(
+        &ns.exec("b"),
+        launch,
+        &mesh,
+        &[&["--host", "b"][..], &rt[..]].concat(),
+        Duration::from_secs(120),
+    );
+    b.wait_line("processes:");
+    let mut a = MeshRun::start_prefixed(&ns.exec("a"), launch, &mesh, &rt, Duration::from_secs(120));
+    a.wait_line("running:");
+    std::thread::sleep(Duration::from_secs(2));
+    ns.link(false);
+    std::thread::sleep(Duration::from_millis(200));
+    ns.link(true);
+    let (ea, eb) = (a.wait(), b.wait());
+    assert!(ea.success, "host a failed\nstdout:\n{}\nstderr:\n{}", ea.stdout, ea.stderr);
+    assert!(eb.success, "host b failed\nstdout:\n{}\nstderr:\n{}", eb.stdout, eb.stderr);
+    let run = json(&ea.out, "run.json");
+    assert_eq!(run["ticks_received"].as_u64(), Some(2400), "the run completed: {run}");
+    let s = series(&ea.out, 2);
+    let off = longest_fallback(&s, 1, period);
+    eprintln!("200 ms link cut: joint 2 off its controller for {off:.4} s; round trip through the bridges {rtt}");
+    assert!(
+        (0.1..=0.7).contains(&off),
+        "joint 2 off its controller for {off} s around a 200 ms cut (at most 500 ms after it)"
+    );
+    assert!(longest_fallback(&s, 0, period) <= 4.0 * period, "joint 1, on host a, kept its controller");
+    let log = std::fs::read_to_string(ea.out.join("events.log")).unwrap();
+    assert!(log.contains("joint 2: fallback engaged") && log.contains("joint 2: control handed back"), "{log}");
+    for d in [&ea.out, &eb.out, &ra.out, &single.out] {
         let _ = std::fs::remove_dir_all(d);
     }
 }

@@ -66,10 +66,24 @@ impl MeshRun {
     /// [`MeshRun::start`] with the mesh name given (the hosts of one mesh
     /// across hosts share it).
     pub fn start_named(launch: &str, mesh: &str, extra: &[&str], timeout: Duration) -> Self {
+        Self::start_prefixed(&[], launch, mesh, extra, timeout)
+    }
+
+    /// [`MeshRun::start_named`] through a command that execs it, e.g.
+    /// `ip netns exec NS` (the pid stays the launcher's).
+    pub fn start_prefixed(prefix: &[&str], launch: &str, mesh: &str, extra: &[&str], timeout: Duration) -> Self {
         let mesh = mesh.to_string();
         let n = COUNTER.fetch_add(1, Ordering::SeqCst);
         let out = std::env::temp_dir().join(format!("neuromesh-test-{mesh}-{n}"));
-        let mut child = Command::new(&*NEUROMESH)
+        let mut cmd = match prefix.split_first() {
+            Some((first, rest)) => {
+                let mut c = Command::new(first);
+                c.args(rest).arg(&*NEUROMESH);
+                c
+            }
+            None => Command::new(&*NEUROMESH),
+        };
+        let mut child = cmd
             .current_dir(repo())
             .args(["run", launch, "--quiet", "--mesh", &mesh, "--out"])
             .arg(&out)
