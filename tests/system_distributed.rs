@@ -238,3 +238,44 @@ fn two_hosts_in_network_namespaces_match_one_host_and_ride_out_a_200_ms_link_cut
         let _ = std::fs::remove_dir_all(d);
     }
 }
+
+#[test]
+fn a_remote_joint_is_shown_with_its_host_and_killed_and_restarted_by_its_hosts_launcher() {
+    let _slot = realtime_slot();
+    let port = free_port().to_string();
+    let launch = launch_edit("launch/two_dof_remote.toml", "remote-ctl", &[("7447", &port)], "");
+    let launch = launch.to_str().unwrap();
+    let mesh = unique_mesh("rc").chars().take(36).collect::<String>();
+    let _files = HostMeshes(mesh.clone());
+    let rt = ["--clock", "realtime", "--duration", "6"];
+    let mut b =
+        MeshRun::start_named(launch, &mesh, &[&["--host", "b"][..], &rt[..]].concat(), Duration::from_secs(120));
+    b.wait_line("processes:");
+    let mut a = MeshRun::start_named(launch, &mesh, &rt, Duration::from_secs(120));
+    a.wait_line("running:");
+    std::thread::sleep(Duration::from_secs(1));
+    let (on_a, on_b) = (format!("{mesh}-a"), format!("{mesh}-b"));
+    let (ok, status) = ctl(&on_a, &["status"]);
+    assert!(ok && status.contains("joint 1 @a") && status.contains("joint 2 @b"), "{status}");
+    let (ok, said) = ctl(&on_a, &["kill", "2"]);
+    assert!(!ok && said.contains("runs on host b") && said.contains(&on_b), "{said}");
+    let (ok, said) = ctl(&on_b, &["kill", "2"]);
+    assert!(ok, "{said}");
+    let (ea, eb) = (a.wait(), b.wait());
+    assert!(ea.success, "host a failed\nstdout:\n{}\nstderr:\n{}", ea.stdout, ea.stderr);
+    assert!(eb.success, "host b failed\nstdout:\n{}\nstderr:\n{}", eb.stdout, eb.stderr);
+    // Host b restarted it by its policy; host a saw the fallback, the start
+    // (an event carried over the link) and the hand-back.
+    assert_eq!(json(&eb.out, "host.json")["joints"][0]["restarts"], 1);
+    let log = std::fs::read_to_string(ea.out.join("events.log")).unwrap();
+    let after_kill = &log[log.find("joint 2: fallback engaged").expect("a fallback after the kill")..];
+    assert!(
+        after_kill.contains("joint 2: controller warm-started")
+            || after_kill.contains("joint 2: controller started cold"),
+        "{log}"
+    );
+    assert!(after_kill.contains("joint 2: control handed back"), "{log}");
+    for d in [&ea.out, &eb.out] {
+        let _ = std::fs::remove_dir_all(d);
+    }
+}

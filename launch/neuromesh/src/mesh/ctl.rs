@@ -157,7 +157,7 @@ fn request(c: &CtlCommand) -> anyhow::Result<CtlRequest> {
 
 fn print_status(r: &CtlResponse) {
     println!("tick {}", r.tick);
-    println!("{:<10} {:<9} {:>8} {:>8} {:>14}  last fault", "process", "state", "pid", "restarts", "fallback ticks");
+    println!("{:<13} {:<9} {:>8} {:>8} {:>14}  last fault", "process", "state", "pid", "restarts", "fallback ticks");
     for p in &r.processes[..r.count as usize] {
         let state = match p.state {
             process_state::STARTING => "starting",
@@ -168,7 +168,7 @@ fn print_status(r: &CtlResponse) {
         let pid = if p.pid == 0 { "-".to_string() } else { p.pid.to_string() };
         let fb = if p.joint == 0 { "-".to_string() } else { p.fallback_ticks.to_string() };
         println!(
-            "{:<10} {:<9} {:>8} {:>8} {:>14}  {}",
+            "{:<13} {:<9} {:>8} {:>8} {:>14}  {}",
             get_str(&p.name),
             state,
             pid,

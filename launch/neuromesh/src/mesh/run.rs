@@ -518,8 +518,13 @@ impl<'a> Launcher<'a> {
         for i in 1..self.sup.procs.len() {
             self.sup.start(i, false)?;
         }
-        let pids: Vec<String> =
-            self.sup.procs.iter().map(|p| format!("{} {}", p.name, p.child.as_ref().map_or(0, |c| c.pid()))).collect();
+        let pids: Vec<String> = self
+            .sup
+            .procs
+            .iter()
+            .filter(|p| !p.remote)
+            .map(|p| format!("{} {}", p.name, p.child.as_ref().map_or(0, |c| c.pid())))
+            .collect();
         println!("processes: {}", pids.join(", "));
         Ok(())
     }
@@ -738,6 +743,7 @@ impl<'a> Launcher<'a> {
                         .filter(|&j| self.launch.joint_host(j) == Some(host.as_str()))
                         .map(|j| (j + 1).to_string())
                         .collect();
+                    self.sup.remote_link(&host, e.kind == event_kind::HOST_UP);
                     let what = if e.kind == event_kind::HOST_LOST {
                         format!("host {host}: link lost; joints {} on their fallbacks until it returns", on.join(", "))
                     } else {

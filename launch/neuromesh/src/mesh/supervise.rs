@@ -38,6 +38,11 @@ pub struct Proc {
     /// Its end is this host's end of the run (the gateway; on a controller's
     /// host of a mesh across hosts, the bridge).
     ends_run: bool,
+    /// A mesh across hosts: the host it runs on (status shows it).
+    pub host: Option<String>,
+    /// A controller on another host: shown, never started here (its host's
+    /// launcher supervises it).
+    pub remote: bool,
 }
 
 /// This launcher's share of a mesh across hosts (docs/distributed.md).
@@ -91,23 +96,38 @@ impl Supervisor {
                 procs.push(Proc::new("reference", "reference", 0, vec![], launch.supervise.reference));
             }
         }
+        let mut remote = Vec::new();
         for j in 1..=launch.joint.len() as u32 {
-            if share.is_some_and(|s| launch.joint_host(j as usize - 1) != Some(s.host.as_str())) {
-                continue;
-            }
             let extra = vec!["--joint".into(), j.to_string(), "--snapshots".into(), snapshots.display().to_string()];
-            procs.push(Proc::new(&format!("joint {j}"), "joint", j, extra, launch.joint_restart(j as usize - 1)));
+            let p = Proc::new(&format!("joint {j}"), "joint", j, extra, launch.joint_restart(j as usize - 1));
+            match share {
+                Some(s) if launch.joint_host(j as usize - 1) != Some(s.host.as_str()) => {
+                    // On the gateway's host the remote joints are listed, by their host.
+                    if s.gateway {
+                        let host = launch.joint_host(j as usize - 1).map(str::to_string);
+                        remote.push(Proc { remote: true, host, state: process_state::STARTING, ..p });
+                    }
+                }
+                _ => procs.push(p),
+            }
         }
         if let Some(s) = share.filter(|s| s.gateway) {
             // Restarted like the reference: while it is down the remote joints are on their fallbacks.
             procs.push(bridge(s, launch.supervise.reference));
         }
+        for p in procs.iter_mut() {
+            p.host = share.map(|s| s.host.clone());
+        }
+        procs.extend(remote);
         Self { procs, mesh: mesh.to_string(), launch: resolved }
     }
 
-    /// Start process `i` (first start or restart).
+    /// Start process `i` (first start or restart); a remote one is not (0).
     pub fn start(&mut self, i: usize, resume: bool) -> anyhow::Result<u32> {
         let p = &mut self.procs[i];
+        if p.remote {
+            return Ok(0);
+        }
         let mut extra = p.extra.clone();
         if resume && p.kind == "reference" {
             extra.push("--resume".into());
@@ -241,9 +261,32 @@ impl Supervisor {
         })
     }
 
+    /// A remote joint's link came up or went down (its host's bridge seen or lost).
+    pub fn remote_link(&mut self, host: &str, up: bool) {
+        for p in self.procs.iter_mut().filter(|p| p.remote && p.host.as_deref() == Some(host)) {
+            (p.state, p.ready) = (if up { process_state::RUNNING } else { process_state::BACKOFF }, up);
+            if !up {
+                p.last_fault = format!("link to host {host} lost");
+            }
+        }
+    }
+
+    /// Refuse to act here on a controller another host's launcher supervises.
+    fn local(&mut self, joint: u32) -> Result<&mut Proc, String> {
+        let mesh = self.mesh.clone();
+        let p = self.joint(joint).ok_or_else(|| format!("there is no joint {joint}"))?;
+        match (&p.host, p.remote) {
+            (Some(h), true) => {
+                let there = mesh.rsplit_once('-').map_or(mesh.as_str(), |(k, _)| k);
+                Err(format!("joint {joint} runs on host {h}, whose launcher supervises it: `neuromesh ctl --mesh {there}-{h} …` there"))
+            }
+            _ => Ok(p),
+        }
+    }
+
     /// SIGKILL a joint's controller (as a crash would); the policy decides what follows.
     pub fn kill(&mut self, joint: u32) -> Result<String, String> {
-        let p = self.joint(joint).ok_or_else(|| format!("there is no joint {joint}"))?;
+        let p = self.local(joint)?;
         let Some(child) = p.child.as_ref() else { return Err(format!("{} is not running", p.name)) };
         if !p.ready {
             // A process killed while it creates its iceoryx2 node can leave files no cleanup removes.
@@ -255,7 +298,7 @@ impl Supervisor {
 
     /// Restart a joint's controller now: SIGTERM, then start it again at once.
     pub fn restart(&mut self, joint: u32) -> Result<String, String> {
-        let p = self.joint(joint).ok_or_else(|| format!("there is no joint {joint}"))?;
+        let p = self.local(joint)?;
         if p.child.as_ref().is_some_and(|_| !p.ready) {
             return Err(format!("{} is still starting; try again when it is running", p.name));
         }
@@ -274,8 +317,12 @@ impl Supervisor {
     pub fn status(&self, fallback_ticks: &[u64]) -> ([ProcessStatus; MAX_PROCESSES], u32) {
         let mut out = [ProcessStatus::EMPTY; MAX_PROCESSES];
         for (o, p) in out.iter_mut().zip(&self.procs) {
+            let name = match &p.host {
+                Some(h) => format!("{} @{h}", p.name),
+                None => p.name.clone(),
+            };
             *o = ProcessStatus {
-                name: put_str(&p.name),
+                name: put_str(&name),
                 state: p.state,
                 pid: p.child.as_ref().map_or(0, |c| c.pid()),
                 restarts: p.restarts,
@@ -337,6 +384,8 @@ impl Proc {
             gains: Vec::new(),
             in_force: Vec::new(),
             ends_run: false,
+            host: None,
+            remote: false,
         }
     }
 }
