@@ -59,69 +59,7 @@ fn two_hosts_on_loopback_compute_in_lockstep_exactly_what_one_host_does() {
     }
 }
 
-/// Two network namespaces joined by a veth pair (host a's end `va`, host
-/// b's `vb`), removed on drop: two machines on one.
-struct Netns {
-    a: String,
-    b: String,
-    va: String,
-    /// Host a's address on the pair.
-    addr_a: String,
-}
-
-fn ip(args: &[&str]) -> Result<(), String> {
-    let o = std::process::Command::new("ip").args(args).output().map_err(|e| format!("cannot run ip: {e}"))?;
-    if o.status.success() {
-        Ok(())
-    } else {
-        Err(format!("ip {}: {}", args.join(" "), String::from_utf8_lossy(&o.stderr).trim()))
-    }
-}
-
-impl Netns {
-    /// Needs root (CAP_NET_ADMIN) and iproute2; Err says which failed.
-    fn create() -> Result<Self, String> {
-        let id = std::process::id() % 10_000;
-        let net = format!("10.213.{}", id % 250);
-        let n =
-            Self { a: format!("nma{id}"), b: format!("nmb{id}"), va: format!("nva{id}"), addr_a: format!("{net}.1") };
-        let vb = format!("nvb{id}");
-        let (cidr_a, cidr_b) = (format!("{net}.1/24"), format!("{net}.2/24"));
-        let steps: Vec<Vec<&str>> = vec![
-            vec!["netns", "add", &n.a],
-            vec!["netns", "add", &n.b],
-            vec!["link", "add", &n.va, "type", "veth", "peer", "name", &vb],
-            vec!["link", "set", &n.va, "netns", &n.a],
-            vec!["link", "set", &vb, "netns", &n.b],
-            vec!["-n", &n.a, "addr", "add", &cidr_a, "dev", &n.va],
-            vec!["-n", &n.b, "addr", "add", &cidr_b, "dev", &vb],
-            vec!["-n", &n.a, "link", "set", &n.va, "up"],
-            vec!["-n", &n.b, "link", "set", &vb, "up"],
-            vec!["-n", &n.a, "link", "set", "lo", "up"],
-            vec!["-n", &n.b, "link", "set", "lo", "up"],
-        ];
-        for s in &steps {
-            ip(s)?; // on failure, drop removes what was made
-        }
-        Ok(n)
-    }
-
-    /// Host a's end of the link up or down.
-    fn link(&self, up: bool) {
-        ip(&["-n", &self.a, "link", "set", &self.va, if up { "up" } else { "down" }]).unwrap();
-    }
-
-    fn exec(&self, host: &str) -> [&str; 4] {
-        ["ip", "netns", "exec", if host == "a" { &self.a } else { &self.b }]
-    }
-}
-
-impl Drop for Netns {
-    fn drop(&mut self) {
-        let _ = ip(&["netns", "del", &self.a]); // takes its veth end, and so the pair
-        let _ = ip(&["netns", "del", &self.b]);
-    }
-}
+use nm_testkit::netns::Netns;
 
 /// Both hosts of `launch` in their namespaces; both must succeed.
 fn run_two_hosts(ns: &Netns, launch: &str, extra: &[&str]) -> (Ended, Ended, String) {
@@ -154,7 +92,7 @@ fn longest_fallback(s: &Series, j: usize, period: f64) -> f64 {
 
 #[test]
 fn two_hosts_in_network_namespaces_match_one_host_and_ride_out_a_200_ms_link_cut() {
-    let ns = match Netns::create() {
+    let ns = match Netns::create(0) {
         Ok(n) => n,
         Err(why) => {
             eprintln!("skipped: two network namespaces joined by a veth pair need root and iproute2: {why}");
@@ -216,9 +154,9 @@ fn two_hosts_in_network_namespaces_match_one_host_and_ride_out_a_200_ms_link_cut
     let mut a = MeshRun::start_prefixed(&ns.exec("a"), launch, &mesh, &rt, Duration::from_secs(120));
     a.wait_line("running:");
     std::thread::sleep(Duration::from_secs(2));
-    ns.link(false);
+    ns.link(false).unwrap();
     std::thread::sleep(Duration::from_millis(200));
-    ns.link(true);
+    ns.link(true).unwrap();
     let (ea, eb) = (a.wait(), b.wait());
     assert!(ea.success, "host a failed\nstdout:\n{}\nstderr:\n{}", ea.stdout, ea.stderr);
     assert!(eb.success, "host b failed\nstdout:\n{}\nstderr:\n{}", eb.stdout, eb.stderr);

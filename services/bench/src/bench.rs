@@ -40,6 +40,11 @@ pub struct BenchArgs {
     /// A smoke run: short cases (the figures are not for reports).
     #[arg(long)]
     pub quick: bool,
+    /// Only the mesh across hosts: a remote joint over Zenoh (loopback, and
+    /// veth between two network namespaces where this may make them) beside
+    /// the same robot on one host.
+    #[arg(long)]
+    pub remote_only: bool,
 }
 
 /// One measured case of performance.json.
@@ -247,6 +252,13 @@ pub fn bench(args: &BenchArgs) -> anyhow::Result<()> {
         mode: "lockstep",
         ..rt(launch, joints, period, "idle", knobs)
     };
+    if args.remote_only {
+        let (launch, n, period) = ROBOTS[0];
+        cases.push(mesh(&rt(launch, n, period, "idle", d), Wakeup::Futex)?);
+        cases.extend(remote_joint(out, secs, "loopback")?);
+        cases.extend(remote_joint(out, secs, "veth")?);
+        return finish(out, &cases);
+    }
     // Round trip: every robot at its period and at 10 kHz, idle and beside a hog.
     for load in ["idle", "hog"] {
         let _hog = (load == "hog").then(Hog::start).transpose()?;
@@ -293,12 +305,92 @@ pub fn bench(args: &BenchArgs) -> anyhow::Result<()> {
     let long = if args.quick { 5.0 } else { 60.0 };
     let long_knobs = Knobs { name: "default, long run", ..d };
     cases.push(mesh(&Setup { secs: long, ..rt(pa10, n7, p7, "idle", long_knobs) }, Wakeup::default())?);
-    let path = args.out.join("performance.json");
-    std::fs::write(&path, serde_json::to_string_pretty(&cases)? + "\n")
+    // The mesh across hosts: a remote joint over Zenoh.
+    cases.extend(remote_joint(out, secs, "loopback")?);
+    cases.extend(remote_joint(out, secs, "veth")?);
+    finish(out, &cases)
+}
+
+/// Write performance.json and print the table.
+fn finish(out: &Path, cases: &[Case]) -> anyhow::Result<()> {
+    let path = out.join("performance.json");
+    std::fs::write(&path, serde_json::to_string_pretty(cases)? + "\n")
         .with_context(|| format!("cannot write {}", path.display()))?;
-    print_table(&cases);
+    print_table(cases);
     println!("written: {}", path.display());
     Ok(())
+}
+
+/// A remote joint over Zenoh (docs/distributed.md): launch/two_dof_remote.toml
+/// in realtime at its period, joint 2's controller on host b, the two hosts
+/// on loopback or (`via = "veth"`) in two network namespaces joined by a veth
+/// pair (skipped, saying why, where they cannot be made). The round trip is
+/// the whole tick's, as for the local mesh; the bridges' own share is in the
+/// run's run.json (`remote_round_trip_us`).
+fn remote_joint(out: &Path, secs: f64, via: &'static str) -> anyhow::Result<Option<Case>> {
+    let ns = match via {
+        "veth" => match nm_testkit::netns::Netns::create(5) {
+            Ok(n) => Some(n),
+            Err(e) => {
+                eprintln!("bench: the remote joint over veth needs root and iproute2 ({e}); skipped");
+                return Ok(None);
+            }
+        },
+        _ => None,
+    };
+    let port = std::net::TcpListener::bind("127.0.0.1:0")?.local_addr()?.port();
+    let endpoint = format!("tcp/{}:{port}", ns.as_ref().map_or("127.0.0.1", |n| n.addr_a.as_str()));
+    let dir = out.join(format!("remote-{via}"));
+    std::fs::create_dir_all(&dir)?;
+    let mut l = nm_runtime::load_launch(Path::new("launch/two_dof_remote.toml"))?;
+    (l.run.clock, l.run.duration) = (nm_config::ClockMode::Realtime, secs);
+    for h in l.hosts.values_mut() {
+        for e in h.listen.iter_mut().chain(h.connect.iter_mut()) {
+            e.clone_from(&endpoint);
+        }
+    }
+    let file = dir.join("launch.variant.toml");
+    std::fs::write(&file, l.to_toml())?;
+    let key = format!("bench-remote-{}-{via}", std::process::id());
+    let command = |host: &str| {
+        let mut c = match &ns {
+            Some(n) => {
+                let [p, rest @ ..] = n.exec(host);
+                let mut c = Command::new(p);
+                c.args(rest).arg(neuromesh().unwrap_or_default());
+                c
+            }
+            None => Command::new(neuromesh().unwrap_or_default()),
+        };
+        c.args(["run", "--quiet", "--mesh", &key, "--out"]).arg(dir.join(host)).arg(&file);
+        c
+    };
+    let mut b = command("b").arg("--host").arg("b").stdout(Stdio::null()).spawn().context("cannot start host b")?;
+    std::thread::sleep(std::time::Duration::from_secs(1));
+    let a = command("a").output().context("cannot run host a")?;
+    let _ = b.wait();
+    if !a.status.success() {
+        bail!("the mesh across hosts ({via}) failed: {}", String::from_utf8_lossy(&a.stderr));
+    }
+    let run = run_json(&dir.join("a"))?;
+    let rt = &run["round_trip_us"];
+    Ok(Some(Case {
+        p50_us: rt["p50"].as_f64(),
+        p99_us: rt["p99"].as_f64(),
+        p999_us: rt["p999"].as_f64(),
+        max_us: rt["max"].as_f64(),
+        ticks_per_s: run["ticks_per_second"].as_f64(),
+        deadline_misses: Some(misses_of(&dir.join("a"))?),
+        ..Case::new(
+            "round trip 2 joints, joint 2 remote".into(),
+            if via == "veth" { "zenoh-veth" } else { "zenoh-loopback" },
+            2,
+            "realtime",
+            l.run.period,
+            "idle",
+            "default",
+        )
+    }))
 }
 
 fn opt(v: Option<f64>) -> String {

@@ -1,5 +1,8 @@
 //! Test-only helpers shared by the pure libraries' test suites (a
-//! dev-dependency only; nothing here ships in a process).
+//! dev-dependency only; nothing here ships in a process), and the network
+//! namespaces of the mesh-across-hosts test and bench.
+
+pub mod netns;
 
 use std::alloc::{GlobalAlloc, Layout, System};
 use std::cell::Cell;
