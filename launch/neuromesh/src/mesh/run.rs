@@ -675,6 +675,9 @@ impl<'a> Launcher<'a> {
                 self.drain_events();
                 match &self.log.plant_fault {
                     Some(f) => bail!("gateway stopped the motors: {f} (gateway {e})"),
+                    None if self.share.as_ref().is_some_and(|s| !s.gateway) => {
+                        bail!("the bridge stopped unexpectedly: {e}; this host's controllers are stopped, their joints on their fallbacks on the gateway's host")
+                    }
                     None => bail!("gateway stopped unexpectedly: {e}"),
                 }
             }

@@ -55,6 +55,9 @@ impl Launcher<'_> {
         let joints = self.launch.joint.len();
         let p =
             self.sup.joint_ref(joint).ok_or_else(|| format!("there is no joint {joint} (the mesh has {joints})"))?;
+        if let (true, Some(h)) = (p.remote, &p.host) {
+            return Err(format!("joint {joint}'s controller runs on host {h}: set it there, on that host's mesh"));
+        }
         if p.state != process_state::RUNNING || !p.ready {
             let state = match p.state {
                 process_state::STARTING => "still starting; try again when it is running",
