@@ -217,3 +217,37 @@ fn a_remote_joint_is_shown_with_its_host_and_killed_and_restarted_by_its_hosts_l
         let _ = std::fs::remove_dir_all(d);
     }
 }
+
+#[test]
+fn a_host_that_never_comes_back_ends_the_run_by_its_joints_restart_policy() {
+    let _slot = realtime_slot();
+    let port = free_port().to_string();
+    let policy = "[supervise]\njoints = { policy = \"on-failure\", limit = 3 }";
+    let launch = launch_edit("launch/two_dof_remote.toml", "remote-gone", &[("7447", &port)], policy);
+    let launch = launch.to_str().unwrap();
+    let mesh = unique_mesh("rg").chars().take(36).collect::<String>();
+    let _files = HostMeshes(mesh.clone());
+    let rt = ["--clock", "realtime", "--duration", "30"];
+    let mut b = MeshRun::start_named(launch, &mesh, &[&["--host", "b"][..], &rt[..]].concat(), Duration::from_secs(60));
+    b.wait_line("processes:");
+    let mut a = MeshRun::start_named(launch, &mesh, &rt, Duration::from_secs(60));
+    a.wait_line("running:");
+    std::thread::sleep(Duration::from_secs(1));
+    // Host b dies: its launcher killed, its bridge and controller with it.
+    let gone = std::time::Instant::now();
+    drop(b);
+    let ea = a.wait();
+    let took = gone.elapsed().as_secs_f64();
+    // Its policy (on-failure, limit 3, back-off 0.1 s doubling) gives a
+    // failed controller 0.1 + 0.2 + 0.4 = 0.7 s.
+    assert!(!ea.success, "the run must end, and not as a success:\n{}", ea.stdout);
+    assert!(
+        ea.stderr.contains("joint 2 on host b") && ea.stderr.contains("on-failure, limit 3"),
+        "the end names the joint, its host and its policy:\n{}",
+        ea.stderr
+    );
+    assert!((0.7..10.0).contains(&took), "ended {took:.1} s after host b went (its policy allows 0.7 s)");
+    let log = std::fs::read_to_string(ea.out.join("events.log")).unwrap();
+    assert!(log.contains("host b: link lost; joints 2 on their fallbacks"), "{log}");
+    let _ = std::fs::remove_dir_all(&ea.out);
+}

@@ -102,6 +102,9 @@ pub fn run(args: &Args, launch: &nm_config::Launch, session: &zenoh::Session, ke
         shared.last_tick.store(0, Ordering::SeqCst);
     }
     let back = inbound.join().map_err(|_| anyhow::anyhow!("bridge: the inbound thread panicked"))?;
+    // However this host's run ended, the others' shares end with it.
+    let how = if shared.last_tick.load(Ordering::SeqCst) > 0 { "completed" } else { "stopped" };
+    let _ = session.put(keys.end(), how).wait();
     out.and(back)
 }
 

@@ -56,6 +56,12 @@ impl Keys {
         format!("{}/host/*", self.root)
     }
 
+    /// The gateway's host's run is over (`"completed"` or `"stopped"`): every
+    /// other host ends its share.
+    pub fn end(&self) -> String {
+        format!("{}/end", self.root)
+    }
+
     /// `host`'s mesh events (its controllers' starts, exits, gain changes).
     pub fn events(&self, host: &str) -> String {
         format!("{}/events/{host}", self.root)

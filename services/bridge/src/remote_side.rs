@@ -86,9 +86,20 @@ fn inbound(
     let _alive = z(session.liveliness().declare_token(keys.host(host)).wait(), || keys.host(host))?;
     // Ready: the launcher here starts the controllers once it sees this.
     let _announcement = mesh.announce(process_kind::BRIDGE, 0)?;
+    let end = z(session.declare_subscriber(keys.end()).wait(), || keys.end())?;
     let mut tick: Option<u64> = None;
     let mut done = vec![false; local.len()];
     while !nm_runtime::stop_requested() && !done.iter().all(|d| *d) {
+        if let Some(s) = z(end.try_recv(), || keys.end())? {
+            // The gateway's host ended its run before the last tick reached us.
+            let how = String::from_utf8_lossy(&s.payload().to_bytes()).to_string();
+            if how != "completed" {
+                anyhow::bail!(
+                    "the gateway's host ended its run ({how}) before the last tick: this host's share ends too"
+                );
+            }
+            break;
+        }
         let mut any = false;
         for (i, sub) in from_states.iter().enumerate() {
             // The first joint's state is waited for (briefly), the others taken as they are.

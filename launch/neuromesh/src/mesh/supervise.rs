@@ -43,6 +43,8 @@ pub struct Proc {
     /// A controller on another host: shown, never started here (its host's
     /// launcher supervises it).
     pub remote: bool,
+    /// A remote controller's link lost since (ns).
+    lost_since: Option<u64>,
 }
 
 /// This launcher's share of a mesh across hosts (docs/distributed.md).
@@ -194,6 +196,10 @@ impl Supervisor {
         let mut out = Vec::new();
         let now = monotonic_ns();
         for i in 0..self.procs.len() {
+            if let Some(h) = self.remote_given_up(&self.procs[i], now) {
+                self.procs[i].lost_since = None;
+                out.push(h);
+            }
             if let Some(h) = self.notice_exit(i, t, now) {
                 out.push(h);
             }
@@ -263,12 +269,44 @@ impl Supervisor {
 
     /// A remote joint's link came up or went down (its host's bridge seen or lost).
     pub fn remote_link(&mut self, host: &str, up: bool) {
+        let now = monotonic_ns();
         for p in self.procs.iter_mut().filter(|p| p.remote && p.host.as_deref() == Some(host)) {
             (p.state, p.ready) = (if up { process_state::RUNNING } else { process_state::BACKOFF }, up);
-            if !up {
+            if up {
+                p.lost_since = None;
+            } else {
                 p.last_fault = format!("link to host {host} lost");
+                p.lost_since.get_or_insert(now);
+                p.restarts += 1;
             }
         }
+    }
+
+    /// A remote controller whose link has stayed down past what its restart
+    /// policy allows a failed controller (never: at once; otherwise the sum of
+    /// its back-offs up to its restart limit) ends the run, as a local one
+    /// out of restarts would.
+    fn remote_given_up(&self, p: &Proc, now: u64) -> Option<Happening> {
+        let since = p.lost_since?;
+        let host = p.host.as_deref().unwrap_or("?");
+        let r = &p.policy;
+        let budget = match r.policy {
+            RestartPolicy::Never => 0.0,
+            _ => (0..r.limit).fold((0.0, r.backoff), |(t, b), _| (t + b, (b * 2.0).min(r.max_backoff))).0,
+        };
+        let lost = (now - since) as f64 * 1e-9;
+        (lost >= budget || p.restarts > r.limit).then(|| {
+            Happening::Fatal(format!(
+                "{} on host {host}: its link has been down {lost:.1} s, past what its restart policy ({}, limit {}) allows",
+                p.name,
+                match r.policy {
+                    RestartPolicy::Never => "never",
+                    RestartPolicy::OnFailure => "on-failure",
+                    RestartPolicy::Always => "always",
+                },
+                r.limit
+            ))
+        })
     }
 
     /// Refuse to act here on a controller another host's launcher supervises.
@@ -386,6 +424,7 @@ impl Proc {
             ends_run: false,
             host: None,
             remote: false,
+            lost_since: None,
         }
     }
 }
