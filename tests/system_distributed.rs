@@ -9,11 +9,18 @@ mod support;
 
 use std::time::Duration;
 
+use nm_testkit::netns::Netns;
 use support::*;
 
 /// A TCP port nobody listens on now (the hosts' endpoints of one test).
 fn free_port() -> u16 {
     std::net::TcpListener::bind("127.0.0.1:0").unwrap().local_addr().unwrap().port()
+}
+
+/// launch/two_dof_remote.toml on a free loopback port, with `extra` appended.
+fn loopback_launch(tag: &str, extra: &str) -> std::path::PathBuf {
+    let port = free_port().to_string();
+    launch_edit("launch/two_dof_remote.toml", tag, &[("7447", &port)], extra)
 }
 
 /// The two hosts' mesh files, removed whatever happens.
@@ -27,19 +34,34 @@ impl Drop for HostMeshes {
     }
 }
 
+/// Both hosts of one mesh across hosts, each in its namespace if `ns` is
+/// given: host b first (it waits for host a; either order works), then host
+/// a, both with `extra`. Returns (a, b), and the mesh's files guard.
+fn start_two_hosts(
+    ns: Option<&Netns>,
+    launch: &str,
+    tag: &str,
+    extra: &[&str],
+    timeout: Duration,
+) -> (MeshRun, MeshRun, HostMeshes) {
+    let mesh = unique_mesh(tag).chars().take(36).collect::<String>();
+    let files = HostMeshes(mesh.clone());
+    let prefix = |host| ns.map_or(Vec::new(), |n| n.exec(host).to_vec());
+    let with_b: Vec<&str> = ["--host", "b"].iter().chain(extra).copied().collect();
+    let mut b = MeshRun::start_prefixed(&prefix("b"), launch, &mesh, &with_b, timeout);
+    b.wait_line("processes:");
+    let a = MeshRun::start_prefixed(&prefix("a"), launch, &mesh, extra, timeout);
+    (a, b, files)
+}
+
 #[test]
 fn two_hosts_on_loopback_compute_in_lockstep_exactly_what_one_host_does() {
     // One mesh across hosts at a time (each is two meshes on a 2-core machine).
     let _slot = realtime_slot();
-    let port = free_port().to_string();
-    let launch = launch_edit("launch/two_dof_remote.toml", "remote", &[("7447", &port)], "");
+    let launch = loopback_launch("remote", "");
     let launch = launch.to_str().unwrap();
-    let mesh = unique_mesh("rm").chars().take(36).collect::<String>();
-    let _files = HostMeshes(mesh.clone());
-    // Host b first: it waits for host a (either order works).
-    let mut b = MeshRun::start_named(launch, &mesh, &["--host", "b", "--clock", "lockstep"], Duration::from_secs(240));
-    b.wait_line("processes:");
-    let a = MeshRun::start_named(launch, &mesh, &["--clock", "lockstep"], Duration::from_secs(240));
+    let (a, b, files) = start_two_hosts(None, launch, "rm", &["--clock", "lockstep"], Duration::from_secs(240));
+    let mesh = files.0.clone();
     let ea = a.wait();
     assert!(ea.success, "host a failed\nstdout:\n{}\nstderr:\n{}", ea.stdout, ea.stderr);
     let eb = b.wait();
@@ -59,20 +81,10 @@ fn two_hosts_on_loopback_compute_in_lockstep_exactly_what_one_host_does() {
     }
 }
 
-use nm_testkit::netns::Netns;
-
 /// Both hosts of `launch` in their namespaces; both must succeed.
 fn run_two_hosts(ns: &Netns, launch: &str, extra: &[&str]) -> (Ended, Ended, String) {
-    let mesh = unique_mesh("ns").chars().take(36).collect::<String>();
-    let _files = HostMeshes(mesh.clone());
-    let with = |host: &str| -> Vec<&str> {
-        let mut v: Vec<&str> = if host == "b" { vec!["--host", "b"] } else { vec![] };
-        v.extend_from_slice(extra);
-        v
-    };
-    let mut b = MeshRun::start_prefixed(&ns.exec("b"), launch, &mesh, &with("b"), Duration::from_secs(240));
-    b.wait_line("processes:");
-    let a = MeshRun::start_prefixed(&ns.exec("a"), launch, &mesh, &with("a"), Duration::from_secs(240));
+    let (a, b, files) = start_two_hosts(Some(ns), launch, "ns", extra, Duration::from_secs(240));
+    let mesh = files.0.clone();
     let ea = a.wait();
     assert!(ea.success, "host a failed\nstdout:\n{}\nstderr:\n{}", ea.stdout, ea.stderr);
     let eb = b.wait();
@@ -140,18 +152,8 @@ fn two_hosts_in_network_namespaces_match_one_host_and_ride_out_a_200_ms_link_cut
     assert!(rtt["samples"].as_u64().unwrap_or(0) > 1000, "joint 2's round trip through the bridges is measured: {rtt}");
     // 3. Realtime with the link cut for 200 ms: joint 2 on its fallback, back
     //    under its controller within 500 ms of the link's return, the run whole.
-    let mesh = unique_mesh("cut").chars().take(36).collect::<String>();
-    let _files = HostMeshes(mesh.clone());
     let rt = ["--clock", "realtime", "--duration", "6"];
-    let mut b = MeshRun::start_prefixed(
-        &ns.exec("b"),
-        launch,
-        &mesh,
-        &[&["--host", "b"][..], &rt[..]].concat(),
-        Duration::from_secs(120),
-    );
-    b.wait_line("processes:");
-    let mut a = MeshRun::start_prefixed(&ns.exec("a"), launch, &mesh, &rt, Duration::from_secs(120));
+    let (mut a, b, _files) = start_two_hosts(Some(&ns), launch, "cut", &rt, Duration::from_secs(120));
     a.wait_line("running:");
     std::thread::sleep(Duration::from_secs(2));
     ns.link(false).unwrap();
@@ -180,16 +182,11 @@ fn two_hosts_in_network_namespaces_match_one_host_and_ride_out_a_200_ms_link_cut
 #[test]
 fn a_remote_joint_is_shown_with_its_host_and_killed_and_restarted_by_its_hosts_launcher() {
     let _slot = realtime_slot();
-    let port = free_port().to_string();
-    let launch = launch_edit("launch/two_dof_remote.toml", "remote-ctl", &[("7447", &port)], "");
+    let launch = loopback_launch("remote-ctl", "");
     let launch = launch.to_str().unwrap();
-    let mesh = unique_mesh("rc").chars().take(36).collect::<String>();
-    let _files = HostMeshes(mesh.clone());
     let rt = ["--clock", "realtime", "--duration", "6"];
-    let mut b =
-        MeshRun::start_named(launch, &mesh, &[&["--host", "b"][..], &rt[..]].concat(), Duration::from_secs(120));
-    b.wait_line("processes:");
-    let mut a = MeshRun::start_named(launch, &mesh, &rt, Duration::from_secs(120));
+    let (mut a, b, files) = start_two_hosts(None, launch, "rc", &rt, Duration::from_secs(120));
+    let mesh = files.0.clone();
     a.wait_line("running:");
     std::thread::sleep(Duration::from_secs(1));
     let (on_a, on_b) = (format!("{mesh}-a"), format!("{mesh}-b"));
@@ -221,16 +218,11 @@ fn a_remote_joint_is_shown_with_its_host_and_killed_and_restarted_by_its_hosts_l
 #[test]
 fn a_host_that_never_comes_back_ends_the_run_by_its_joints_restart_policy() {
     let _slot = realtime_slot();
-    let port = free_port().to_string();
     let policy = "[supervise]\njoints = { policy = \"on-failure\", limit = 3 }";
-    let launch = launch_edit("launch/two_dof_remote.toml", "remote-gone", &[("7447", &port)], policy);
+    let launch = loopback_launch("remote-gone", policy);
     let launch = launch.to_str().unwrap();
-    let mesh = unique_mesh("rg").chars().take(36).collect::<String>();
-    let _files = HostMeshes(mesh.clone());
     let rt = ["--clock", "realtime", "--duration", "30"];
-    let mut b = MeshRun::start_named(launch, &mesh, &[&["--host", "b"][..], &rt[..]].concat(), Duration::from_secs(60));
-    b.wait_line("processes:");
-    let mut a = MeshRun::start_named(launch, &mesh, &rt, Duration::from_secs(60));
+    let (mut a, b, _files) = start_two_hosts(None, launch, "rg", &rt, Duration::from_secs(60));
     a.wait_line("running:");
     std::thread::sleep(Duration::from_secs(1));
     // Host b dies: its launcher killed, its bridge and controller with it.

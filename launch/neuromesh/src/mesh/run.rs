@@ -409,21 +409,7 @@ impl<'a> Launcher<'a> {
     /// placed here; supervised until the bridge ends (after the last tick);
     /// this host's part of the results in `host.json`.
     fn run_controllers_host(mut self) -> anyhow::Result<()> {
-        let outcome = (|| {
-            self.sup.start(0, false)?;
-            self.wait_ready(process_kind::BRIDGE)?;
-            for i in 1..self.sup.procs.len() {
-                self.sup.start(i, false)?;
-            }
-            let pids: Vec<String> = self
-                .sup
-                .procs
-                .iter()
-                .map(|p| format!("{} {}", p.name, p.child.as_ref().map_or(0, |c| c.pid())))
-                .collect();
-            println!("processes: {}", pids.join(", "));
-            self.watch_run()
-        })();
+        let outcome = self.start_mesh().and_then(|()| self.watch_run());
         self.stop_processes(outcome.is_ok());
         self.drain_events();
         let share = self.share.clone().expect("a controllers' host");
@@ -506,13 +492,15 @@ impl<'a> Launcher<'a> {
         Ok(())
     }
 
-    /// Start the gateway, wait until it is up, then the logger (if asked
-    /// for), the reference and the joints (so the gateway's subscriber sees
-    /// their announcements).
+    /// Start the first process — the gateway, or on a controllers' host the
+    /// bridge — and wait until it is up, then the logger (if asked for, on
+    /// the gateway's host), the reference and the joints (so the first
+    /// process's subscriber sees their announcements).
     fn start_mesh(&mut self) -> anyhow::Result<()> {
+        let controllers_host = self.share.as_ref().is_some_and(|s| !s.gateway);
         self.sup.start(0, false)?;
-        self.wait_ready(process_kind::GATEWAY)?;
-        if self.launch.viewer.enabled() {
+        self.wait_ready(if controllers_host { process_kind::BRIDGE } else { process_kind::GATEWAY })?;
+        if !controllers_host && self.launch.viewer.enabled() {
             self.logger = self.start_logger()?;
         }
         for i in 1..self.sup.procs.len() {
