@@ -79,9 +79,7 @@ pub fn run(args: &DeviceArgs) -> anyhow::Result<()> {
     // mesh's real-time priority when the mesh does, but not on the control
     // CPUs (hardware does not take the controllers' CPU time): it keeps the
     // CPUs it was started on (the launcher's, beside the control CPUs).
-    let mut knobs = launch.clone();
-    knobs.run.affinity.clear();
-    nm_runtime::apply_run_knobs(&knobs, "anat device");
+    nm_runtime::apply_knobs_beside(&launch, "anat device");
     let reply_pace = if pace { nm_anat::exchange_time(n, serial.baud) } else { 0.0 };
     let mut server = Server::new(dev, n, reply_pace);
     while !nm_runtime::stop_requested() {

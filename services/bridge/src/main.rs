@@ -66,9 +66,7 @@ fn run(args: &Args) -> anyhow::Result<()> {
     // The bridge is on the tick path of its remote joints: it runs at the
     // control processes' priority, and so do the Zenoh threads the session
     // starts (they inherit it), but beside the control CPU (docs/distributed.md).
-    let mut knobs = launch.clone();
-    knobs.run.affinity.clear();
-    nm_runtime::apply_run_knobs(&knobs, "bridge");
+    nm_runtime::apply_knobs_beside(&launch, "bridge");
     let session = open_session(&launch, &args.host, &keys)?;
     let result = if args.host == gateway {
         gateway_side::run(args, &launch, &session, &keys)

@@ -222,6 +222,13 @@ pub fn apply_run_knobs(launch: &Launch, who: &str) {
     if let Err(e) = set_affinity(&launch.run.affinity) {
         eprintln!("{who}: {e}; running unpinned");
     }
+    apply_knobs_beside(launch, who);
+}
+
+/// [`apply_run_knobs`] but for the CPUs: a process that serves the control
+/// loop without taking its CPUs' time (the virtual ANAT device, the bridge)
+/// keeps the ones it was started on, beside the control CPUs.
+pub fn apply_knobs_beside(launch: &Launch, who: &str) {
     if launch.run.mlockall {
         // SAFETY: plain syscall; locks this process's current and future pages.
         if unsafe { libc::mlockall(libc::MCL_CURRENT | libc::MCL_FUTURE) } != 0 {
