@@ -42,9 +42,41 @@ pub struct BenchArgs {
     pub quick: bool,
     /// Only the mesh across hosts: a remote joint over Zenoh (loopback, and
     /// veth between two network namespaces where this may make them) beside
-    /// the same robot on one host.
+    /// the same robot on one host (the same as `--only remote`).
     #[arg(long)]
     pub remote_only: bool,
+    /// Only these parts of the run (repeatable, or comma-separated), e.g.
+    /// `--only lockstep` to compare throughputs in two minutes; every part
+    /// when not given.
+    #[arg(long, value_enum, value_delimiter = ',')]
+    pub only: Vec<Part>,
+}
+
+/// The parts of a bench run, in the order they run (`--only`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+pub enum Part {
+    /// The round trip of every robot at its period and at 10 kHz, idle and beside a hog.
+    RoundTrip,
+    /// 7 joints at 1 kHz under each scheduling knob.
+    Knobs,
+    /// Lockstep throughput against the one-process bound.
+    Lockstep,
+    /// The per-step compute of each scheme on each robot.
+    Steps,
+    /// The long run: 7 joints at 1 kHz for 60 s.
+    Long,
+    /// A remote joint over Zenoh.
+    Remote,
+}
+
+impl BenchArgs {
+    /// Whether this run measures `part`.
+    fn runs(&self, part: Part) -> bool {
+        if self.remote_only {
+            return part == Part::Remote || self.only.contains(&part);
+        }
+        self.only.is_empty() || self.only.contains(&part)
+    }
 }
 
 /// One measured case of performance.json.
@@ -252,15 +284,8 @@ pub fn bench(args: &BenchArgs) -> anyhow::Result<()> {
         mode: "lockstep",
         ..rt(launch, joints, period, "idle", knobs)
     };
-    if args.remote_only {
-        let (launch, n, period) = ROBOTS[0];
-        cases.push(mesh(&rt(launch, n, period, "idle", d), Wakeup::Futex)?);
-        cases.extend(remote_joint(out, secs, "loopback")?);
-        cases.extend(remote_joint(out, secs, "veth")?);
-        return finish(out, &cases);
-    }
     // Round trip: every robot at its period and at 10 kHz, idle and beside a hog.
-    for load in ["idle", "hog"] {
+    for load in ["idle", "hog"].into_iter().filter(|_| args.runs(Part::RoundTrip)) {
         let _hog = (load == "hog").then(Hog::start).transpose()?;
         for (launch, n, period) in ROBOTS {
             for p in [period, 1e-4] {
@@ -275,7 +300,7 @@ pub fn bench(args: &BenchArgs) -> anyhow::Result<()> {
     }
     // The knobs, one at a time: 7 joints at 1 kHz, idle.
     let (pa10, n7, p7) = ROBOTS[2];
-    for k in KNOB_SETS.iter().skip(1) {
+    for k in KNOB_SETS.iter().skip(1).filter(|_| args.runs(Part::Knobs)) {
         cases.push(os_floor(n7, p7, secs, "idle", *k)?);
         cases.push(futex_floor(n7, p7, secs, "idle", *k)?);
         for w in WAKEUPS {
@@ -284,7 +309,7 @@ pub fn bench(args: &BenchArgs) -> anyhow::Result<()> {
         cases.push(uds_mesh(&rt(pa10, n7, p7, "idle", *k))?);
     }
     // Lockstep throughput against the one-process bound.
-    for (launch, n, period) in ROBOTS {
+    for (launch, n, period) in ROBOTS.into_iter().filter(|_| args.runs(Part::Lockstep)) {
         for k in [d, SPREAD] {
             for w in WAKEUPS {
                 cases.push(mesh(&ls(launch, n, period, k), w)?);
@@ -294,7 +319,7 @@ pub fn bench(args: &BenchArgs) -> anyhow::Result<()> {
         cases.push(in_process(&args.out, launch, n, period)?);
     }
     // Per-step compute of each scheme on each robot.
-    for (launch, n, period) in ROBOTS {
+    for (launch, n, period) in ROBOTS.into_iter().filter(|_| args.runs(Part::Steps)) {
         for scheme_launch in
             [launch.to_string(), launch.replace("dnbc", "dnbs").replace("two_dof.toml", "two_dof_dnbs.toml")]
         {
@@ -304,10 +329,18 @@ pub fn bench(args: &BenchArgs) -> anyhow::Result<()> {
     // The long run: 7 joints at 1 kHz, 60 s (misses and their causes in its run.json).
     let long = if args.quick { 5.0 } else { 60.0 };
     let long_knobs = Knobs { name: "default, long run", ..d };
-    cases.push(mesh(&Setup { secs: long, ..rt(pa10, n7, p7, "idle", long_knobs) }, Wakeup::default())?);
-    // The mesh across hosts: a remote joint over Zenoh.
-    cases.extend(remote_joint(out, secs, "loopback")?);
-    cases.extend(remote_joint(out, secs, "veth")?);
+    if args.runs(Part::Long) {
+        cases.push(mesh(&Setup { secs: long, ..rt(pa10, n7, p7, "idle", long_knobs) }, Wakeup::default())?);
+    }
+    // The mesh across hosts: a remote joint over Zenoh, beside the same robot on one host.
+    if args.runs(Part::Remote) {
+        if !args.runs(Part::RoundTrip) {
+            let (launch, n, period) = ROBOTS[0];
+            cases.push(mesh(&rt(launch, n, period, "idle", d), Wakeup::Futex)?);
+        }
+        cases.extend(remote_joint(out, secs, "loopback")?);
+        cases.extend(remote_joint(out, secs, "veth")?);
+    }
     finish(out, &cases)
 }
 

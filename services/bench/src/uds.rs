@@ -50,7 +50,7 @@ pub fn joint(args: &UdsJointArgs) -> anyhow::Result<()> {
     let sock = UnixDatagram::bind(&me).with_context(|| format!("bind {}", me.display()))?;
     sock.connect(args.dir.join("gw")).context("connect to the gateway socket")?;
     sock.send(&[0u8; 1]).context("hello")?; // "ready"
-    nm_runtime::apply_run_knobs(&launch, &format!("uds joint {j}"));
+    let knobs = nm_runtime::apply_run_knobs(&launch, &format!("uds joint {j}"));
     let mut buf = [0u8; STATE_LEN];
     let mut newer = [0u8; STATE_LEN];
     loop {
@@ -75,7 +75,10 @@ pub fn joint(args: &UdsJointArgs) -> anyhow::Result<()> {
         out[8..].copy_from_slice(&c.u.to_le_bytes());
         let _ = sock.send(&out); // a full gateway queue: this command is late anyway
         if u_applied.is_infinite() {
-            return Ok(()); // the gateway's "last tick" marker
+            // The gateway's "last tick" marker; the teardown off the control
+            // CPUs, as the mesh's controllers do.
+            knobs.leave();
+            return Ok(());
         }
     }
 }
@@ -198,7 +201,7 @@ fn drive(launch: &Launch, gw: &UnixDatagram, dir: &Path) -> anyhow::Result<(Hist
         latency: Histogram::new(),
         worst_misses: 0,
     };
-    nm_runtime::apply_run_knobs(launch, "uds gateway");
+    let _knobs = nm_runtime::apply_run_knobs(launch, "uds gateway");
     x.start = monotonic_ns();
     tick.run(&mut x)?;
     let secs = (monotonic_ns() - x.start) as f64 / 1e9;

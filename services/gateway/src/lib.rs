@@ -101,7 +101,7 @@ pub fn run(args: &Args) -> anyhow::Result<()> {
     let _announcement = mesh.announce(process_kind::GATEWAY, 0)?;
     wait_for_mesh(&ports, &launch, args.startup_timeout)?;
     let mut tick = core::Tick::new(&launch, gateway_plant(&launch, args.port.as_deref())?);
-    nm_runtime::apply_run_knobs(&launch, "gateway");
+    let _knobs = nm_runtime::apply_run_knobs(&launch, "gateway");
     tick.run(&mut Gateway::new(&launch, &ports))
 }
 

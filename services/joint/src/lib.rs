@@ -92,9 +92,16 @@ pub fn run(args: &Args) -> anyhow::Result<()> {
     // priority with the controllers that are running. And before the
     // announcement: the gateway's first tick must not find this process
     // still moving to its CPU.
-    nm_runtime::apply_run_knobs(&launch, &format!("joint {j}"));
+    let knobs = nm_runtime::apply_run_knobs(&launch, &format!("joint {j}"));
+    // The tick sequence before the announcement: the gateway may start the
+    // first tick (bump the sequence) the moment it sees the announcement,
+    // and a sequence read after that bump would sleep through the first
+    // tick's wake-up (seen: every run's tick 0 waited the 100 ms timeout).
+    let seen = ports.tick_sequence();
     let _announcement = mesh.announce(process_kind::JOINT, args.joint)?;
-    serve(&ports, refs, Stepper::new(controller, args.joint), writer.map(|w| (w, every)))
+    let result = serve(&ports, seen, refs, Stepper::new(controller, args.joint), writer.map(|w| (w, every)));
+    knobs.leave();
+    result
 }
 
 /// The gains `--gain KEY=VALUE` set in `launch`'s joint `j` (0-based),
@@ -168,15 +175,16 @@ const TUNE_EVERY: u64 = 16;
 
 /// The loop: sleep until woken; when the state of a new tick and its reference
 /// are both in, compute and publish the command; now and then, hand a
-/// snapshot to the writer thread (after the command is out).
+/// snapshot to the writer thread (after the command is out). `seen`: the
+/// tick sequence read before this controller announced itself.
 fn serve(
     ports: &Ports,
+    mut seen: u32,
     mut refs: ReferenceRing,
     mut stepper: Stepper,
     snapshots: Option<(snapshot::Writer, u64)>,
 ) -> anyhow::Result<()> {
     let mut pending = None;
-    let mut seen = ports.tick_sequence();
     let mut steps = 0u64;
     loop {
         if stop_requested() {
@@ -219,7 +227,6 @@ fn serve(
             }
         }
         if state.flags & state_flags::LAST_TICK != 0 {
-            nm_runtime::leave_realtime();
             return Ok(());
         }
     }

@@ -217,17 +217,29 @@ pub fn set_affinity_beside(cpus: &[usize]) -> Result<Vec<usize>, String> {
 /// Once a control-loop process is set up, apply the launch file's run knobs:
 /// the CPU affinity, mlockall, and in realtime mode SCHED_FIFO at
 /// `run.rt_priority` (0: leave it alone). Warns, once, for each knob that is
-/// not permitted and goes on without it.
-pub fn apply_run_knobs(launch: &Launch, who: &str) {
-    if let Err(e) = set_affinity(&launch.run.affinity) {
+/// not permitted and goes on without it. Returns what [`ControlKnobs::leave`]
+/// needs to leave the control CPUs.
+///
+/// Not in lockstep: there a mesh keeps its CPU busy, and the kernel's
+/// real-time throttling (95 % of each second by default) then stops it for
+/// 50 ms a second, which cost more than the real-time class gained (the
+/// round trip 83 against 89 µs, the throughput no better; docs/performance.md).
+pub fn apply_run_knobs(launch: &Launch, who: &str) -> ControlKnobs {
+    let started_on = allowed_cpus().unwrap_or_default();
+    let cpus = &launch.run.affinity;
+    let beside: Vec<usize> =
+        if cpus.is_empty() { Vec::new() } else { started_on.into_iter().filter(|c| !cpus.contains(c)).collect() };
+    if let Err(e) = set_affinity(cpus) {
         eprintln!("{who}: {e}; running unpinned");
     }
     apply_knobs_beside(launch, who);
+    ControlKnobs { beside }
 }
 
 /// [`apply_run_knobs`] but for the CPUs: a process that serves the control
 /// loop without taking its CPUs' time (the virtual ANAT device, the bridge)
-/// keeps the ones it was started on, beside the control CPUs.
+/// keeps the ones it was started on, beside the control CPUs; SCHED_FIFO in
+/// realtime mode only.
 pub fn apply_knobs_beside(launch: &Launch, who: &str) {
     if launch.run.mlockall {
         // SAFETY: plain syscall; locks this process's current and future pages.
@@ -243,11 +255,27 @@ pub fn apply_knobs_beside(launch: &Launch, who: &str) {
     }
 }
 
-/// Back to normal scheduling (SCHED_OTHER), e.g. once a controller has
-/// answered the last tick: its teardown must not hold up, at real-time
-/// priority on a shared CPU, the controllers still answering it. Best effort.
-pub fn leave_realtime() {
-    let _ = process::set_scheduler(libc::SCHED_OTHER, 0);
+/// What a control-loop process needs to leave the control loop's CPUs
+/// ([`apply_run_knobs`]'s result).
+#[derive(Debug, Clone, Default)]
+pub struct ControlKnobs {
+    /// The CPUs it was started on that are not the control CPUs (empty:
+    /// unpinned, or no CPU apart).
+    beside: Vec<usize>,
+}
+
+impl ControlKnobs {
+    /// Leave the control loop: normal scheduling (SCHED_OTHER), and the CPUs
+    /// beside the control CPUs — e.g. once a controller has answered the last
+    /// tick or is told to stop. Its teardown (unmapping, exit) must not hold
+    /// up the processes still in the loop on a shared CPU: a kernel built
+    /// without full preemption (this machine's) does not preempt a process
+    /// inside that work even for a SCHED_FIFO one, and a teardown cost the
+    /// others ~3 ms each (docs/performance.md). Best effort.
+    pub fn leave(&self) {
+        let _ = process::set_scheduler(libc::SCHED_OTHER, 0);
+        let _ = set_affinity(&self.beside);
+    }
 }
 
 /// CLOCK_MONOTONIC in nanoseconds.
