@@ -40,6 +40,11 @@ impl Ports {
         })
     }
 
+    /// The joint these ports are of, 1-based.
+    pub fn joint(&self) -> u32 {
+        self.joint
+    }
+
     /// Publish an event about this joint on mesh/events.
     pub fn event(&self, kind: u32, value: f64) {
         self.event_detail(kind, value, 0);
@@ -85,8 +90,12 @@ impl Ports {
         }
     }
 
-    pub fn drain_references(&self, ring: &mut ReferenceRing) -> anyhow::Result<()> {
-        while let Some(w) = self.reference.receive().with_context(|| format!("joint {}: reference", self.joint))? {
+    /// Take up to `max` queued reference windows into `ring`, oldest first.
+    pub fn drain_references(&self, ring: &mut ReferenceRing, max: usize) -> anyhow::Result<()> {
+        for _ in 0..max {
+            let Some(w) = self.reference.receive().with_context(|| format!("joint {}: reference", self.joint))? else {
+                break;
+            };
             ring.insert(*w);
         }
         Ok(())

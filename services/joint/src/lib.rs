@@ -12,7 +12,7 @@ use std::path::PathBuf;
 
 use anyhow::{bail, Context};
 use ipc_types::mesh::REFERENCE_LEAD;
-use ipc_types::{event_kind, process_kind, state_flags, Mesh};
+use ipc_types::{event_kind, process_kind, state_flags, Mesh, MAX_JOINTS};
 use nm_config::Launch;
 use nm_control::JointController;
 use nm_runtime::{stop_requested, MeshArgs};
@@ -157,7 +157,7 @@ fn await_references(ports: &Ports, refs: &mut ReferenceRing, joint: u32) -> anyh
     // Start-up only: poll briskly, the generator does not wake us for history.
     let pause = |left: std::time::Duration| ports.wait(left.min(std::time::Duration::from_millis(5)));
     nm_runtime::wait_for(std::time::Duration::from_secs(30), pause, || {
-        ports.drain_references(refs)?;
+        ports.drain_references(refs, usize::MAX)?;
         Ok(refs.newest().map(|_| ()))
     })
     .map_err(|e| match e {
@@ -168,6 +168,10 @@ fn await_references(ports: &Ports, refs: &mut ReferenceRing, joint: u32) -> anyh
         nm_runtime::WaitEnd::Failed(e) => e,
     })
 }
+
+/// Reference windows taken per step while the ring's lead is under half of
+/// REFERENCE_LEAD: more than the one a tick uses, so the lead climbs back.
+const REFERENCES_PER_STEP: usize = 4;
 
 /// Steps between looks for a gain change (`ctl set`): at 1 kHz a change
 /// waits at most 16 ms, and the tick path saves a server receive per step.
@@ -205,11 +209,15 @@ fn serve(
         let Some(state) = pending else { continue };
         // The generator keeps REFERENCE_LEAD ticks of windows ahead and never
         // changes one it has sent, so the ring is topped up only when its
-        // lead is half gone (or this tick's window is missing): one receive
-        // every ~100 ticks instead of one per tick, the queue (REFERENCE_BUFFER)
-        // far from full in between.
-        if refs.get(state.tick).is_none() || refs.newest().is_none_or(|n| n < state.tick + REFERENCE_LEAD / 2) {
-            ports.drain_references(&mut refs)?;
+        // lead is half gone, and then by a few windows a step: no empty
+        // receive on most steps, and no step that takes a hundred windows
+        // (it did: every 128 ticks all seven controllers drained at once, a
+        // ~250 µs round trip, 0.8 % of the ticks). A missing window (start-up,
+        // a restart) takes everything queued.
+        if refs.get(state.tick).is_none() {
+            ports.drain_references(&mut refs, usize::MAX)?;
+        } else if refs.newest().is_none_or(|n| n < state.tick + REFERENCE_LEAD / 2) {
+            ports.drain_references(&mut refs, REFERENCES_PER_STEP)?;
         }
         let Some(window) = refs.get(state.tick) else { continue };
         // A gain change is taken here, between two steps, never inside one;
@@ -222,7 +230,10 @@ fn serve(
         ports.send_command(command)?;
         pending = None;
         if let Some((writer, every)) = &snapshots {
-            if state.tick % every == every - 1 {
+            // Each joint at its own phase of the period: seven snapshots in
+            // one tick would hold up that tick's later controllers seven times.
+            let phase = u64::from(ports.joint() - 1) * every / MAX_JOINTS as u64;
+            if (state.tick + phase) % every == every - 1 {
                 writer.offer(state.tick, state.time, stepper.controller().snapshot());
             }
         }
