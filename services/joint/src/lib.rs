@@ -190,6 +190,9 @@ fn serve(
 ) -> anyhow::Result<()> {
     let mut pending = None;
     let mut steps = 0u64;
+    // Each joint at its own threshold: the windows of every joint arrive
+    // together, so equal thresholds had all seven top up in the same steps.
+    let top_up_below = REFERENCE_LEAD / 2 + u64::from(ports.joint());
     loop {
         if stop_requested() {
             return Ok(());
@@ -209,20 +212,22 @@ fn serve(
         let Some(state) = pending else { continue };
         // The generator keeps REFERENCE_LEAD ticks of windows ahead and never
         // changes one it has sent, so the ring is topped up only when its
-        // lead is half gone, and then by a few windows a step: no empty
+        // lead is about half gone, and then by a few windows a step: no empty
         // receive on most steps, and no step that takes a hundred windows
         // (it did: every 128 ticks all seven controllers drained at once, a
         // ~250 µs round trip, 0.8 % of the ticks). A missing window (start-up,
         // a restart) takes everything queued.
         if refs.get(state.tick).is_none() {
             ports.drain_references(&mut refs, usize::MAX)?;
-        } else if refs.newest().is_none_or(|n| n < state.tick + REFERENCE_LEAD / 2) {
+        } else if refs.newest().is_none_or(|n| n < state.tick + top_up_below) {
             ports.drain_references(&mut refs, REFERENCES_PER_STEP)?;
         }
         let Some(window) = refs.get(state.tick) else { continue };
         // A gain change is taken here, between two steps, never inside one;
-        // looked for every TUNE_EVERY steps (a request waits in the service).
-        if steps.is_multiple_of(TUNE_EVERY) {
+        // looked for every TUNE_EVERY steps (a request waits in the service),
+        // each joint at its own phase (seven looks in one tick showed in the
+        // round trip every 16 ticks).
+        if (steps + u64::from(ports.joint())).is_multiple_of(TUNE_EVERY) {
             ports.take_tune(|r| stepper.tune(r, state.tick))?;
         }
         steps += 1;
