@@ -101,6 +101,10 @@ pub struct Case {
     pub wakeups_per_tick: Option<f64>,
     /// Involuntary context switches (preemptions) per tick, over every process.
     pub preemptions_per_tick: Option<f64>,
+    /// Lockstep: the throughput of every run of the case, ascending (the
+    /// case's figures are the median run's).
+    #[serde(skip_serializing_if = "Vec::is_empty")]
+    pub ticks_per_s_runs: Vec<f64>,
 }
 
 impl Case {
@@ -131,6 +135,7 @@ impl Case {
             knobs,
             wakeups_per_tick: None,
             preemptions_per_tick: None,
+            ticks_per_s_runs: Vec::new(),
         }
     }
 
@@ -184,6 +189,22 @@ const KNOB_SETS: [Knobs; 6] = [
     Knobs { name: "mlockall", mlockall: true, ..DEFAULT_KNOBS },
     Knobs { name: "spin-100us", spin_us: 100.0, ..DEFAULT_KNOBS },
 ];
+
+/// Ticks of each lockstep run.
+const LOCKSTEP_TICKS: f64 = 20_000.0;
+
+/// Runs of each lockstep case (the median is kept).
+const LOCKSTEP_ROUNDS: usize = 5;
+
+/// Of repeated runs of one case, the run of median throughput, with every
+/// run's throughput beside it (`ticks_per_s_runs`).
+fn median_run(mut runs: Vec<Case>) -> Case {
+    runs.sort_by(|a, b| a.ticks_per_s.unwrap_or(0.0).total_cmp(&b.ticks_per_s.unwrap_or(0.0)));
+    let all: Vec<f64> = runs.iter().filter_map(|c| c.ticks_per_s).collect();
+    let mut median = runs.swap_remove(runs.len() / 2);
+    median.ticks_per_s_runs = all;
+    median
+}
 
 /// The knobs with the other placement, for the lockstep table's second column.
 const SPREAD: Knobs = KNOB_SETS[2];
@@ -279,8 +300,11 @@ pub fn bench(args: &BenchArgs) -> anyhow::Result<()> {
         mode: "realtime",
         knobs,
     };
-    let ls = |launch, joints, period, knobs| Setup {
-        secs: secs.min(20.0),
+    // Lockstep: a number of ticks, not of seconds (10 s of the ANAT at 5 ms
+    // were 2,000 ticks, 0.4 s of wall time: start-up and noise showed).
+    let lockstep_ticks = if args.quick { 2_000.0 } else { LOCKSTEP_TICKS };
+    let ls = |launch, joints, period: f64, knobs| Setup {
+        secs: lockstep_ticks * period,
         mode: "lockstep",
         ..rt(launch, joints, period, "idle", knobs)
     };
@@ -308,15 +332,25 @@ pub fn bench(args: &BenchArgs) -> anyhow::Result<()> {
         }
         cases.push(uds_mesh(&rt(pa10, n7, p7, "idle", *k))?);
     }
-    // Lockstep throughput against the one-process bound.
+    // Lockstep throughput against the one-process bound: each case
+    // LOCKSTEP_ROUNDS times, the transports taking turns, and the median run
+    // kept (one run of each swung by ±8 % on this shared machine, more than
+    // the differences measured).
+    let rounds = if args.quick { 1 } else { LOCKSTEP_ROUNDS };
     for (launch, n, period) in ROBOTS.into_iter().filter(|_| args.runs(Part::Lockstep)) {
         for k in [d, SPREAD] {
-            for w in WAKEUPS {
-                cases.push(mesh(&ls(launch, n, period, k), w)?);
+            let mut runs: Vec<Vec<Case>> = vec![Vec::new(); WAKEUPS.len() + 1];
+            for _ in 0..rounds {
+                for (i, w) in WAKEUPS.iter().enumerate() {
+                    runs[i].push(mesh(&ls(launch, n, period, k), *w)?);
+                }
+                runs[WAKEUPS.len()].push(uds_mesh(&ls(launch, n, period, k))?);
             }
-            cases.push(uds_mesh(&ls(launch, n, period, k))?);
+            cases.extend(runs.into_iter().map(median_run));
         }
-        cases.push(in_process(&args.out, launch, n, period)?);
+        let bound: Vec<Case> =
+            (0..rounds).map(|_| in_process(&args.out, launch, n, period)).collect::<anyhow::Result<_>>()?;
+        cases.push(median_run(bound));
     }
     // Per-step compute of each scheme on each robot.
     for (launch, n, period) in ROBOTS.into_iter().filter(|_| args.runs(Part::Steps)) {
