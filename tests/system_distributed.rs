@@ -120,13 +120,7 @@ fn two_hosts_in_network_namespaces_match_one_host_and_ride_out_a_200_ms_link_cut
     let (ea, eb, _) = run_two_hosts(&ns, launch, &["--clock", "lockstep", "--duration", "5"]);
     assert_eq!(json(&eb.out, "host.json")["completed"], true);
     let one = std::env::temp_dir().join(unique_mesh("ns-one"));
-    let o = std::process::Command::new(&*NEUROMESH)
-        .current_dir(repo())
-        .args(["sim", "launch/two_dof.toml", "--duration", "5", "--out"])
-        .arg(&one)
-        .output()
-        .unwrap();
-    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    sim_with("launch/two_dof.toml", &one, &["--duration", "5"]);
     let read = |d: &std::path::Path| std::fs::read_to_string(d.join("timeseries.csv")).unwrap();
     assert!(read(&ea.out) == read(&one), "lockstep over the veth pair differs from one host's");
     for d in [&ea.out, &eb.out, &one] {

@@ -198,13 +198,7 @@ fn two_hundred_seconds_keep_the_weights_and_covariances_bounded_and_the_tracking
     for (name, weight_bound, trace_bound) in bounds {
         let run = |secs: &str| {
             let out = std::env::temp_dir().join(unique_mesh(&format!("long-{name}-{secs}")));
-            let o = std::process::Command::new(&*NEUROMESH)
-                .current_dir(repo())
-                .args(["sim", &format!("launch/{name}.toml"), "--duration", secs, "--out"])
-                .arg(&out)
-                .output()
-                .unwrap();
-            assert!(o.status.success(), "{name}: {}", String::from_utf8_lossy(&o.stderr));
+            sim_with(&format!("launch/{name}.toml"), &out, &["--duration", secs]);
             let r = json(&out, "results.json");
             let _ = std::fs::remove_dir_all(&out);
             r

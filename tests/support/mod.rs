@@ -347,13 +347,20 @@ pub fn check_complete_run(
 
 /// Run `neuromesh sim` (one process, no IPC) on a launch file.
 pub fn sim(launch: &str, out: &std::path::Path) {
+    sim_with(launch, out, &[]);
+}
+
+/// [`sim`] with more arguments, e.g. `["--duration", "5"]`.
+pub fn sim_with(launch: &str, out: &std::path::Path, extra: &[&str]) {
     let o = Command::new(&*NEUROMESH)
         .current_dir(repo())
-        .args(["sim", launch, "--out"])
+        .args(["sim", launch])
+        .args(extra)
+        .arg("--out")
         .arg(out)
         .output()
         .expect("run sim");
-    assert!(o.status.success(), "sim failed: {}", String::from_utf8_lossy(&o.stderr));
+    assert!(o.status.success(), "sim {launch} failed: {}", String::from_utf8_lossy(&o.stderr));
 }
 
 /// A complete `neuromesh run` in lockstep (watchdog 240 s) that must succeed

@@ -139,6 +139,21 @@ impl Case {
         }
     }
 
+    /// The figures of a mesh run: its run.json `run` (round trip, ticks/s)
+    /// and the worst joint's misses from its results.json in `dir`.
+    fn with_run(self, run: &serde_json::Value, dir: &Path) -> anyhow::Result<Self> {
+        let rt = &run["round_trip_us"];
+        Ok(Case {
+            p50_us: rt["p50"].as_f64(),
+            p99_us: rt["p99"].as_f64(),
+            p999_us: rt["p999"].as_f64(),
+            max_us: rt["max"].as_f64(),
+            ticks_per_s: run["ticks_per_second"].as_f64(),
+            deadline_misses: Some(misses_of(dir)?),
+            ..self
+        })
+    }
+
     /// The round-trip quantiles of `h` (none if it is empty).
     fn with_latency(mut self, h: &Histogram) -> Self {
         (self.p50_us, self.p99_us, self.p999_us) = (h.quantile_us(0.5), h.quantile_us(0.99), h.quantile_us(0.999));
@@ -440,24 +455,17 @@ fn remote_joint(out: &Path, secs: f64, via: &'static str) -> anyhow::Result<Opti
         bail!("the mesh across hosts ({via}) failed: {}", String::from_utf8_lossy(&a.stderr));
     }
     let run = run_json(&dir.join("a"))?;
-    let rt = &run["round_trip_us"];
-    Ok(Some(Case {
-        p50_us: rt["p50"].as_f64(),
-        p99_us: rt["p99"].as_f64(),
-        p999_us: rt["p999"].as_f64(),
-        max_us: rt["max"].as_f64(),
-        ticks_per_s: run["ticks_per_second"].as_f64(),
-        deadline_misses: Some(misses_of(&dir.join("a"))?),
-        ..Case::new(
-            "round trip 2 joints, joint 2 remote".into(),
-            if via == "veth" { "zenoh-veth" } else { "zenoh-loopback" },
-            2,
-            "realtime",
-            l.run.period,
-            "idle",
-            "default",
-        )
-    }))
+    Case::new(
+        "round trip 2 joints, joint 2 remote".into(),
+        if via == "veth" { "zenoh-veth" } else { "zenoh-loopback" },
+        2,
+        "realtime",
+        l.run.period,
+        "idle",
+        "default",
+    )
+    .with_run(&run, &dir.join("a"))
+    .map(Some)
 }
 
 fn opt(v: Option<f64>) -> String {
@@ -790,16 +798,7 @@ fn mesh(s: &Setup, wakeup: Wakeup) -> anyhow::Result<Case> {
                 let (launch, mode, period) = (s.launch, s.mode, s.period);
                 bail!("mesh {launch} ({mode}, {period} s) ran no tick: {}", String::from_utf8_lossy(&o.stderr));
             }
-            let rt = &run["round_trip_us"];
-            Ok(Case {
-                p50_us: rt["p50"].as_f64(),
-                p99_us: rt["p99"].as_f64(),
-                p999_us: rt["p999"].as_f64(),
-                max_us: rt["max"].as_f64(),
-                ticks_per_s: run["ticks_per_second"].as_f64(),
-                deadline_misses: Some(misses_of(&dir.join("run"))?),
-                ..s.case(transport)
-            })
+            s.case(transport).with_run(&run, &dir.join("run"))
         },
     )
 }

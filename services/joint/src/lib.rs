@@ -190,9 +190,13 @@ fn serve(
 ) -> anyhow::Result<()> {
     let mut pending = None;
     let mut steps = 0u64;
-    // Each joint at its own threshold: the windows of every joint arrive
-    // together, so equal thresholds had all seven top up in the same steps.
-    let top_up_below = REFERENCE_LEAD / 2 + u64::from(ports.joint());
+    // The per-tick extras (reference top-up, gain-change look, snapshot)
+    // each at a phase of this joint's own: the windows of every joint arrive
+    // together, so equal phases had all seven do the same extra work in the
+    // same tick, and the later controllers of that tick waited for it.
+    let phase = u64::from(ports.joint());
+    let top_up_below = REFERENCE_LEAD / 2 + phase;
+    let snapshot_phase = snapshots.as_ref().map_or(0, |(_, every)| (phase - 1) * every / MAX_JOINTS as u64);
     loop {
         if stop_requested() {
             return Ok(());
@@ -224,10 +228,8 @@ fn serve(
         }
         let Some(window) = refs.get(state.tick) else { continue };
         // A gain change is taken here, between two steps, never inside one;
-        // looked for every TUNE_EVERY steps (a request waits in the service),
-        // each joint at its own phase (seven looks in one tick showed in the
-        // round trip every 16 ticks).
-        if (steps + u64::from(ports.joint())).is_multiple_of(TUNE_EVERY) {
+        // looked for every TUNE_EVERY steps (a request waits in the service).
+        if (steps + phase).is_multiple_of(TUNE_EVERY) {
             ports.take_tune(|r| stepper.tune(r, state.tick))?;
         }
         steps += 1;
@@ -235,10 +237,7 @@ fn serve(
         ports.send_command(command)?;
         pending = None;
         if let Some((writer, every)) = &snapshots {
-            // Each joint at its own phase of the period: seven snapshots in
-            // one tick would hold up that tick's later controllers seven times.
-            let phase = u64::from(ports.joint() - 1) * every / MAX_JOINTS as u64;
-            if (state.tick + phase) % every == every - 1 {
+            if (state.tick + snapshot_phase) % every == every - 1 {
                 writer.offer(state.tick, state.time, stepper.controller().snapshot());
             }
         }

@@ -193,6 +193,11 @@ pub fn resolve_placement(launch: &mut Launch) -> Result<(), String> {
     Ok(())
 }
 
+/// Of the CPUs `allowed`, those that are not the control CPUs `cpus`.
+fn apart_from(allowed: Vec<usize>, cpus: &[usize]) -> Vec<usize> {
+    allowed.into_iter().filter(|c| !cpus.contains(c)).collect()
+}
+
 /// The launcher's own placement under `run.affinity = cpus`: the CPUs this
 /// process may use that are not the control loop's, so the launcher (the
 /// recorder), the reference generator and the logger, which inherit it, stay
@@ -206,7 +211,7 @@ pub fn set_affinity_beside(cpus: &[usize]) -> Result<Vec<usize>, String> {
     let allowed = allowed_cpus()?;
     // Pinning to `cpus` first checks them (a CPU the machine lacks is refused).
     set_affinity(cpus)?;
-    let beside: Vec<usize> = allowed.into_iter().filter(|c| !cpus.contains(c)).collect();
+    let beside = apart_from(allowed, cpus);
     if beside.is_empty() {
         return Ok(cpus.to_vec());
     }
@@ -225,10 +230,8 @@ pub fn set_affinity_beside(cpus: &[usize]) -> Result<Vec<usize>, String> {
 /// 50 ms a second, which cost more than the real-time class gained (the
 /// round trip 83 against 89 µs, the throughput no better; docs/performance.md).
 pub fn apply_run_knobs(launch: &Launch, who: &str) -> ControlKnobs {
-    let started_on = allowed_cpus().unwrap_or_default();
     let cpus = &launch.run.affinity;
-    let beside: Vec<usize> =
-        if cpus.is_empty() { Vec::new() } else { started_on.into_iter().filter(|c| !cpus.contains(c)).collect() };
+    let beside = if cpus.is_empty() { Vec::new() } else { apart_from(allowed_cpus().unwrap_or_default(), cpus) };
     if let Err(e) = set_affinity(cpus) {
         eprintln!("{who}: {e}; running unpinned");
     }
