@@ -94,12 +94,18 @@ fn open_session(launch: &nm_config::Launch, host: &str, keys: &keys::Keys) -> an
     set(&mut c, "listen/endpoints", &list(&h.listen))?;
     set(&mut c, "connect/endpoints", &list(&h.connect))?;
     // The per-tick messages (states, commands; the windows ride along) go
-    // out at once, never held for batching, ahead of anything else.
+    // out at once, never held for batching, ahead of anything else, and are
+    // never dropped: Zenoh's default for a put is to drop it when its queue
+    // (two batches) stays full for 1 ms, and under load a dropped reference
+    // window left the remote controller waiting for it for good (seen: the
+    // lockstep watchdog, beside two CPU hogs). Blocking holds the bridge's
+    // sender instead; a late state in realtime is a missed tick, as for a
+    // local joint.
     set(
         &mut c,
         "qos/publication",
         &format!(
-            r#"[{{ key_exprs: ["{}/joint/**"], config: {{ express: true, priority: "real_time" }} }}]"#,
+            r#"[{{ key_exprs: ["{}/joint/**"], config: {{ express: true, priority: "real_time", congestion_control: "block" }} }}]"#,
             keys.root()
         ),
     )?;
