@@ -105,6 +105,11 @@ pub struct Case {
     /// case's figures are the median run's).
     #[serde(skip_serializing_if = "Vec::is_empty")]
     pub ticks_per_s_runs: Vec<f64>,
+    /// Realtime, a robot at its own period, idle: the round-trip p50 of
+    /// every run of the case, ascending (the case's figures are the run of
+    /// median p50).
+    #[serde(skip_serializing_if = "Vec::is_empty")]
+    pub p50_us_runs: Vec<f64>,
 }
 
 impl Case {
@@ -136,6 +141,7 @@ impl Case {
             wakeups_per_tick: None,
             preemptions_per_tick: None,
             ticks_per_s_runs: Vec::new(),
+            p50_us_runs: Vec::new(),
         }
     }
 
@@ -211,14 +217,32 @@ const LOCKSTEP_TICKS: f64 = 20_000.0;
 /// Runs of each lockstep case (the median is kept).
 const LOCKSTEP_ROUNDS: usize = 5;
 
-/// Of repeated runs of one case, the run of median throughput, with every
+/// Runs of each realtime case at a robot's own period, idle (the run of
+/// median p50 is kept): the cases the targets compare, which swung
+/// by ±30 % between single runs.
+const ROUND_TRIP_ROUNDS: usize = 3;
+
+/// Of repeated runs of one case, the run of median `key`, and every run's
+/// `key` ascending.
+fn median_by(mut runs: Vec<Case>, key: fn(&Case) -> Option<f64>) -> (Case, Vec<f64>) {
+    runs.sort_by(|a, b| key(a).unwrap_or(0.0).total_cmp(&key(b).unwrap_or(0.0)));
+    let all: Vec<f64> = runs.iter().filter_map(key).collect();
+    (runs.swap_remove(runs.len() / 2), all)
+}
+
+/// Of repeated lockstep runs, the run of median throughput, with every
 /// run's throughput beside it (`ticks_per_s_runs`).
-fn median_run(mut runs: Vec<Case>) -> Case {
-    runs.sort_by(|a, b| a.ticks_per_s.unwrap_or(0.0).total_cmp(&b.ticks_per_s.unwrap_or(0.0)));
-    let all: Vec<f64> = runs.iter().filter_map(|c| c.ticks_per_s).collect();
-    let mut median = runs.swap_remove(runs.len() / 2);
-    median.ticks_per_s_runs = all;
-    median
+fn median_run(runs: Vec<Case>) -> Case {
+    let (median, all) = median_by(runs, |c| c.ticks_per_s);
+    Case { ticks_per_s_runs: all, ..median }
+}
+
+/// Of repeated realtime runs, the run of median p50, with every run's p50
+/// beside it (`p50_us_runs`; none for a single run).
+fn median_latency_run(runs: Vec<Case>) -> Case {
+    let repeated = runs.len() > 1;
+    let (median, all) = median_by(runs, |c| c.p50_us);
+    Case { p50_us_runs: if repeated { all } else { Vec::new() }, ..median }
 }
 
 /// The knobs with the other placement, for the lockstep table's second column.
@@ -323,17 +347,27 @@ pub fn bench(args: &BenchArgs) -> anyhow::Result<()> {
         mode: "lockstep",
         ..rt(launch, joints, period, "idle", knobs)
     };
-    // Round trip: every robot at its period and at 10 kHz, idle and beside a hog.
+    // Round trip: every robot at its period and at 10 kHz, idle and beside a
+    // hog. At its own period and idle, ROUND_TRIP_ROUNDS runs of each, the
+    // transports taking turns, and the run of median p50 kept.
     for load in ["idle", "hog"].into_iter().filter(|_| args.runs(Part::RoundTrip)) {
         let _hog = (load == "hog").then(Hog::start).transpose()?;
         for (launch, n, period) in ROBOTS {
             for p in [period, 1e-4] {
-                cases.push(os_floor(n, p, secs, load, d)?);
-                cases.push(futex_floor(n, p, secs, load, d)?);
-                for w in WAKEUPS {
-                    cases.push(mesh(&rt(launch, n, p, load, d), w)?);
+                let rounds = if p == period && load == "idle" && !args.quick { ROUND_TRIP_ROUNDS } else { 1 };
+                let setup = rt(launch, n, p, load, d);
+                let mut runs: Vec<Vec<Case>> = vec![Vec::new(); WAKEUPS.len() + 3];
+                for _ in 0..rounds {
+                    let mut round = vec![os_floor(n, p, secs, load, d)?, futex_floor(n, p, secs, load, d)?];
+                    for w in WAKEUPS {
+                        round.push(mesh(&setup, w)?);
+                    }
+                    round.push(uds_mesh(&setup)?);
+                    for (i, c) in round.into_iter().enumerate() {
+                        runs[i].push(c);
+                    }
                 }
-                cases.push(uds_mesh(&rt(launch, n, p, load, d))?);
+                cases.extend(runs.into_iter().map(median_latency_run));
             }
         }
     }
@@ -859,4 +893,34 @@ fn in_process(out: &Path, launch: &str, n: usize, period: f64) -> anyhow::Result
         ticks_per_s: run["ticks_per_second"].as_f64(),
         ..Case::new(format!("throughput {n} joints"), "inprocess", n, "lockstep", period, "idle", "-")
     })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn run(p50: f64, ticks_per_s: f64) -> Case {
+        let c = Case::new("round trip".into(), "uds", 7, "realtime", 1e-3, "idle", "default");
+        Case { p50_us: Some(p50), p99_us: Some(2.0 * p50), ticks_per_s: Some(ticks_per_s), ..c }
+    }
+
+    #[test]
+    fn a_repeated_case_keeps_its_median_run_whole_with_every_run_beside_it() {
+        let c = median_latency_run(vec![run(130.0, 1.0), run(95.0, 2.0), run(110.0, 3.0)]);
+        // The figures are one run's, not a mix of quantiles from different runs.
+        assert_eq!((c.p50_us, c.p99_us, c.ticks_per_s), (Some(110.0), Some(220.0), Some(3.0)));
+        assert_eq!(c.p50_us_runs, [95.0, 110.0, 130.0]);
+        assert!(c.ticks_per_s_runs.is_empty());
+        let c =
+            median_run(vec![run(1.0, 7000.0), run(2.0, 7400.0), run(3.0, 6900.0), run(4.0, 7100.0), run(5.0, 7300.0)]);
+        assert_eq!((c.ticks_per_s, c.p50_us), (Some(7100.0), Some(4.0)));
+        assert_eq!(c.ticks_per_s_runs, [6900.0, 7000.0, 7100.0, 7300.0, 7400.0]);
+    }
+
+    #[test]
+    fn a_single_run_lists_no_runs() {
+        let c = median_latency_run(vec![run(100.0, 1.0)]);
+        assert_eq!(c.p50_us, Some(100.0));
+        assert!(c.p50_us_runs.is_empty(), "{:?}", c.p50_us_runs);
+    }
 }
