@@ -1,6 +1,7 @@
 //! The gateway's iceoryx2 ports.
 
 use anyhow::Context;
+use ipc_types::iceoryx2::port::update_connections::UpdateConnections;
 use ipc_types::iceoryx2::port::{listener::Listener, notifier::Notifier, publisher::Publisher, subscriber::Subscriber};
 use ipc_types::mesh::Ipc;
 use ipc_types::{event_kind, process_kind, JointCommand, JointState, Mesh, MeshEvent, PlantState, Ready};
@@ -67,6 +68,30 @@ impl Ports {
             events: mesh.events()?.publisher_builder().create().context(ctx)?,
             signal,
         })
+    }
+
+    /// Connect every tick-path port to the controllers' and observers' now,
+    /// before tick 0: the first send and receive set up iceoryx2's
+    /// connections and map the data segments, and that made tick 0 take
+    /// 0.6–1.6 ms (a miss in most realtime runs). A port that cannot connect
+    /// now is connected on the tick path as before, so a failure here is
+    /// only reported.
+    pub fn connect(&self) {
+        let mut failed = Vec::new();
+        for (j, p) in self.joints.iter().enumerate() {
+            if let Err(e) = p.state.update_connections() {
+                failed.push(format!("joint {} state: {e:?}", j + 1));
+            }
+            if let Err(e) = p.command.update_connections() {
+                failed.push(format!("joint {} command: {e:?}", j + 1));
+            }
+        }
+        if let Err(e) = self.plant.update_connections() {
+            failed.push(format!("plant state: {e:?}"));
+        }
+        if !failed.is_empty() {
+            eprintln!("gateway: not connected before the first tick (retried on the tick path): {}", failed.join("; "));
+        }
     }
 
     /// Publish tick k's state to joint j (0-based) and wake its controller

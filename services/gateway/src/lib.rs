@@ -101,6 +101,9 @@ pub fn run(args: &Args) -> anyhow::Result<()> {
     let _announcement = mesh.announce(process_kind::GATEWAY, 0)?;
     wait_for_mesh(&ports, &launch, args.startup_timeout)?;
     let mut tick = core::Tick::new(&launch, gateway_plant(&launch, args.port.as_deref())?);
+    // The first tick's connections and page faults now, not in tick 0.
+    ports.connect();
+    nm_runtime::prefault();
     let _knobs = nm_runtime::apply_run_knobs(&launch, "gateway");
     tick.run(&mut Gateway::new(&launch, &ports))
 }

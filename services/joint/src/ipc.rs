@@ -1,6 +1,7 @@
 //! The controller's iceoryx2 ports: its own joint's services only.
 
 use anyhow::Context;
+use ipc_types::iceoryx2::port::update_connections::UpdateConnections;
 use ipc_types::iceoryx2::port::{
     listener::Listener, notifier::Notifier, publisher::Publisher, server::Server, subscriber::Subscriber,
 };
@@ -38,6 +39,17 @@ impl Ports {
             tune: mesh.joint_tune(joint)?.server_builder().create().with_context(ctx)?,
             signal,
         })
+    }
+
+    /// Connect the tick path's ports (the state subscriber, the command
+    /// publisher) to the gateway's now, not in the first tick: a first
+    /// receive and send set up iceoryx2's connections and map the data
+    /// segments, and that made tick 0 take 0.6–1.6 ms, a miss in most
+    /// realtime runs. A port that cannot connect yet (the gateway not up)
+    /// connects on the tick path as before.
+    pub fn connect(&self) {
+        let _ = self.state.update_connections();
+        let _ = self.command.update_connections();
     }
 
     /// The joint these ports are of, 1-based.

@@ -349,6 +349,54 @@ pub fn exit_code(who: &str, result: anyhow::Result<()>) -> std::process::ExitCod
     }
 }
 
+/// `madvise` advice of Linux 5.14: map every page of the range now, as a
+/// read (write) would (not in the libc crate).
+const MADV_POPULATE_READ: libc::c_int = 22;
+const MADV_POPULATE_WRITE: libc::c_int = 23;
+
+/// A writable mapping larger than this is left to fault as it is used (a
+/// thread's stack, the plant state's 50 MB segment): populating it would
+/// take its memory whether or not it is ever touched.
+const PREFAULT_WRITABLE_MAX: usize = 1 << 20;
+
+/// Map this process's pages now instead of a page fault at their first use:
+/// its code and read-only data (the program and its libraries, any size:
+/// the page cache's pages, shared, no memory of its own) and its writable
+/// mappings of up to 1 MiB (heap, stack, iceoryx2's segments and
+/// connections). A control-loop process calls it just before it announces
+/// itself: its first tick ran code and touched data that set-up had not, and
+/// those faults made tick 0 take up to 1.4 ms, a miss in most realtime runs
+/// (and often tick 1 as well). Nothing is locked (`run.mlockall` does that).
+/// Returns the bytes mapped; a kernel without the advice (before 5.14)
+/// maps nothing, and the process faults as before.
+pub fn prefault() -> usize {
+    let Ok(maps) = std::fs::read_to_string("/proc/self/maps") else { return 0 };
+    let mut mapped = 0;
+    for line in maps.lines() {
+        // address perms offset dev inode [path]
+        let mut f = line.split_whitespace();
+        let (Some(range), Some(perms)) = (f.next(), f.next()) else { continue };
+        let path = f.nth(3).unwrap_or("");
+        let Some((a, b)) = range.split_once('-') else { continue };
+        let (Ok(a), Ok(b)) = (usize::from_str_radix(a, 16), usize::from_str_radix(b, 16)) else { continue };
+        let p = perms.as_bytes();
+        let advice = match (p.first(), p.get(1)) {
+            (Some(b'r'), Some(b'w')) if b - a <= PREFAULT_WRITABLE_MAX => MADV_POPULATE_WRITE,
+            (Some(b'r'), Some(b'-'))
+                if path.starts_with('/') && (p.get(3) == Some(&b'p') || b - a <= PREFAULT_WRITABLE_MAX) =>
+            {
+                MADV_POPULATE_READ
+            }
+            _ => continue,
+        };
+        // SAFETY: advice on a mapping of our own; it changes no contents.
+        if unsafe { libc::madvise(a as *mut libc::c_void, b - a, advice) } == 0 {
+            mapped += b - a;
+        }
+    }
+    mapped
+}
+
 #[cfg(test)]
 mod placement_tests {
     /// The calling thread's CPUs (affinity is per thread).
@@ -381,5 +429,51 @@ mod placement_tests {
         })
         .join()
         .unwrap();
+    }
+}
+
+#[cfg(test)]
+mod prefault_tests {
+    /// Pages of `len` bytes at `at` that are in memory (mincore).
+    fn resident(at: *mut libc::c_void, len: usize) -> usize {
+        let mut v = vec![0u8; len / 4096];
+        // SAFETY: a mapping of this test's own; the vector has a byte per page.
+        assert_eq!(unsafe { libc::mincore(at, len, v.as_mut_ptr()) }, 0);
+        v.iter().filter(|&&b| b & 1 != 0).count()
+    }
+
+    /// A fresh anonymous mapping (`flags`: shared or private), unmapped by the test.
+    fn anonymous(len: usize, flags: libc::c_int) -> *mut libc::c_void {
+        // SAFETY: a new mapping of the test's own.
+        let m = unsafe {
+            libc::mmap(
+                std::ptr::null_mut(),
+                len,
+                libc::PROT_READ | libc::PROT_WRITE,
+                flags | libc::MAP_ANONYMOUS,
+                -1,
+                0,
+            )
+        };
+        assert_ne!(m, libc::MAP_FAILED);
+        m
+    }
+
+    #[test]
+    fn prefault_maps_small_writable_mappings_and_leaves_large_ones_to_fault() {
+        let (small, large) = (256 << 10, 4 << 20);
+        // The small one shared, so the kernel cannot merge it with a private
+        // neighbour into one mapping over the limit.
+        let (s, l) = (anonymous(small, libc::MAP_SHARED), anonymous(large, libc::MAP_PRIVATE));
+        assert_eq!((resident(s, small), resident(l, large)), (0, 0), "fresh mappings are not in memory yet");
+        let mapped = super::prefault();
+        assert!(mapped >= small, "mapped {mapped} bytes");
+        assert_eq!(resident(s, small), small / 4096, "every page of the 256 KiB mapping is in");
+        assert_eq!(resident(l, large), 0, "the 4 MiB mapping is left alone");
+        // SAFETY: the test's own mappings.
+        unsafe {
+            libc::munmap(s, small);
+            libc::munmap(l, large);
+        }
     }
 }
