@@ -72,10 +72,11 @@ impl Ports {
 
     /// Connect every tick-path port to the controllers' and observers' now,
     /// before tick 0: the first send and receive set up iceoryx2's
-    /// connections and map the data segments, and that made tick 0 take
-    /// 0.6–1.6 ms (a miss in most realtime runs). A port that cannot connect
-    /// now is connected on the tick path as before, so a failure here is
-    /// only reported.
+    /// connections and map the data segments. With the page faults of first
+    /// use (`nm_runtime::prefault`), that made tick 0 take 0.6–1.4 ms, a miss
+    /// in a third of realtime runs. A port that cannot connect now is
+    /// connected on the tick path as before, so a failure here is only
+    /// reported.
     pub fn connect(&self) {
         let mut failed = Vec::new();
         for (j, p) in self.joints.iter().enumerate() {

@@ -89,7 +89,7 @@ pub fn run(args: &Args) -> anyhow::Result<()> {
     let every = ((launch.run.snapshot_period / launch.run.period).round() as u64).max(1);
     // Its first tick's connections and page faults now, still at normal
     // priority off the control CPUs, not in tick 0 (which took up to 1.4 ms
-    // with them: a miss in most realtime runs, often tick 1 as well).
+    // with them: a miss in a third of realtime runs, often tick 1 as well).
     ports.connect();
     nm_runtime::prefault();
     // Only now, with node and ports set up: a (re)starting controller's set-up

@@ -365,7 +365,7 @@ const PREFAULT_WRITABLE_MAX: usize = 1 << 20;
 /// mappings of up to 1 MiB (heap, stack, iceoryx2's segments and
 /// connections). A control-loop process calls it just before it announces
 /// itself: its first tick ran code and touched data that set-up had not, and
-/// those faults made tick 0 take up to 1.4 ms, a miss in most realtime runs
+/// those faults made tick 0 take up to 1.4 ms, a miss in a third of realtime runs
 /// (and often tick 1 as well). Nothing is locked (`run.mlockall` does that).
 /// Returns the bytes mapped; a kernel without the advice (before 5.14)
 /// maps nothing, and the process faults as before.
