@@ -4,6 +4,7 @@
 use core::fmt::Debug;
 use std::path::PathBuf;
 
+use iceoryx2::port::update_connections::UpdateConnections;
 use iceoryx2::prelude::*;
 use iceoryx2::service::port_factory::{event, publish_subscribe};
 
@@ -384,5 +385,22 @@ impl Mesh {
         let notifier = self.ready_event()?.notifier_builder().create().map_err(|e| err(what.clone(), e))?;
         notifier.notify().map_err(|e| err(what, e))?;
         Ok(Announcement { _publisher: publisher })
+    }
+}
+
+/// Connect tick-path ports to their peers now (iceoryx2
+/// `update_connections`), not at their first send or receive: the first
+/// send and receive set up iceoryx2's connections and map the data
+/// segments. With the page faults of first use (`nm_runtime::prefault`),
+/// that made tick 0 take 0.6–1.4 ms, a miss in a third of realtime runs.
+/// A port that cannot connect now is connected on the tick path as before,
+/// so `who` only reports it.
+pub fn connect_now<'a>(who: &str, ports: impl IntoIterator<Item = (String, &'a dyn UpdateConnections)>) {
+    let failed: Vec<String> = ports
+        .into_iter()
+        .filter_map(|(name, port)| port.update_connections().err().map(|e| format!("{name}: {e:?}")))
+        .collect();
+    if !failed.is_empty() {
+        eprintln!("{who}: not connected before the first tick (retried on the tick path): {}", failed.join("; "));
     }
 }

@@ -71,28 +71,16 @@ impl Ports {
     }
 
     /// Connect every tick-path port to the controllers' and observers' now,
-    /// before tick 0: the first send and receive set up iceoryx2's
-    /// connections and map the data segments. With the page faults of first
-    /// use (`nm_runtime::prefault`), that made tick 0 take 0.6–1.4 ms, a miss
-    /// in a third of realtime runs. A port that cannot connect now is
-    /// connected on the tick path as before, so a failure here is only
-    /// reported.
+    /// before tick 0 ([`ipc_types::mesh::connect_now`]).
     pub fn connect(&self) {
-        let mut failed = Vec::new();
-        for (j, p) in self.joints.iter().enumerate() {
-            if let Err(e) = p.state.update_connections() {
-                failed.push(format!("joint {} state: {e:?}", j + 1));
-            }
-            if let Err(e) = p.command.update_connections() {
-                failed.push(format!("joint {} command: {e:?}", j + 1));
-            }
-        }
-        if let Err(e) = self.plant.update_connections() {
-            failed.push(format!("plant state: {e:?}"));
-        }
-        if !failed.is_empty() {
-            eprintln!("gateway: not connected before the first tick (retried on the tick path): {}", failed.join("; "));
-        }
+        let joints = self.joints.iter().enumerate().flat_map(|(j, p)| {
+            [
+                (format!("joint {} state", j + 1), &p.state as &dyn UpdateConnections),
+                (format!("joint {} command", j + 1), &p.command as &dyn UpdateConnections),
+            ]
+        });
+        let plant = ("plant state".to_string(), &self.plant as &dyn UpdateConnections);
+        ipc_types::mesh::connect_now("gateway", joints.chain([plant]));
     }
 
     /// Publish tick k's state to joint j (0-based) and wake its controller

@@ -42,15 +42,17 @@ impl Ports {
     }
 
     /// Connect the tick path's ports (the state subscriber, the command
-    /// publisher) to the gateway's now, not in the first tick: a first
-    /// receive and send set up iceoryx2's connections and map the data
-    /// segments. With the page faults of first use (`nm_runtime::prefault`),
-    /// that made tick 0 take 0.6–1.4 ms, a miss in a third of realtime runs.
-    /// A port that cannot connect yet (the gateway not up) connects on the
-    /// tick path as before.
+    /// publisher) to the gateway's now, not in the first tick
+    /// ([`ipc_types::mesh::connect_now`]).
     pub fn connect(&self) {
-        let _ = self.state.update_connections();
-        let _ = self.command.update_connections();
+        let who = format!("joint {}", self.joint);
+        ipc_types::mesh::connect_now(
+            &who,
+            [
+                ("state".to_string(), &self.state as &dyn UpdateConnections),
+                ("command".to_string(), &self.command as &dyn UpdateConnections),
+            ],
+        );
     }
 
     /// The joint these ports are of, 1-based.
