@@ -230,6 +230,20 @@ fn median_by(mut runs: Vec<Case>, key: fn(&Case) -> Option<f64>) -> (Case, Vec<f
     (runs.swap_remove(runs.len() / 2), all)
 }
 
+/// `rounds` rounds of `round` (one run of each transport of a case, in
+/// turn), as each transport's runs.
+fn in_turns(rounds: usize, mut round: impl FnMut() -> anyhow::Result<Vec<Case>>) -> anyhow::Result<Vec<Vec<Case>>> {
+    let mut runs: Vec<Vec<Case>> = Vec::new();
+    for _ in 0..rounds {
+        let cases = round()?;
+        runs.resize_with(cases.len(), Vec::new);
+        for (i, c) in cases.into_iter().enumerate() {
+            runs[i].push(c);
+        }
+    }
+    Ok(runs)
+}
+
 /// Of repeated lockstep runs, the run of median throughput, with every
 /// run's throughput beside it (`ticks_per_s_runs`).
 fn median_run(runs: Vec<Case>) -> Case {
@@ -356,17 +370,14 @@ pub fn bench(args: &BenchArgs) -> anyhow::Result<()> {
             for p in [period, 1e-4] {
                 let rounds = if p == period && load == "idle" && !args.quick { ROUND_TRIP_ROUNDS } else { 1 };
                 let setup = rt(launch, n, p, load, d);
-                let mut runs: Vec<Vec<Case>> = vec![Vec::new(); WAKEUPS.len() + 3];
-                for _ in 0..rounds {
+                let runs = in_turns(rounds, || {
                     let mut round = vec![os_floor(n, p, secs, load, d)?, futex_floor(n, p, secs, load, d)?];
                     for w in WAKEUPS {
                         round.push(mesh(&setup, w)?);
                     }
                     round.push(uds_mesh(&setup)?);
-                    for (i, c) in round.into_iter().enumerate() {
-                        runs[i].push(c);
-                    }
-                }
+                    Ok(round)
+                })?;
                 cases.extend(runs.into_iter().map(median_latency_run));
             }
         }
@@ -388,18 +399,16 @@ pub fn bench(args: &BenchArgs) -> anyhow::Result<()> {
     let rounds = if args.quick { 1 } else { LOCKSTEP_ROUNDS };
     for (launch, n, period) in ROBOTS.into_iter().filter(|_| args.runs(Part::Lockstep)) {
         for k in [d, SPREAD] {
-            let mut runs: Vec<Vec<Case>> = vec![Vec::new(); WAKEUPS.len() + 1];
-            for _ in 0..rounds {
-                for (i, w) in WAKEUPS.iter().enumerate() {
-                    runs[i].push(mesh(&ls(launch, n, period, k), *w)?);
-                }
-                runs[WAKEUPS.len()].push(uds_mesh(&ls(launch, n, period, k))?);
-            }
+            let setup = ls(launch, n, period, k);
+            let runs = in_turns(rounds, || {
+                let mut round = WAKEUPS.iter().map(|w| mesh(&setup, *w)).collect::<anyhow::Result<Vec<_>>>()?;
+                round.push(uds_mesh(&setup)?);
+                Ok(round)
+            })?;
             cases.extend(runs.into_iter().map(median_run));
         }
-        let bound: Vec<Case> =
-            (0..rounds).map(|_| in_process(&args.out, launch, n, period)).collect::<anyhow::Result<_>>()?;
-        cases.push(median_run(bound));
+        let bound = in_turns(rounds, || Ok(vec![in_process(&args.out, launch, n, period)?]))?;
+        cases.extend(bound.into_iter().map(median_run));
     }
     // Per-step compute of each scheme on each robot.
     for (launch, n, period) in ROBOTS.into_iter().filter(|_| args.runs(Part::Steps)) {
@@ -915,6 +924,18 @@ mod tests {
             median_run(vec![run(1.0, 7000.0), run(2.0, 7400.0), run(3.0, 6900.0), run(4.0, 7100.0), run(5.0, 7300.0)]);
         assert_eq!((c.ticks_per_s, c.p50_us), (Some(7100.0), Some(4.0)));
         assert_eq!(c.ticks_per_s_runs, [6900.0, 7000.0, 7100.0, 7300.0, 7400.0]);
+    }
+
+    #[test]
+    fn rounds_in_turns_come_back_as_each_transports_runs_in_order() {
+        let mut k = 0.0;
+        let runs = in_turns(3, || {
+            k += 1.0;
+            Ok(vec![run(k, 0.0), run(10.0 * k, 0.0)])
+        })
+        .unwrap();
+        let p50s: Vec<Vec<f64>> = runs.iter().map(|r| r.iter().filter_map(|c| c.p50_us).collect()).collect();
+        assert_eq!(p50s, [vec![1.0, 2.0, 3.0], vec![10.0, 20.0, 30.0]]);
     }
 
     #[test]
