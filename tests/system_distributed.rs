@@ -92,6 +92,47 @@ fn run_two_hosts(ns: &Netns, launch: &str, extra: &[&str]) -> (Ended, Ended, Str
     (ea, eb, mesh)
 }
 
+/// What a realtime run of the 2-DOF arm across two hosts (`a`: the gateway's,
+/// `b`: joint 2's, `ticks` long) must show, whatever deadlines a busy machine
+/// made it miss: every tick ran; every command joint 2's controller published
+/// on host b arrived on host a (late or not: a miss is a late command, never
+/// a lost one); and up to the first tick on which any joint missed, its
+/// timeseries.csv is one host's lockstep run (`neuromesh sim`), line for line.
+/// Err says which failed; Ok what was seen.
+fn realtime_check(a: &Ended, b: &Ended, ticks: u64) -> Result<String, String> {
+    let run = json(&a.out, "run.json");
+    if run["ticks_received"].as_u64() != Some(ticks) {
+        return Err(format!("{} of {ticks} ticks ran: {run}", run["ticks_received"]));
+    }
+    let sent =
+        json(&b.out, "host.json")["commands_out"]["2"].as_u64().ok_or("host.json has no commands_out of joint 2")?;
+    let arrived = run["remote_commands_in"]["2"].as_u64().ok_or("run.json has no remote_commands_in of joint 2")?;
+    if sent != arrived || sent < ticks / 2 {
+        return Err(format!(
+            "joint 2's controller published {sent} commands on host b, {arrived} arrived on host a (lost {})",
+            sent.saturating_sub(arrived)
+        ));
+    }
+    let s = series(&a.out, 2);
+    let first_miss = (0..s.t.len()).find(|&k| s.mode.iter().any(|m| m[k] != 0)).unwrap_or(s.t.len());
+    let twin = std::env::temp_dir().join(unique_mesh("rt-twin"));
+    sim_with("launch/two_dof.toml", &twin, &["--duration", &format!("{}", ticks as f64 * 0.0025)]);
+    let read = |d: &std::path::Path| std::fs::read_to_string(d.join("timeseries.csv")).unwrap();
+    let (got, want) = (read(&a.out), read(&twin));
+    let _ = std::fs::remove_dir_all(&twin);
+    // Line 0 is the header; line k + 1 is tick k.
+    let differs = got.lines().zip(want.lines()).take(first_miss + 1).position(|(g, w)| g != w);
+    if let Some(line) = differs {
+        return Err(format!(
+            "tick {} differs from one host's lockstep run before any miss (first miss at tick {first_miss})",
+            line as i64 - 1
+        ));
+    }
+    let misses: Vec<u64> =
+        (0..2).map(|j| json(&a.out, "results.json")[j]["deadline_misses"].as_u64().unwrap_or(0)).collect();
+    Ok(format!("{sent} commands of joint 2 sent and arrived; misses {misses:?}; one host's run up to tick {first_miss} of {ticks}"))
+}
+
 /// The longest run of ticks joint `j` (0-based) spent off its controller, s.
 fn longest_fallback(s: &Series, j: usize, period: f64) -> f64 {
     let (mut longest, mut run) = (0usize, 0usize);
@@ -104,13 +145,17 @@ fn longest_fallback(s: &Series, j: usize, period: f64) -> f64 {
 
 #[test]
 fn two_hosts_in_network_namespaces_match_one_host_and_ride_out_a_200_ms_link_cut() {
-    let ns = match Netns::create(0) {
-        Ok(n) => n,
-        Err(why) => {
-            eprintln!("skipped: two network namespaces joined by a veth pair need root and iproute2: {why}");
-            return;
-        }
-    };
+    let test = "two_hosts_in_network_namespaces_match_one_host_and_ride_out_a_200_ms_link_cut";
+    if opted_out("netns", test) {
+        return;
+    }
+    let ns = Netns::create(0).unwrap_or_else(|why| {
+        cannot_run(
+            "netns",
+            test,
+            &format!("two network namespaces joined by a veth pair need root and iproute2: {why}"),
+        )
+    });
     let endpoint = format!("{}:{}", ns.addr_a, free_port());
     let launch = launch_edit("launch/two_dof_remote.toml", "ns", &[("127.0.0.1:7447", &endpoint)], "");
     let launch = launch.to_str().unwrap();
@@ -126,22 +171,12 @@ fn two_hosts_in_network_namespaces_match_one_host_and_ride_out_a_200_ms_link_cut
     for d in [&ea.out, &eb.out, &one] {
         let _ = std::fs::remove_dir_all(d);
     }
-    // 2. Realtime: the tracking of one host, within 10 %.
-    let (ra, _rb, _) = run_two_hosts(&ns, launch, &["--clock", "realtime", "--duration", "4"]);
-    let single = MeshRun::start(
-        "launch/two_dof.toml",
-        "ns-one-rt",
-        &["--clock", "realtime", "--duration", "4"],
-        Duration::from_secs(60),
-    )
-    .wait();
-    assert!(single.success, "{}", single.stderr);
-    let (remote, local) = (json(&ra.out, "results.json"), json(&single.out, "results.json"));
-    for j in 0..2 {
-        let (m, l) = (remote[j]["mse"].as_f64().unwrap(), local[j]["mse"].as_f64().unwrap());
-        eprintln!("realtime, joint {}: MSE {m:e} across hosts, {l:e} on one", j + 1);
-        assert!((m / l - 1.0).abs() <= 0.10, "joint {}: MSE {m:e} across hosts against {l:e} on one", j + 1);
-    }
+    // 2. Realtime: every command crosses, and up to the first tick any joint
+    //    missed its deadline the run is one host's, tick for tick (figures a
+    //    noisy machine's misses cannot move; docs/distributed.md).
+    let (ra, rb, _) = run_two_hosts(&ns, launch, &["--clock", "realtime", "--duration", "4"]);
+    let said = realtime_check(&ra, &rb, 1600).unwrap_or_else(|e| panic!("realtime across the veth pair: {e}"));
+    eprintln!("realtime across the veth pair: {said}");
     let rtt = &json(&ra.out, "run.json")["remote_round_trip_us"]["2"];
     assert!(rtt["samples"].as_u64().unwrap_or(0) > 1000, "joint 2's round trip through the bridges is measured: {rtt}");
     // 3. Realtime with the link cut for 200 ms: joint 2 on its fallback, back
@@ -168,7 +203,31 @@ fn two_hosts_in_network_namespaces_match_one_host_and_ride_out_a_200_ms_link_cut
     assert!(longest_fallback(&s, 0, period) <= 4.0 * period, "joint 1, on host a, kept its controller");
     let log = std::fs::read_to_string(ea.out.join("events.log")).unwrap();
     assert!(log.contains("joint 2: fallback engaged") && log.contains("joint 2: control handed back"), "{log}");
-    for d in [&ea.out, &eb.out, &ra.out, &single.out] {
+    for d in [&ea.out, &eb.out, &ra.out, &rb.out] {
+        let _ = std::fs::remove_dir_all(d);
+    }
+}
+
+#[test]
+fn a_bridge_that_drops_every_tenth_command_fails_the_realtime_check() {
+    let _slot = realtime_slot();
+    let launch = loopback_launch("remote-lossy", "");
+    let launch = launch.to_str().unwrap();
+    let mesh = unique_mesh("lossy").chars().take(36).collect::<String>();
+    let _files = HostMeshes(mesh.clone());
+    let rt = ["--clock", "realtime", "--duration", "2"];
+    let lossy = ["env", "NEUROMESH_FAULT_BRIDGE_DROP_EVERY=10"];
+    let with_b: Vec<&str> = ["--host", "b"].iter().chain(&rt).copied().collect();
+    let mut b = MeshRun::start_prefixed(&lossy, launch, &mesh, &with_b, Duration::from_secs(120));
+    b.wait_line("processes:");
+    let a = MeshRun::start_prefixed(&[], launch, &mesh, &rt, Duration::from_secs(120));
+    let (ea, eb) = (a.wait(), b.wait());
+    assert!(ea.success, "host a failed\nstdout:\n{}\nstderr:\n{}", ea.stdout, ea.stderr);
+    let verdict = realtime_check(&ea, &eb, 800);
+    eprintln!("a bridge dropping every tenth command: {verdict:?}");
+    let why = verdict.expect_err("the check passed a bridge that drops commands");
+    assert!(why.contains("lost"), "{why}");
+    for d in [&ea.out, &eb.out] {
         let _ = std::fs::remove_dir_all(d);
     }
 }

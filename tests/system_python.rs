@@ -2,9 +2,8 @@
 //! live mesh: its ctypes mirrors have the Rust types' sizes, offsets and
 //! type names, and it watches every tick of a running mesh and moves it.
 //!
-//! Needs Python with iceoryx2's package (PyPI `iceoryx2==0.10.0`, the
-//! crate's version): `$NEUROMESH_PYTHON`, else `python3`. `.ci/run` makes a
-//! virtual environment with it.
+//! Needs Python with iceoryx2's package at the crate's version (PyPI
+//! `iceoryx2==0.10.0`): tests/run.sh makes a virtual environment with it.
 
 mod support;
 
@@ -15,18 +14,52 @@ use ipc_types::iceoryx2::prelude::ZeroCopySend;
 use ipc_types::{CtlRequest, CtlResponse, MotionRequest, PlantState, ProcessStatus, TuneRequest};
 use support::*;
 
-fn python() -> Command {
-    let exe = std::env::var("NEUROMESH_PYTHON").unwrap_or_else(|_| "python3".into());
-    let probe = Command::new(&exe).args(["-c", "import iceoryx2"]).output();
+/// Python with iceoryx2's package at the crate's version: `$NEUROMESH_PYTHON`,
+/// else the virtual environment tests/run.sh makes beside the build
+/// (`<target>/neuromesh-py`), else `python3`. None when the test is opted out
+/// (`NEUROMESH_TEST_SKIP=python`); a failure naming what is missing when it
+/// cannot be found.
+fn python(test: &str) -> Option<Command> {
+    if opted_out("python", test) {
+        return None;
+    }
+    let venv = target_dir().join("neuromesh-py/bin/python");
+    let exe = std::env::var("NEUROMESH_PYTHON").ok().unwrap_or_else(|| {
+        if venv.exists() {
+            venv.display().to_string()
+        } else {
+            "python3".into()
+        }
+    });
+    let want = iceoryx2_version();
+    let probe = Command::new(&exe)
+        .args(["-c", "import importlib.metadata as m, iceoryx2; print(m.version('iceoryx2'))"])
+        .output();
     match probe {
-        Ok(o) if o.status.success() => {}
-        _ => panic!(
-            "{exe} cannot import iceoryx2: `python3 -m venv DIR && DIR/bin/pip install iceoryx2==0.10.0`, then NEUROMESH_PYTHON=DIR/bin/python (.ci/run does this)"
+        Ok(o) if o.status.success() && String::from_utf8_lossy(&o.stdout).trim() == want => {}
+        Ok(o) if o.status.success() => cannot_run(
+            "python",
+            test,
+            &format!("{exe} has iceoryx2 {}, the crate is {want}", String::from_utf8_lossy(&o.stdout).trim()),
         ),
+        _ => cannot_run("python", test, &format!("{exe} cannot import iceoryx2 (PyPI iceoryx2=={want})")),
     }
     let mut c = Command::new(exe);
     c.current_dir(repo());
-    c
+    Some(c)
+}
+
+/// The iceoryx2 crate's version, from Cargo.lock (the Python package must match).
+fn iceoryx2_version() -> String {
+    let lock = std::fs::read_to_string(repo().join("Cargo.lock")).expect("Cargo.lock");
+    let mut lines = lock.lines();
+    while let Some(l) = lines.next() {
+        if l == "name = \"iceoryx2\"" {
+            let v = lines.next().expect("a version line");
+            return v.trim_start_matches("version = ").trim_matches('"').to_string();
+        }
+    }
+    panic!("Cargo.lock has no iceoryx2")
 }
 
 /// The Rust side of one mirrored payload: size, alignment, type name, field offsets.
@@ -68,6 +101,7 @@ fn the_python_mirrors_have_the_rust_payloads_sizes_offsets_and_type_names() {
                 time,
                 round_trip_ns,
                 publish_late_ns,
+                wait_past_deadline_ns,
                 q,
                 dq,
                 q_meas,
@@ -95,7 +129,10 @@ fn the_python_mirrors_have_the_rust_payloads_sizes_offsets_and_type_names() {
         ),
         layout!(CtlResponse, type_name::<CtlResponse>(), [ok, count, tick, processes, message]),
     ];
-    let o = python().args(["examples/python/neuromesh_ipc.py", "--layout"]).output().unwrap();
+    let Some(mut py) = python("the_python_mirrors_have_the_rust_payloads_sizes_offsets_and_type_names") else {
+        return;
+    };
+    let o = py.args(["examples/python/neuromesh_ipc.py", "--layout"]).output().unwrap();
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
     let py: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
     for r in &rust {
@@ -114,8 +151,10 @@ fn the_python_mirrors_have_the_rust_payloads_sizes_offsets_and_type_names() {
 
 #[test]
 fn the_python_example_sees_every_tick_of_a_live_mesh_and_moves_it() {
+    let Some(mut py) = python("the_python_example_sees_every_tick_of_a_live_mesh_and_moves_it") else {
+        return;
+    };
     let _slot = realtime_slot();
-    let mut py = python();
     let mut run = MeshRun::start(
         "launch/two_dof.toml",
         "python",

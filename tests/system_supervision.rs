@@ -386,6 +386,66 @@ fn with_the_futex_wakeup_a_controller_killed_asleep_or_while_the_gateway_waits_f
     );
     assert_eq!(r[1]["restarts"].as_u64(), Some(2), "two deaths, two restarts");
     assert!(event_time(&e.out, "joint 2: control handed back", kill).is_some(), "control came back");
+    // The gateway never waited past a tick's deadline for the stopped (then
+    // dead) controller. Every tick of the stop waited to its deadline; a
+    // gateway that then waited on for joint 2 would end those waits a stop's
+    // 300 ms late, or a period late each. Measured here: the median wait ends
+    // ~0.1 ms past the deadline (the timer's wake-up), and the worst ~15 ms:
+    // a dying process's exit runs on the control CPU unpreempted on this
+    // kernel (docs/performance.md), delaying the gateway's wake-up, not its wait.
+    let waits = &run_json["waits_to_deadline"];
+    eprintln!("waits to the deadline: {waits}");
+    let ticks = waits["ticks"].as_u64().unwrap_or(0);
+    assert!(ticks >= 100, "the stop's ticks waited to their deadline: {waits}");
+    let us = |q: &str| waits["past_deadline_us"][q].as_f64().expect("how long past the deadline the waits ended");
+    let period_us = period * 1e6;
+    assert!(
+        us("p50") < period_us / 5.0,
+        "the median wait ended {} µs past its deadline ({period_us} µs a period)",
+        us("p50")
+    );
+    assert!(us("max") < 0.1e6, "a wait ended {} µs past its deadline: it waited for the stopped controller", us("max"));
+    let _ = std::fs::remove_dir_all(&e.out);
+}
+
+#[test]
+fn in_lockstep_a_controller_killed_between_its_command_and_its_count_costs_the_mesh_at_most_a_period() {
+    // Joint 2's controller aborts right after publishing its command of tick
+    // 1000, before counting it in (a test hook: docs/supervision.md). The
+    // count stays short; the gateway must find the command at its
+    // once-a-period look, not at the watchdog or when the restarted
+    // controller (0.5 s of back-off later) answers.
+    let _slot = realtime_slot();
+    let launch = launch_variant(
+        "launch/two_dof.toml",
+        "die-after-publish",
+        "[supervise]\njoints = { policy = \"on-failure\", backoff = 0.5 }",
+    );
+    let marker = std::env::temp_dir().join(unique_mesh("die-marker"));
+    let hook = format!("NEUROMESH_FAULT_JOINT_DIE_AFTER_PUBLISH=2@1000@{}", marker.display());
+    let mesh = unique_mesh("die");
+    let run = MeshRun::start_prefixed(
+        &["env", &hook],
+        launch.to_str().unwrap(),
+        &mesh,
+        &["--clock", "lockstep", "--duration", "5"],
+        Duration::from_secs(120),
+    );
+    let e = run.wait();
+    assert!(e.success, "run failed\nstdout:\n{}\nstderr:\n{}", e.stdout, e.stderr);
+    assert!(marker.exists(), "the hook fired");
+    let _ = std::fs::remove_file(&marker);
+    assert_eq!(json(&e.out, "results.json")[1]["restarts"].as_u64(), Some(1), "one death, one restart");
+    let run_json = json(&e.out, "run.json");
+    assert_eq!(run_json["ticks_received"].as_u64(), Some(2000), "{run_json}");
+    let looks = &run_json["found_by_timed_look"];
+    eprintln!("found by the once-a-period look: {looks}");
+    assert_eq!(looks["ticks"].as_u64(), Some(1), "tick 1000's commands found by the look: {run_json}");
+    // A period is 2,500 µs: found at the first look after it (a noisy
+    // machine may add to it); waiting for the restart would be over 500,000.
+    let rtt = looks["longest_round_trip_us"].as_f64().unwrap();
+    assert!(rtt < 200_000.0, "tick 1000 waited {rtt} µs for a command that was there");
+    assert_eq!(ipc_types::mesh::count_mesh_files(&mesh), 0, "the run left shared-memory files");
     let _ = std::fs::remove_dir_all(&e.out);
 }
 

@@ -48,7 +48,7 @@ def main():
         .publish_subscribe(nm.PlantState)
         .open()
     )
-    sub = plant.subscriber_builder().buffer_size(4096).create()
+    sub = plant.subscriber_builder().buffer_size(1024).create()
     control = (
         node.service_builder(iox2.ServiceName.new(nm.service_name(a.mesh, "mesh/control")))
         .request_response(nm.CtlRequest, nm.CtlResponse)

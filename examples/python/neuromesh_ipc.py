@@ -40,6 +40,7 @@ class PlantState(ctypes.Structure):
         ("time", ctypes.c_double),
         ("round_trip_ns", ctypes.c_uint64),
         ("publish_late_ns", ctypes.c_uint64),
+        ("wait_past_deadline_ns", ctypes.c_uint64),
         ("q", F64s),
         ("dq", F64s),
         ("q_meas", F64s),
@@ -59,7 +60,7 @@ class PlantState(ctypes.Structure):
 
     @staticmethod
     def type_name():
-        return "neuromesh.PlantState.v4"
+        return "neuromesh.PlantState.v5"
 
 
 class MotionRequest(ctypes.Structure):

@@ -22,9 +22,16 @@ pub type Event = event::PortFactory<Ipc>;
 pub const REFERENCE_LEAD: u64 = 256;
 /// Subscriber buffer (and history) of a joint's reference service: room for the lead twice.
 pub const REFERENCE_BUFFER: usize = 2 * REFERENCE_LEAD as usize;
-/// Subscriber buffer of `plant/state`: ticks an observer may fall behind before losing any.
+/// Subscriber buffer of `plant/state`: ticks an observer may fall behind before losing any
+/// (at 1 kHz 4 s; in lockstep, at ~20,000 ticks/s, 0.2 s).
 /// Observers check tick continuity and report gaps; nothing is dropped silently.
-pub const PLANT_STATE_BUFFER: usize = 8192;
+/// iceoryx2 sizes the gateway's segment for every observer's buffer full at
+/// once: 4096 × [`PLANT_STATE_OBSERVERS`] samples of 760 bytes, 19 MB (8192 × 8
+/// was 50 MB, most of a container's 64 MB /dev/shm; docs/ARCHITECTURE.md).
+pub const PLANT_STATE_BUFFER: usize = 4096;
+/// Subscribers `plant/state` admits at once: the launcher, the reference
+/// generator, the logger, and three more observers (a Python client…).
+pub const PLANT_STATE_OBSERVERS: usize = 6;
 /// Nodes allowed per service: the launcher, gateway, reference, up to MAX_JOINTS
 /// controllers (plus a restarted one each), observers.
 const MAX_NODES: usize = 4 * MAX_JOINTS + 8;
@@ -50,6 +57,40 @@ impl std::error::Error for MeshError {}
 
 fn err(what: impl Into<String>, detail: impl Debug) -> MeshError {
     MeshError { what: what.into(), detail: format!("{detail:?}") }
+}
+
+/// Bytes per sample beyond its payload in a publisher's data segment
+/// (iceoryx2's header and alignment; calibrated against the measured
+/// footprint, docs/ARCHITECTURE.md "Shared memory").
+const SAMPLE_OVERHEAD: usize = 64;
+/// What a mesh's services take beyond the publishers' data segments: their
+/// management segments, connections and event files (measured, with room).
+const SERVICES_OVERHEAD: u64 = 2 << 20;
+/// A publisher's loans at once and a subscriber's borrowed samples (iceoryx2's defaults).
+const LOANS: usize = 2;
+
+/// The data segment iceoryx2 makes for one publisher of a service: room for
+/// every subscriber's buffer full, its borrowed samples, the history and the
+/// publisher's loans, of `T` each.
+fn segment<T>(subscribers: usize, buffer: usize, history: usize) -> u64 {
+    ((subscribers * (buffer + LOANS) + history + LOANS) * (core::mem::size_of::<T>() + SAMPLE_OVERHEAD)) as u64
+}
+
+/// The shared memory a mesh of `joints` joints takes under /dev/shm at most,
+/// bytes: the gateway's `plant/state` segment (most of it), per joint its
+/// state, reference and command segments, one `mesh/events` and `mesh/ready`
+/// publisher per process, and the services' own files. Checked against the
+/// measured footprint by tests/system_shm.rs.
+pub fn shm_footprint(joints: usize) -> u64 {
+    let plant = segment::<PlantState>(PLANT_STATE_OBSERVERS, PLANT_STATE_BUFFER, 1);
+    let joint = segment::<JointState>(JOINT_SERVICE_PORTS, 1, 1)
+        + segment::<ReferenceWindow>(JOINT_SERVICE_PORTS, REFERENCE_BUFFER, REFERENCE_BUFFER)
+        + segment::<JointCommand>(JOINT_SERVICE_PORTS, 4, 0);
+    // Every process publishes events and announces itself: the joints, the
+    // gateway, the reference generator, the launcher, a logger.
+    let processes = (joints + 4) as u64;
+    let per_process = segment::<MeshEvent>(8, 256, 0) + segment::<Ready>(8, 4 * MAX_JOINTS, 4 * MAX_JOINTS);
+    plant + joints as u64 * joint + processes * per_process + SERVICES_OVERHEAD
 }
 
 /// The shared-memory file of a mesh's futex wake-up (`run.wakeup = "futex"`):
@@ -219,7 +260,7 @@ impl Mesh {
 
     /// `plant/state`: [`PLANT_STATE_BUFFER`] samples for each observer.
     pub fn plant_state(&self) -> Result<PubSub<PlantState>, MeshError> {
-        self.pubsub(ServiceId::PlantState, PLANT_STATE_BUFFER, 1)
+        self.pubsub_with_ports(ServiceId::PlantState, PLANT_STATE_BUFFER, 1, 2, PLANT_STATE_OBSERVERS)
     }
 
     /// `plant/tick` event.
@@ -325,6 +366,21 @@ pub fn remove_mesh_files(mesh: &str) -> usize {
 pub fn count_mesh_files(mesh: &str) -> usize {
     let prefix = iceoryx2_prefix(mesh);
     ["/dev/shm", "/tmp/iceoryx2"].iter().map(|d| walk(std::path::Path::new(d), &prefix, &mut |_| {})).sum()
+}
+
+/// The bytes of `mesh`'s files under /dev/shm now: (their sizes, the memory
+/// they hold). A segment's pages are taken when first written, so the first
+/// can exceed the second; /dev/shm must have room for the first.
+pub fn mesh_shm_bytes(mesh: &str) -> (u64, u64) {
+    use std::os::unix::fs::MetadataExt;
+    let (mut size, mut held) = (0, 0);
+    walk(std::path::Path::new("/dev/shm"), &iceoryx2_prefix(mesh), &mut |p| {
+        if let Ok(m) = std::fs::metadata(p) {
+            size += m.len();
+            held += m.blocks() * 512;
+        }
+    });
+    (size, held)
 }
 
 fn remove_prefixed(dir: &std::path::Path, prefix: &str) -> usize {

@@ -21,6 +21,11 @@ pub mod state_flags {
     /// the position is held, the velocity extrapolated. A controller must
     /// not learn from it, nor from a prediction made from it.
     pub const STALE: u32 = 1 << 1;
+    /// Lockstep, plant/state: this tick's commands were all in, but the
+    /// answer count said not (a controller died between publishing its
+    /// command and counting it in); the gateway found them at its
+    /// once-a-period look, not by a wake-up.
+    pub const FOUND_BY_TIMED_LOOK: u32 = 1 << 2;
 }
 
 /// Gateway → controller i, once per tick: what the joint's sensors read.
@@ -141,7 +146,7 @@ pub mod joint_mode {
 /// computed off the critical path by whoever subscribes.
 #[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
 #[repr(C)]
-#[type_name("neuromesh.PlantState.v4")]
+#[type_name("neuromesh.PlantState.v5")]
 pub struct PlantState {
     /// Tick k; the state is the one at t = k T, before `u` was applied.
     pub tick: u64,
@@ -153,6 +158,10 @@ pub struct PlantState {
     /// joint states, ns (its own wake-up and read; 0 in lockstep). A miss
     /// with a large value was the gateway's, not the controller's.
     pub publish_late_ns: u64,
+    /// Realtime, on a tick whose commands were not all in by the deadline:
+    /// how long after the deadline the gateway stopped waiting for them, ns
+    /// (its timer's wake-up; 0 on every other tick and in lockstep).
+    pub wait_past_deadline_ns: u64,
     /// True positions (simulation) or measured ones (hardware).
     pub q: [f64; MAX_JOINTS],
     /// True velocities (simulation) or measured ones (hardware).
@@ -216,6 +225,7 @@ impl PlantState {
             time: 0.0,
             round_trip_ns: 0,
             publish_late_ns: 0,
+            wait_past_deadline_ns: 0,
             q: [0.0; MAX_JOINTS],
             dq: [0.0; MAX_JOINTS],
             q_meas: [0.0; MAX_JOINTS],

@@ -422,3 +422,41 @@ static REALTIME: std::sync::Mutex<()> = std::sync::Mutex::new(());
 pub fn realtime_slot() -> std::sync::MutexGuard<'static, ()> {
     REALTIME.lock().unwrap_or_else(|p| p.into_inner())
 }
+
+/// The environment variable that opts tests out of what this machine cannot
+/// give them (comma-separated needs: `python`, `netns`, `shm`); README, tests/run.sh.
+pub const SKIP_VAR: &str = "NEUROMESH_TEST_SKIP";
+
+/// Whether the user opted out of the tests that need `need` (see [`SKIP_VAR`]);
+/// if so the skip is recorded (stderr, and the file `NEUROMESH_SKIP_LOG`
+/// names, which tests/run.sh lists at the end of the run). Call first thing,
+/// and return from the test when it says true.
+pub fn opted_out(need: &str, test: &str) -> bool {
+    let list = std::env::var(SKIP_VAR).unwrap_or_default();
+    if !list.split(',').any(|s| s.trim() == need) {
+        return false;
+    }
+    eprintln!("skipped ({SKIP_VAR}={need}): {test}");
+    if let Ok(log) = std::env::var("NEUROMESH_SKIP_LOG") {
+        use std::io::Write;
+        if let Ok(mut f) = std::fs::OpenOptions::new().append(true).create(true).open(log) {
+            let _ = writeln!(f, "{test} ({need})");
+        }
+    }
+    true
+}
+
+/// A test that cannot run here and was not opted out: fail, naming what is
+/// missing and how to give it or opt out.
+pub fn cannot_run(need: &str, test: &str, missing: &str) -> ! {
+    panic!(
+        "{test} cannot run here: {missing}. `tests/run.sh` installs or makes what the tests need; \
+         or opt this test out with {SKIP_VAR}={need}"
+    )
+}
+
+/// The build directory this test binary runs from (`<target>/release/deps/…`).
+pub fn target_dir() -> PathBuf {
+    let exe = std::env::current_exe().expect("the test binary's path");
+    exe.ancestors().nth(3).expect("<target>/<profile>/deps/<test>").to_path_buf()
+}

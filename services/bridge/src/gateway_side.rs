@@ -228,6 +228,7 @@ fn inbound(i: &Inbound) -> anyhow::Result<()> {
     let mut ended: Option<Instant> = None;
     let mut last_in = vec![false; remote.len()];
     let mut round_trips: Vec<nm_runtime::Histogram> = remote.iter().map(|_| nm_runtime::Histogram::new()).collect();
+    let mut carried = vec![0u64; remote.len()];
     let result = (|| {
         while !nm_runtime::stop_requested() {
             if let Some(last) = shared.last_tick_out() {
@@ -244,6 +245,7 @@ fn inbound(i: &Inbound) -> anyhow::Result<()> {
                 if let Some((c, i)) = JointCommand::decode(&bytes).and_then(|c| Some((c, index(c.joint)?))) {
                     commands[i].send_copy(c).context("bridge: command")?;
                     signal.answered(joints);
+                    carried[i] += 1;
                     let slot = &shared.sent[i][(c.tick % SENT_RING as u64) as usize];
                     if slot.0.load(Ordering::SeqCst) == c.tick {
                         round_trips[i].add(nm_runtime::monotonic_ns().saturating_sub(slot.1.load(Ordering::SeqCst)));
@@ -287,14 +289,15 @@ fn inbound(i: &Inbound) -> anyhow::Result<()> {
         }
         Ok(())
     })();
-    write_round_trips(i.out, remote, &round_trips);
+    write_round_trips(i.out, remote, &round_trips, &carried);
     result
 }
 
 /// `bridge.json` in the run directory: per remote joint, the round trip from
-/// its state leaving this bridge to its command arriving back, µs (the
-/// launcher puts it into run.json as `remote_round_trip_us`).
-fn write_round_trips(out: &Path, remote: &[u32], h: &[nm_runtime::Histogram]) {
+/// its state leaving this bridge to its command arriving back, µs, and the
+/// commands that arrived (the launcher puts them into run.json as
+/// `remote_round_trip_us` and `remote_commands_in`).
+fn write_round_trips(out: &Path, remote: &[u32], h: &[nm_runtime::Histogram], carried: &[u64]) {
     let per_joint: serde_json::Map<String, serde_json::Value> = remote
         .iter()
         .zip(h)
@@ -306,7 +309,9 @@ fn write_round_trips(out: &Path, remote: &[u32], h: &[nm_runtime::Histogram]) {
         })
         .collect();
     let path = out.join("bridge.json");
-    let text = serde_json::json!({ "remote_round_trip_us": per_joint }).to_string();
+    let commands_in: serde_json::Map<String, serde_json::Value> =
+        remote.iter().zip(carried).map(|(j, n)| (j.to_string(), serde_json::json!(n))).collect();
+    let text = serde_json::json!({ "remote_round_trip_us": per_joint, "remote_commands_in": commands_in }).to_string();
     if let Err(e) = std::fs::write(&path, text + "\n") {
         eprintln!("bridge: cannot write {}: {e}", path.display());
     }

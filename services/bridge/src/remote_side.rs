@@ -33,9 +33,15 @@ pub fn run(args: &Args, launch: &nm_config::Launch, session: &zenoh::Session, ke
     let outbound = {
         let (session, last_tick, local) = (session.clone(), last_tick.clone(), local.clone());
         let (mesh, key, host, watchdog) = (args.mesh.clone(), args.key.clone(), args.host.clone(), launch.run.watchdog);
+        // The run directory: the resolved launch file is written there.
+        let out = args.launch.parent().map(std::path::Path::to_path_buf).unwrap_or_default();
         std::thread::Builder::new()
             .name("bridge-out".into())
-            .spawn(move || outbound(&mesh, &host, &session, &Keys::new(&key), &local, watchdog, &last_tick))
+            .spawn(move || {
+                let carried = outbound(&mesh, &host, &session, &Keys::new(&key), &local, watchdog, &last_tick)?;
+                write_commands_out(&out, &local, &carried);
+                Ok(())
+            })
             .context("bridge: cannot start its outbound thread")?
     };
     let here = Here { mesh: &mesh, signal: &signal, host, local: &local };
@@ -144,8 +150,31 @@ fn inbound(
     Ok(())
 }
 
+/// Test hook (docs/distributed.md, "Testing a bridge"): with
+/// `NEUROMESH_FAULT_BRIDGE_DROP_EVERY=N` this bridge drops every Nth command
+/// of its controllers instead of sending it — a lossy bridge, for the test
+/// that must catch one.
+fn drop_every() -> Option<u64> {
+    std::env::var("NEUROMESH_FAULT_BRIDGE_DROP_EVERY").ok()?.parse().ok().filter(|&n| n > 0)
+}
+
+/// `bridge.json` in this host's run directory: per joint here, the commands
+/// its controller published that this bridge took to send (the launcher
+/// puts them into host.json as `commands_out`; the gateway's host counts
+/// what arrived, `remote_commands_in`).
+fn write_commands_out(out: &std::path::Path, local: &[u32], carried: &[u64]) {
+    let per_joint: serde_json::Map<String, serde_json::Value> =
+        local.iter().zip(carried).map(|(j, n)| (j.to_string(), serde_json::json!(n))).collect();
+    let path = out.join("bridge.json");
+    let text = serde_json::json!({ "commands_out": per_joint }).to_string();
+    if let Err(e) = std::fs::write(&path, text + "\n") {
+        eprintln!("bridge: cannot write {}: {e}", path.display());
+    }
+}
+
 /// The controllers here → the gateway's host: their commands (woken by
-/// their answer count), their readiness and their events.
+/// their answer count), their readiness and their events. Returns how many
+/// commands of each joint here it took to send.
 fn outbound(
     mesh_name: &str,
     host: &str,
@@ -154,8 +183,10 @@ fn outbound(
     local: &[u32],
     watchdog: f64,
     last_tick: &AtomicU64,
-) -> anyhow::Result<()> {
+) -> anyhow::Result<Vec<u64>> {
     let mesh = Mesh::join(mesh_name, "bridge-out")?;
+    let drop_every = drop_every();
+    let mut carried = vec![0u64; local.len()];
     let path = tick_signal_path(mesh_name);
     let signal = nm_runtime::TickSignal::open(&path)
         .with_context(|| format!("bridge: cannot open the tick signal {}", path.display()))?;
@@ -186,9 +217,13 @@ fn outbound(
         let seen = signal.answers();
         for (i, sub) in commands.iter().enumerate() {
             while let Some(c) = sub.receive().context("bridge: command")?.map(|c| *c) {
+                carried[i] += 1;
+                last_sent[i] |= c.tick >= last_tick.load(Ordering::SeqCst);
+                if drop_every.is_some_and(|n| carried[i] % n == 0) {
+                    continue;
+                }
                 c.encode(&mut buf);
                 z(to_commands[i].put(&buf[..JointCommand::LEN]).wait(), || keys.command(local[i]))?;
-                last_sent[i] |= c.tick >= last_tick.load(Ordering::SeqCst);
             }
         }
         while let Some(r) = ready.receive().context("bridge: mesh/ready")?.map(|r| *r) {
@@ -210,5 +245,5 @@ fn outbound(
         // Until a controller counts its command in (or 5 ms: readiness, events, the end).
         signal.wait_answers(seen, nm_runtime::monotonic_ns() + 5_000_000);
     }
-    Ok(())
+    Ok(carried)
 }

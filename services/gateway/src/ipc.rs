@@ -7,7 +7,7 @@ use ipc_types::mesh::Ipc;
 use ipc_types::{event_kind, process_kind, JointCommand, JointState, Mesh, MeshEvent, PlantState, Ready};
 
 /// Ticks between wake-ups of the plant/state observers (well inside both the
-/// launcher's 8192-sample buffer and the reference generator's 128-tick margin).
+/// launcher's 4096-sample buffer and the reference generator's 128-tick margin).
 pub const PLANT_TICK_EVERY: u64 = 16;
 
 /// What the wake-up looked like before the gateway looked for commands
@@ -109,6 +109,13 @@ impl Ports {
             s.broadcast();
         }
         Ok(())
+    }
+
+    /// Connect joint j's state publisher to a subscriber that came since the
+    /// last send (a restarted controller), which then receives the state
+    /// last sent, from the history.
+    pub fn offer_state(&self, j: usize) {
+        let _ = self.joints[j].state.update_connections();
     }
 
     /// Take joint j's command for `tick` if it has arrived (older ones are

@@ -162,6 +162,10 @@ struct Gateway<'a> {
     sent: u64,
     /// States out to the last command in, if all came in this tick (else 0).
     rtt: u64,
+    /// Realtime: how long past its deadline this tick's wait ended, if it ran to it (else 0).
+    past_deadline: u64,
+    /// Lockstep: this tick's commands were found by the once-a-period look, not a wake-up.
+    timed_look: bool,
 }
 
 impl<'a> Gateway<'a> {
@@ -178,6 +182,8 @@ impl<'a> Gateway<'a> {
             tick_start: 0,
             sent: 0,
             rtt: 0,
+            past_deadline: 0,
+            timed_look: false,
         }
     }
 }
@@ -216,7 +222,17 @@ impl core::Exchange for Gateway<'_> {
             ClockMode::Lockstep => self.tick_start + self.watchdog_ns,
         };
         let spin_until = start + self.spin_ns;
-        self.rtt = 0;
+        // Lockstep: the commands are also looked at once a period, woken or
+        // not. A controller killed between publishing its command and
+        // counting it in leaves the count short for good; this look finds
+        // the command a period later, not at the watchdog (2 s) or whenever
+        // its restarted successor answers.
+        let look_every = match self.clock {
+            ClockMode::Lockstep => self.period_ns.max(1),
+            ClockMode::Realtime => u64::MAX,
+        };
+        let mut next_look = start.saturating_add(look_every);
+        (self.rtt, self.past_deadline, self.timed_look) = (0, 0, false);
         loop {
             // Read the wake-up's state before looking at the commands, so a
             // command that lands after the look also changes what the sleep
@@ -224,11 +240,13 @@ impl core::Exchange for Gateway<'_> {
             let seen = self.ports.wakeup_seen();
             let now = monotonic_ns();
             let last_look = now >= limit || stop_requested();
+            let counted = self.ports.worth_looking(seen, got.len());
+            let timed = now >= next_look;
             // With the futex the count says when every joint has answered:
             // the commands are looked at then (and once more at the deadline,
-            // for a controller that died between its command and its count),
-            // not on every wake-up.
-            if last_look || self.ports.worth_looking(seen, got.len()) {
+            // or once a period in lockstep, for a controller that died
+            // between its command and its count), not on every wake-up.
+            if last_look || timed || counted {
                 for (j, slot) in got.iter_mut().enumerate() {
                     if slot.is_none() {
                         *slot = self.ports.take_command(j, k)?;
@@ -236,17 +254,33 @@ impl core::Exchange for Gateway<'_> {
                 }
                 if got.iter().all(Option::is_some) {
                     self.rtt = monotonic_ns() - self.sent;
+                    self.timed_look = timed && !counted;
                     return Ok(());
+                }
+                if timed {
+                    next_look = now.saturating_add(look_every);
+                    // A controller restarted while this tick waits gets the
+                    // tick's state from the service's history, which iceoryx2
+                    // delivers when the publisher updates its connections
+                    // (else at its next send: never, in lockstep).
+                    for (j, slot) in got.iter().enumerate() {
+                        if slot.is_none() {
+                            self.ports.offer_state(j);
+                        }
+                    }
                 }
             }
             if last_look {
+                if self.clock == ClockMode::Realtime {
+                    self.past_deadline = now.saturating_sub(limit);
+                }
                 break;
             }
             if now < spin_until {
                 std::hint::spin_loop();
                 continue;
             }
-            self.ports.wait_for_commands(seen, limit);
+            self.ports.wait_for_commands(seen, limit.min(next_look));
         }
         if self.clock == ClockMode::Lockstep && !stop_requested() {
             let silent: Vec<String> =
@@ -270,6 +304,10 @@ impl core::Exchange for Gateway<'_> {
 
     fn publish(&mut self, out: &mut PlantState) -> anyhow::Result<()> {
         out.round_trip_ns = self.rtt;
+        out.wait_past_deadline_ns = self.past_deadline;
+        if self.timed_look {
+            out.flags |= ipc_types::state_flags::FOUND_BY_TIMED_LOOK;
+        }
         out.publish_late_ns =
             if self.clock == ClockMode::Realtime { self.sent.saturating_sub(self.tick_start) } else { 0 };
         self.ports.publish_plant(*out)

@@ -23,6 +23,35 @@ pub struct Ports {
     /// `run.wakeup = "futex"`: the mesh's per-tick wake-up and its joint count
     /// (the state and command events are then not used on the tick path).
     signal: Option<(nm_runtime::TickSignal, u32)>,
+    /// Test hook ([`DieAfterPublish`]): crash between a command's publish and its count.
+    die_after_publish: Option<DieAfterPublish>,
+}
+
+/// Test hook (docs/supervision.md, "Testing hooks"):
+/// `NEUROMESH_FAULT_JOINT_DIE_AFTER_PUBLISH=J@K@MARKER` makes joint J's
+/// controller abort right after publishing its command for tick K, before
+/// counting it into the tick's answers — the one moment the futex wake-up
+/// cannot see a death. It fires once: it makes the file MARKER first (a
+/// restarted controller, which answers tick K again, finds it and goes on).
+struct DieAfterPublish {
+    tick: u64,
+    marker: std::path::PathBuf,
+}
+
+impl DieAfterPublish {
+    fn from_env(joint: u32) -> Option<Self> {
+        let spec = std::env::var("NEUROMESH_FAULT_JOINT_DIE_AFTER_PUBLISH").ok()?;
+        let mut parts = spec.splitn(3, '@');
+        let (j, tick, marker) = (parts.next()?.parse::<u32>().ok()?, parts.next()?.parse().ok()?, parts.next()?);
+        (j == joint).then(|| Self { tick, marker: marker.into() })
+    }
+
+    /// Abort now if this command is the one, and the hook has not fired yet.
+    fn maybe_die(&self, tick: u64) {
+        if tick == self.tick && std::fs::OpenOptions::new().write(true).create_new(true).open(&self.marker).is_ok() {
+            std::process::abort();
+        }
+    }
 }
 
 impl Ports {
@@ -38,6 +67,7 @@ impl Ports {
             events: mesh.events()?.publisher_builder().create().with_context(ctx)?,
             tune: mesh.joint_tune(joint)?.server_builder().create().with_context(ctx)?,
             signal,
+            die_after_publish: DieAfterPublish::from_env(joint),
         })
     }
 
@@ -125,6 +155,9 @@ impl Ports {
 
     pub fn send_command(&self, c: JointCommand) -> anyhow::Result<()> {
         self.command.send_copy(c).with_context(|| format!("joint {}: send command", self.joint))?;
+        if let Some(d) = &self.die_after_publish {
+            d.maybe_die(c.tick);
+        }
         match &self.signal {
             Some((s, joints)) => s.answered(*joints),
             None => self.gateway.notify().map(|_| ()).with_context(|| format!("joint {}: wake gateway", self.joint))?,

@@ -7,7 +7,7 @@
 //! identifier's estimate, identification error and EKF health) and
 //! `mesh/events`; it never publishes to the control path, so a slow or
 //! killed logger cannot delay a tick. When it falls behind, iceoryx2 drops
-//! the oldest samples of its subscription (8192 ticks of slack); it counts
+//! the oldest samples of its subscription (4096 ticks of slack); it counts
 //! every lost tick and says so in its log and in the recording.
 //!
 //! Sinks (any together): a `.rrd` file (`--save`), a gRPC server viewers

@@ -243,7 +243,10 @@ mod tests {
         let t0 = crate::monotonic_ns();
         gw.wait_answers(0, t0 + 20_000_000);
         let waited = crate::monotonic_ns() - t0;
-        assert!((19_000_000..2_000_000_000).contains(&waited), "{waited} ns");
+        // Not before the deadline, and not a whole deadline after it (an
+        // over-wait the gateway would turn into a missed period; the timer's
+        // own lateness is tens of µs).
+        assert!((20_000_000..40_000_000).contains(&waited), "waited {waited} ns for a 20 ms deadline");
         // A stale count returns at once.
         let t1 = crate::monotonic_ns();
         gw.wait_answers(7, t1 + 2_000_000_000);

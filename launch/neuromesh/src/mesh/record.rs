@@ -74,6 +74,15 @@ pub struct RunResult {
     pub round_trips_over_deadline: u64,
     /// Realtime: the ticks on which some joint missed its deadline, by cause.
     pub miss_causes: MissCauses,
+    /// Realtime: the ticks whose wait for commands ran to the deadline, and
+    /// how long past it the gateway stopped waiting (its timer's lateness;
+    /// a gateway that waited for a silent controller would show it here).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub waits_to_deadline: Option<DeadlineWaits>,
+    /// Lockstep: ticks whose commands the gateway found at its once-a-period
+    /// look because the answer count stayed short (a controller died between
+    /// publishing and counting), and the longest such tick's round trip, µs.
+    pub found_by_timed_look: TimedLooks,
     pub mse_of: &'static str,
     /// A mesh across hosts (docs/distributed.md): each joint's host.
     #[serde(skip_serializing_if = "Option::is_none")]
@@ -82,6 +91,10 @@ pub struct RunResult {
     /// bridges (its state out of this host to its command back), µs.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub remote_round_trip_us: Option<serde_json::Value>,
+    /// A mesh across hosts: per remote joint, the commands that arrived from
+    /// its host (its host's `host.json` has how many were sent, `commands_out`).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub remote_commands_in: Option<serde_json::Value>,
 }
 
 /// Deadline misses by cause. A tick is the gateway's when it published the
@@ -95,6 +108,20 @@ pub struct MissCauses {
     pub controller_late: u64,
     /// The first ticks with misses (at most 50): which joints, how late the gateway published.
     pub first: Vec<MissRecord>,
+}
+
+/// See [`RunResult::waits_to_deadline`].
+#[derive(Debug, Serialize)]
+pub struct DeadlineWaits {
+    pub ticks: u64,
+    pub past_deadline_us: Latency,
+}
+
+/// See [`RunResult::found_by_timed_look`].
+#[derive(Debug, Default, Serialize)]
+pub struct TimedLooks {
+    pub ticks: u64,
+    pub longest_round_trip_us: f64,
 }
 
 #[derive(Debug, Serialize)]
@@ -111,6 +138,19 @@ pub struct Latency {
     pub p999: f64,
     pub max: f64,
     pub samples: u64,
+}
+
+impl Latency {
+    /// A histogram's quantiles, µs (None if it is empty).
+    fn of(h: &Histogram) -> Option<Self> {
+        h.quantile_us(0.5).map(|p50| Latency {
+            p50,
+            p99: h.quantile_us(0.99).unwrap_or(f64::NAN),
+            p999: h.quantile_us(0.999).unwrap_or(f64::NAN),
+            max: h.max_us(),
+            samples: h.count(),
+        })
+    }
 }
 
 /// Accumulates a run tick by tick in bounded memory (the CSV streams to disk).
@@ -132,6 +172,9 @@ pub struct Recorder {
     deadline_ns: u64,
     over_deadline: u64,
     causes: MissCauses,
+    /// Realtime: how long past the deadline each wait that ran to it ended.
+    past_deadline: Histogram,
+    timed_looks: TimedLooks,
     bad_replies: Vec<u32>,
     first_ns: Option<u64>,
     last_ns: u64,
@@ -180,6 +223,8 @@ impl Recorder {
             deadline_ns: (launch.run.deadline * launch.run.period * 1e9) as u64,
             over_deadline: 0,
             causes: MissCauses::default(),
+            past_deadline: Histogram::new(),
+            timed_looks: TimedLooks::default(),
             bad_replies: vec![0; n],
             first_ns: None,
             last_ns: 0,
@@ -202,6 +247,14 @@ impl Recorder {
         if s.round_trip_ns > 0 && s.mode[..self.n].iter().all(|&m| m == joint_mode::CONTROLLER) {
             self.latency.add(s.round_trip_ns);
             self.over_deadline += u64::from(s.round_trip_ns > self.deadline_ns);
+        }
+        if s.wait_past_deadline_ns > 0 {
+            self.past_deadline.add(s.wait_past_deadline_ns);
+        }
+        if s.flags & ipc_types::state_flags::FOUND_BY_TIMED_LOOK != 0 {
+            let t = &mut self.timed_looks;
+            t.ticks += 1;
+            t.longest_round_trip_us = t.longest_round_trip_us.max(s.round_trip_ns as f64 / 1e3);
         }
         let missed = |j: &usize| s.misses[*j] > self.misses[*j];
         if (0..self.n).any(|j| missed(&j)) {
@@ -324,13 +377,9 @@ impl Recorder {
         // A run until stopped expected what it got.
         let expected = if launch.until_stopped() { self.received } else { launch.ticks() };
         let wall = self.first_ns.map_or(0.0, |f| (self.last_ns - f) as f64 / 1e9);
-        let latency = self.latency.quantile_us(0.5).map(|p50| Latency {
-            p50,
-            p99: self.latency.quantile_us(0.99).unwrap_or(f64::NAN),
-            p999: self.latency.quantile_us(0.999).unwrap_or(f64::NAN),
-            max: self.latency.max_us(),
-            samples: self.latency.count(),
-        });
+        let latency = Latency::of(&self.latency);
+        let waits_to_deadline = Latency::of(&self.past_deadline)
+            .map(|past_deadline_us| DeadlineWaits { ticks: self.past_deadline.count(), past_deadline_us });
         let run = RunResult {
             mesh: mesh.to_string(),
             plant: match launch.plant.backend {
@@ -354,11 +403,14 @@ impl Recorder {
                 0
             },
             miss_causes: std::mem::take(&mut self.causes),
+            waits_to_deadline,
+            found_by_timed_look: std::mem::take(&mut self.timed_looks),
             mse_of: "true joint positions of the simulated plant against the reference trajectory",
             hosts: launch
                 .is_distributed()
                 .then(|| (0..self.n).map(|j| launch.joint_host(j).unwrap_or_default().to_string()).collect()),
             remote_round_trip_us: None,
+            remote_commands_in: None,
         };
         Ok((joints, run))
     }

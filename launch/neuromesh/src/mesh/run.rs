@@ -185,6 +185,7 @@ pub fn run(args: &RunArgs) -> anyhow::Result<()> {
     let share = host_share(args, &launch)?;
     let mesh_name = mesh_name(args, share.as_ref())?;
     refuse_running_mesh(&mesh_name)?;
+    check_shm(launch.joint.len())?;
     println!("mesh: {mesh_name}");
     if let Some(s) = &share {
         println!("host: {} of {} ({})", s.host, s.key, if s.gateway { "the gateway's" } else { "controllers" });
@@ -206,6 +207,27 @@ fn placement_line(control: &[usize], beside: &[usize]) -> String {
             list(b)
         ),
     }
+}
+
+/// Refuse, before anything starts, a mesh /dev/shm has no room for (a
+/// container's default /dev/shm is 64 MB), naming what it needs and has.
+fn check_shm(joints: usize) -> anyhow::Result<()> {
+    let need = ipc_types::mesh::shm_footprint(joints);
+    let dir = std::path::Path::new("/dev/shm");
+    let free =
+        nm_runtime::available_bytes(dir).with_context(|| format!("cannot read the free space of {}", dir.display()))?;
+    let mb = |b: u64| b as f64 / (1 << 20) as f64;
+    if free < need {
+        bail!(
+            "{} has {:.1} MB free; a mesh of {joints} joints needs about {:.1} MB of shared memory \
+             (docs/ARCHITECTURE.md, \"Shared memory\"): free some, or give the machine or container a larger \
+             /dev/shm (e.g. `docker run --shm-size=256m`, or `mount -o remount,size=256M /dev/shm`)",
+            dir.display(),
+            mb(free),
+            mb(need)
+        );
+    }
+    Ok(())
 }
 
 /// Two launchers must never share a mesh name; files a crashed run left are removed.
@@ -379,7 +401,8 @@ impl<'a> Launcher<'a> {
             // The bridge's round trips of the remote joints (written as it ended).
             let bridge = std::fs::read_to_string(self.args.out.join("bridge.json")).ok();
             let v = bridge.and_then(|t| serde_json::from_str::<serde_json::Value>(&t).ok());
-            run.remote_round_trip_us = v.map(|v| v["remote_round_trip_us"].clone());
+            run.remote_round_trip_us = v.as_ref().map(|v| v["remote_round_trip_us"].clone());
+            run.remote_commands_in = v.map(|v| v["remote_commands_in"].clone());
         }
         write_results(&self.args.out, &joints, &run)?;
         println!("{}", table(&joints, &run));
@@ -420,8 +443,13 @@ impl<'a> Launcher<'a> {
             .filter(|p| p.joint > 0)
             .map(|p| serde_json::json!({ "joint": p.joint, "restarts": p.restarts, "last_fault": p.last_fault }))
             .collect();
+        // What this host's bridge took of its controllers' commands to send
+        // (written as it ended; the gateway's host counts what arrived).
+        let bridge = std::fs::read_to_string(self.args.out.join("bridge.json")).ok();
+        let bridge = bridge.and_then(|t| serde_json::from_str::<serde_json::Value>(&t).ok());
         let part = serde_json::json!({
             "host": share.host,
+            "commands_out": bridge.map(|b| b["commands_out"].clone()),
             "mesh": share.key,
             "gateway_host": self.launch.gateway_host(),
             "joints": joints,

@@ -26,7 +26,7 @@ pub struct CompareArgs {
     /// Override the launch file's duration, s (a quick look; the figures then compare less).
     #[arg(long)]
     pub duration: Option<f64>,
-    /// A TrueType font for the figure's labels (default: DejaVu Sans or Liberation Sans where installed).
+    /// A TrueType font for the figure's labels (default: the built-in DejaVu Sans).
     #[arg(long)]
     pub font: Option<PathBuf>,
 }

@@ -18,7 +18,7 @@ pub struct PlotArgs {
     /// Where to write the PNGs (default: <run>/figures).
     #[arg(long)]
     pub out: Option<PathBuf>,
-    /// A TrueType font for the labels (default: DejaVu Sans or Liberation Sans where installed).
+    /// A TrueType font for the labels (default: the built-in DejaVu Sans).
     #[arg(long)]
     pub font: Option<PathBuf>,
     /// Image size, pixels.
@@ -28,23 +28,22 @@ pub struct PlotArgs {
     pub height: u32,
 }
 
-const FONTS: [&str; 4] = [
-    "/usr/share/fonts/truetype/dejavu/DejaVuSans.ttf",
-    "/usr/share/fonts/dejavu/DejaVuSans.ttf",
-    "/usr/share/fonts/truetype/liberation/LiberationSans-Regular.ttf",
-    "/usr/share/fonts/liberation-sans/LiberationSans-Regular.ttf",
-];
+/// The labels' font, carried in the binary (DejaVu Sans; its licence is
+/// `launch/neuromesh/assets/DejaVuSans-LICENSE.txt`), so the figures need no
+/// font installed on the machine.
+const BUILT_IN_FONT: &[u8] = include_bytes!("../../assets/DejaVuSans.ttf");
 
+/// Register the labels' font: `given` (a TrueType file) or the built-in one.
 pub(crate) fn load_font(given: Option<&Path>) -> anyhow::Result<()> {
-    let path = match given {
-        Some(p) => p.to_path_buf(),
-        None => FONTS.iter().map(PathBuf::from).find(|p| p.exists()).ok_or_else(|| {
-            anyhow::anyhow!("no font for the labels: none of {FONTS:?} exists (Debian: apt install fonts-dejavu-core), or give --font FILE.ttf")
-        })?,
+    let (bytes, what): (&'static [u8], String) = match given {
+        Some(p) => {
+            let bytes = std::fs::read(p).with_context(|| format!("cannot read the font {}", p.display()))?;
+            (Box::leak(bytes.into_boxed_slice()), p.display().to_string())
+        }
+        None => (BUILT_IN_FONT, "the built-in DejaVu Sans".to_string()),
     };
-    let bytes = std::fs::read(&path).with_context(|| format!("cannot read the font {}", path.display()))?;
-    plotters::style::register_font("sans-serif", FontStyle::Normal, Box::leak(bytes.into_boxed_slice()))
-        .map_err(|_| anyhow::anyhow!("{} is not a usable TrueType font", path.display()))
+    plotters::style::register_font("sans-serif", FontStyle::Normal, bytes)
+        .map_err(|_| anyhow::anyhow!("{what} is not a usable TrueType font"))
 }
 
 /// One joint's columns of timeseries.csv.
@@ -191,4 +190,23 @@ pub fn plot(args: &PlotArgs) -> anyhow::Result<()> {
         println!("{}", path.display());
     }
     Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use plotters::prelude::*;
+
+    #[test]
+    fn the_built_in_font_draws_labels_with_no_font_file_on_the_machine() {
+        super::load_font(None).expect("the built-in font registers");
+        let (w, h) = (200u32, 40u32);
+        let mut buf = vec![255u8; (w * h * 3) as usize];
+        {
+            let root = BitMapBackend::with_buffer(&mut buf, (w, h)).into_drawing_area();
+            root.draw_text("joint 1", &("sans-serif", 20).into_font().color(&BLACK), (5, 5)).expect("text drawn");
+            root.present().unwrap();
+        }
+        let inked = buf.chunks(3).filter(|p| p[0] < 128).count();
+        assert!(inked > 50, "the label left {inked} dark pixels: no glyphs drawn");
+    }
 }

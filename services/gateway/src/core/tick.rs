@@ -124,7 +124,8 @@ impl Tick {
                 x.transition(k, j, a.transition, self.mixer.fallback_ticks(j));
             }
         }
-        (o.tick, o.time, o.flags, o.round_trip_ns, o.publish_late_ns) = (k, time, last, 0, 0);
+        (o.tick, o.time, o.flags, o.round_trip_ns, o.publish_late_ns, o.wait_past_deadline_ns) =
+            (k, time, last, 0, 0, 0);
         self.plant.bad_replies(&mut o.bad_replies[..n]);
         self.plant.current(&mut o.current[..n]);
         if let Err(fault) = self.plant.apply(&self.u[..n], self.period) {
