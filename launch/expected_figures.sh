@@ -1,6 +1,7 @@
 #!/usr/bin/env bash
 # Measure the expected figures every system test checks its runs against
-# (MSE within 3x either way, effort per joint) and write tests/expected.toml.
+# (MSE within 3x either way, identifier MSE and effort within 2x) and write
+# tests/expected.toml.
 #
 #   launch/expected_figures.sh
 #
@@ -26,9 +27,10 @@ import datetime, json, sys
 out, runs = sys.argv[1], sys.argv[2:]
 print("# Expected figures per launch file and joint, measured by launch/expected_figures.sh.")
 print("# Every system test checks its run's MSE within 3x of these, both ways (a sudden")
-print("# 10x improvement is a change to explain too), and its effort against the SPEC §8")
-print("# rule. Effort figures are after the first second. Re-measure with the script when")
-print("# a change is meant to move them, and say why in the commit.")
+print("# 10x improvement is a change to explain too), the identifier's MSE and the effort")
+print("# within 2x (tests/support/mod.rs, check_complete_run), and the SPEC §8 effort rule.")
+print("# Effort figures are after the first second. Re-measure with the script when a")
+print("# change is meant to move them, and say why in the commit.")
 print(f'measured = "{datetime.date.today().isoformat()}"')
 for r in runs:
     name, command = r.split("|", 1)
@@ -37,8 +39,10 @@ for r in runs:
     print(f"\n[{name}]")
     print(f'command = "{command}"')
     print(f"mse = {fmt('mse', '{:.4e}')}")
-    print(f"saturated = {fmt('saturated_fraction', '{:.4f}')}")
-    print(f"mean_du = {fmt('mean_abs_du', '{:.4f}')}")
+    # DNBC's identifier against the measured position (nan: the joint's scheme has none).
+    print("ident_mse = [" + ", ".join("nan" if j["ident_mse"] is None else f"{j['ident_mse']:.4e}" for j in res) + "]")
+    print(f"saturated = {fmt('saturated_fraction', '{:.4e}')}")
+    print(f"mean_du = {fmt('mean_abs_du', '{:.4e}')}")
     print(f"max_abs_torque = {fmt('max_abs_torque', '{:.2f}')}")
 PY
 echo "wrote tests/expected.toml"

@@ -75,7 +75,7 @@ fn serial_tracking_matches_the_simulated_plant_and_survives_corrupted_replies() 
     println!("MSE over the serial link {serial:?}\nMSE of the simulated plant {simulated:?}");
     println!("bad replies, clean run: {:?}", bad_replies(&clean));
     // Published figures, effort rule, within 3x of the expected serial run.
-    check_complete_run(&ended.out, "anat_serial", Against::Expected, &["dnbc"; 5], 4000);
+    check_complete_run(&ended.out, "anat_serial", Against::Realtime, &["dnbc"; 5], 4000);
     check_currents(&ended.out);
     // The link's velocity filter and realtime timing cost at most 3x over the
     // simulated plant (measured 0.5-2.7x, docs/anat-protocol.md).

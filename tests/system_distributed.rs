@@ -133,6 +133,24 @@ fn realtime_check(a: &Ended, b: &Ended, ticks: u64) -> Result<String, String> {
     Ok(format!("{sent} commands of joint 2 sent and arrived; misses {misses:?}; one host's run up to tick {first_miss} of {ticks}"))
 }
 
+/// The longest run of 1s in `flags`: [from, to).
+fn longest_run(flags: &[u8]) -> (usize, usize) {
+    let (mut best, mut start) = ((0, 0), None);
+    for (i, &f) in flags.iter().chain(std::iter::once(&0)).enumerate() {
+        match (f != 0, start) {
+            (true, None) => start = Some(i),
+            (false, Some(s)) => {
+                if i - s > best.1 - best.0 {
+                    best = (s, i);
+                }
+                start = None;
+            }
+            _ => {}
+        }
+    }
+    best
+}
+
 /// The longest run of ticks joint `j` (0-based) spent off its controller, s.
 fn longest_fallback(s: &Series, j: usize, period: f64) -> f64 {
     let (mut longest, mut run) = (0usize, 0usize);
@@ -194,12 +212,29 @@ fn two_hosts_in_network_namespaces_match_one_host_and_ride_out_a_200_ms_link_cut
     let run = json(&ea.out, "run.json");
     assert_eq!(run["ticks_received"].as_u64(), Some(2400), "the run completed: {run}");
     let s = series(&ea.out, 2);
+    // The cut: joint 2's longest run of missed ticks (a busy machine misses a
+    // few in a row, never 40), under its fallback throughout.
+    let (from, to) = longest_run(&s.miss[1]);
+    let cut = (to - from) as f64 * period;
+    assert!((0.1..=0.7).contains(&cut), "around the 200 ms cut joint 2 missed {cut} s in a row");
+    assert!(s.mode[1][from..to].iter().all(|&m| m != 0), "joint 2 on its fallback throughout the cut");
+    // Back under its controller at the first chance the hand-back rule gives
+    // after the link's return — whatever deadlines the busy machine misses
+    // after it: run.handback_ticks (3) on-time commands in a row, then the
+    // torque slews to the controller's by at most 10 % of the limit a tick
+    // (at most 20 ticks). So by W = 23 ticks after the first tick from which
+    // W commands in a row were on time.
+    const W: usize = 23;
+    let chance = (to..s.t.len() - W).find(|&k| s.miss[1][k..k + W].iter().all(|&m| m == 0));
+    let chance = chance.expect("on-time commands of joint 2 after the cut");
+    let back = (to..s.t.len()).find(|&k| s.mode[1][k] == 0).expect("joint 2 back under its controller");
     let off = longest_fallback(&s, 1, period);
-    eprintln!("200 ms link cut: joint 2 off its controller for {off:.4} s; round trip through the bridges {rtt}");
-    assert!(
-        (0.1..=0.7).contains(&off),
-        "joint 2 off its controller for {off} s around a 200 ms cut (at most 500 ms after it)"
+    eprintln!(
+        "200 ms link cut: joint 2 missed {cut:.4} s in a row, back {:.4} s after the link returned (first chance {:.4} s); longest off its controller {off:.4} s; round trip through the bridges {rtt}",
+        (back - to) as f64 * period,
+        (chance - to) as f64 * period
     );
+    assert!(back <= chance + W, "joint 2 back at tick {back}, though from tick {chance} its commands were on time");
     assert!(longest_fallback(&s, 0, period) <= 4.0 * period, "joint 1, on host a, kept its controller");
     let log = std::fs::read_to_string(ea.out.join("events.log")).unwrap();
     assert!(log.contains("joint 2: fallback engaged") && log.contains("joint 2: control handed back"), "{log}");
@@ -291,7 +326,9 @@ fn a_host_that_never_comes_back_ends_the_run_by_its_joints_restart_policy() {
         "the end names the joint, its host and its policy:\n{}",
         ea.stderr
     );
-    assert!((0.7..10.0).contains(&took), "ended {took:.1} s after host b went (its policy allows 0.7 s)");
+    // Measured 0.7-0.8 s (the policy's 0.7 s and the lost link seen at once:
+    // the bridge's liveliness token goes with its process); twice that bounds it.
+    assert!((0.7..1.5).contains(&took), "ended {took:.2} s after host b went (its policy allows 0.7 s)");
     let log = std::fs::read_to_string(ea.out.join("events.log")).unwrap();
     assert!(log.contains("host b: link lost; joints 2 on their fallbacks"), "{log}");
     let _ = std::fs::remove_dir_all(&ea.out);

@@ -110,7 +110,8 @@ fn move_follow_and_hold_reach_rest_smoothly_and_a_move_beyond_a_limit_is_refused
         }
         let err = (s.q[j][from + 599] - q).abs();
         eprintln!("joint {}: {err:.2e} rad from {q} 1.5 s after the motion ended (tick {from})", j + 1);
-        assert!(err < 1e-3, "joint {}: {err} rad from the target {q} 1.5 s after the motion ended", j + 1);
+        // Measured 2e-6 to 3e-5 rad (docs/reference.md): 1e-4 is three times the worst.
+        assert!(err < 1e-4, "joint {}: {err} rad from the target {q} 1.5 s after the motion ended", j + 1);
     };
     for j in 0..2 {
         rest(j, b1, target[j]);

@@ -179,7 +179,8 @@ fn the_python_example_sees_every_tick_of_a_live_mesh_and_moves_it() {
     assert!(report["received"].as_u64().unwrap() >= 400 * 3, "at least the move and the settling: {report}");
     assert_eq!(report["answer"]["ok"].as_bool(), Some(true), "{report}");
     for err in report["errors"].as_array().unwrap() {
-        assert!(err.as_f64().unwrap() < 1e-3, "at rest on the target: {report}");
+        // Measured 2e-6 to 3e-5 rad, as the Rust client's moves (tests/system_motion.rs).
+        assert!(err.as_f64().unwrap() < 1e-4, "at rest on the target: {report}");
     }
     assert!(e.success, "stdout:\n{}\nstderr:\n{}", e.stdout, e.stderr);
     assert_eq!(json(&e.out, "motion.json").as_array().unwrap().len(), 1);

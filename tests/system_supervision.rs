@@ -246,19 +246,32 @@ fn fifty_kill_restart_cycles_leak_nothing_and_every_joint_still_tracks() {
     }
     assert_eq!(ipc_types::mesh::count_mesh_files(&mesh), 0, "the run left shared-memory files");
     // Every joint still tracking: the last second before the stop (the stop
-    // itself, its final ticks, left out).
+    // itself, its final ticks, left out), against the same ticks of the same
+    // launch file run undisturbed (`neuromesh sim`: a lockstep mesh's bits).
     let s = series(&e.out, 2);
     let end = s.t.len().saturating_sub(40);
     let last = end.saturating_sub(400)..end;
+    let twin_out = std::env::temp_dir().join(unique_mesh("cycles-twin"));
+    sim_with(launch.to_str().unwrap(), &twin_out, &["--duration", &format!("{}", s.t.len() as f64 * 0.0025)]);
+    let twin = series(&twin_out, 2);
+    let _ = std::fs::remove_dir_all(&twin_out);
+    let mse_of = |err: &[f64]| err[last.clone()].iter().map(|e| e * e).sum::<f64>() / 400.0;
     for j in 0..2 {
         let controlled = s.mode[j][last.clone()].iter().filter(|&&m| m == 0).count();
-        let mse_last: f64 = s.err[j][last.clone()].iter().map(|e| e * e).sum::<f64>() / 400.0;
+        let (mse_last, undisturbed) = (mse_of(&s.err[j]), mse_of(&twin.err[j]));
         eprintln!(
-            "joint {}: MSE over the last second {mse_last:e}, under its controller {controlled} of 400 ticks",
-            j + 1
+            "joint {}: MSE over the last second {mse_last:e} (undisturbed {undisturbed:e}, x{:.2}), under its controller {controlled} of 400 ticks",
+            j + 1,
+            mse_last / undisturbed
         );
         assert!(controlled >= 396, "joint {} not under its controller at the end", j + 1);
-        assert!(mse_last < [8.3325e-6, 1.5e-3][j], "joint {} not tracking at the end: {mse_last:e}", j + 1);
+        // Measured x0.9-x1.6 (the warm-restarted controllers have learned
+        // on); three times the undisturbed run's bounds it.
+        assert!(
+            mse_last <= 3.0 * undisturbed,
+            "joint {} not tracking at the end: MSE {mse_last:e} against {undisturbed:e} undisturbed",
+            j + 1
+        );
     }
     let r = json(&e.out, "results.json");
     assert_eq!(r[0]["restarts"].as_u64().unwrap() + r[1]["restarts"].as_u64().unwrap(), 50);

@@ -68,7 +68,17 @@ fn a_gain_set_on_a_running_mesh_is_checked_taken_at_a_tick_recorded_and_kept_ove
         .nth(1)
         .and_then(|r| r.split_whitespace().next()?.parse().ok())
         .unwrap_or_else(|| panic!("no tick in {said:?}"));
-    assert!(from >= asked_at && from < asked_at + 4000, "taken from tick {from}, asked at {asked_at}");
+    // Taken at the controller's next look for a change (every 16 steps) after
+    // the launcher sent it on; the launcher's view of the plant lags by up to
+    // the 16 ticks between its wake-ups: 32 ticks, and 8 for scheduling.
+    let sent_on: u64 = said
+        .split("sent on at tick ")
+        .nth(1)
+        .and_then(|r| r.trim().parse().ok())
+        .unwrap_or_else(|| panic!("no sending tick in {said:?}"));
+    eprintln!("asked at tick {asked_at} (ctl status), sent on at {sent_on}, taken from {from}");
+    assert!(from >= asked_at && sent_on >= asked_at, "taken from tick {from}, asked at {asked_at}");
+    assert!(from <= sent_on + 40, "taken from tick {from}, {} ticks after it was sent on at {sent_on}", from - sent_on);
     assert!(said.contains("joint 2: k2 = 0.3") && said.contains("was 0.5"), "{said}");
     let s = status(&mesh);
     assert_eq!(gains_line(&s, 2).as_deref(), Some("gains of joint 2 set by ctl: k2 = 0.3"), "{s}");

@@ -216,11 +216,17 @@ pub struct Series {
     pub err: Vec<Vec<f64>>,
     pub u: Vec<Vec<f64>>,
     pub mode: Vec<Vec<u8>>,
+    /// 1 where the joint's command missed the tick's deadline.
+    pub miss: Vec<Vec<u8>>,
 }
 
 /// The time series of a finished run with `joints` joints.
 pub fn series(out: &std::path::Path, joints: usize) -> Series {
     let text = std::fs::read_to_string(out.join("timeseries.csv")).unwrap();
+    let header: Vec<&str> = text.lines().next().unwrap_or_default().split(',').collect();
+    let miss_col: Vec<usize> = (1..=joints)
+        .map(|j| header.iter().position(|h| *h == format!("miss{j}")).expect("a miss column per joint"))
+        .collect();
     let per_joint = || vec![vec![]; joints];
     let mut s = Series {
         t: vec![],
@@ -229,6 +235,7 @@ pub fn series(out: &std::path::Path, joints: usize) -> Series {
         err: per_joint(),
         u: per_joint(),
         mode: vec![vec![]; joints],
+        miss: vec![vec![]; joints],
     };
     for line in text.lines().skip(1) {
         let v: Vec<f64> = line.split(',').map(|x| x.parse().unwrap_or(f64::NAN)).collect();
@@ -240,6 +247,7 @@ pub fn series(out: &std::path::Path, joints: usize) -> Series {
             s.err[j].push(v[c] - v[c + 1]);
             s.u[j].push(v[c + 3]);
             s.mode[j].push(v[c + 4] as u8);
+            s.miss[j].push(v[miss_col[j]] as u8);
         }
     }
     s
@@ -253,10 +261,14 @@ pub fn json(out: &std::path::Path, name: &str) -> serde_json::Value {
 }
 
 /// The expected figures of one launch file (tests/expected.toml, measured by
-/// launch/expected_figures.sh): per joint MSE (the file also records the
-/// effort, which the tests hold to the SPEC §8 rule instead).
+/// launch/expected_figures.sh), per joint: the tracking MSE, the
+/// identifier's MSE (NaN: the scheme has none), and the effort after the
+/// first second (saturated share of ticks, mean |du| over the limit).
 pub struct Expected {
     pub mse: Vec<f64>,
+    pub ident_mse: Vec<f64>,
+    pub saturated: Vec<f64>,
+    pub mean_du: Vec<f64>,
 }
 
 /// The expected figures of `name` (the launch file's stem, e.g. "two_dof").
@@ -274,17 +286,39 @@ pub fn expected(name: &str) -> Expected {
             .map(|v| v.as_float().unwrap_or_else(|| panic!("{}: [{name}] {key}: {v} is not a number", path.display())))
             .collect()
     };
-    Expected { mse: list("mse") }
+    Expected { mse: list("mse"), ident_mse: list("ident_mse"), saturated: list("saturated"), mean_du: list("mean_du") }
 }
 
-/// What a run's MSE is held to.
+/// What a run's figures are held to.
 #[derive(Clone, Copy)]
 pub enum Against {
-    /// Within 3x of the launch file's expected figures, both ways.
+    /// The launch file's expected figures: MSE within 3x both ways, the
+    /// identifier's MSE and the effort at most 2x (a lockstep run computes
+    /// them to the bit; a realtime run within its spread).
     Expected,
-    /// At most 3x the launch file's expected (nominal) figures: a run with
-    /// the controllers told a wrong inertia (the issue-15 robustness bound).
+    /// A run with the controllers told a wrong inertia (the issue-15
+    /// robustness bound): MSE at most 3x the file's nominal figures, the
+    /// identifier's MSE and the effort at most [`NOMINAL_EFFORT`] times.
     Nominal,
+    /// A realtime run against the virtual ANAT (the serial link's bad
+    /// replies vary from run to run: 29-330 in four runs on one machine):
+    /// MSE within 3x both ways; the identifier's MSE at most 10x the median
+    /// of those runs (they spanned 6x); the effort within the SPEC §8 rule
+    /// (their worst mean |du|, 2.5 %, is half of it).
+    Realtime,
+}
+
+/// How far a run told a wrong inertia (x0.5, x2) may take the identifier's
+/// MSE and the effort above the nominal figures: measured 2026-12-19 over
+/// every shipped launch file, at most 2.13x (identifier MSE) and 1.87x
+/// (mean |du|, none saturated); twice the worst.
+pub const NOMINAL_EFFORT: f64 = 4.3;
+
+/// The effort bound: `factor` times the expected figure, plus `floor` (an
+/// expected 0 must not demand exactly 0: a tick or a rounding), and never
+/// above the SPEC §8 rule `rule`.
+fn effort_bound(expected: f64, factor: f64, floor: f64, rule: f64) -> f64 {
+    (factor * expected + floor).min(rule)
 }
 
 /// Checks a finished run's results.json against its launch file's expected
@@ -315,7 +349,7 @@ pub fn check_complete_run(
             assert!(mse > 0.0 && mse <= p, "{who}: mse {mse:e} vs published {p:e}");
         }
         match against {
-            Against::Expected => assert!(
+            Against::Expected | Against::Realtime => assert!(
                 mse <= 3.0 * e && mse >= e / 3.0,
                 "{who}: mse {mse:e} is not within 3x of the expected {e:e} (tests/expected.toml)"
             ),
@@ -323,8 +357,19 @@ pub fn check_complete_run(
                 assert!(mse <= 3.0 * e, "{who}: mse {mse:e} is above 3x the nominal {e:e} (tests/expected.toml)")
             }
         }
-        assert!(f("saturated_fraction") <= 0.01, "{who}: saturated {}", f("saturated_fraction"));
-        assert!(f("mean_abs_du") <= 0.05, "{who}: mean |du| {}", f("mean_abs_du"));
+        // The effort: the file's own figure (tests/expected.toml) within the
+        // margin, and the SPEC §8 rule (1 % of ticks saturated, mean |du| 5 %
+        // of the limit) in any case.
+        let factor = match against {
+            Against::Expected => 2.0,
+            Against::Nominal => NOMINAL_EFFORT,
+            Against::Realtime => f64::INFINITY,
+        };
+        let (sat, du) = (f("saturated_fraction"), f("mean_abs_du"));
+        let sat_bound = effort_bound(want.saturated[j], factor, 1e-3, 0.01);
+        let du_bound = effort_bound(want.mean_du[j], factor, 1e-6, 0.05);
+        assert!(sat <= sat_bound, "{who}: saturated {sat:e} above {sat_bound:e} (expected {:e})", want.saturated[j]);
+        assert!(du <= du_bound, "{who}: mean |du| {du:e} above {du_bound:e} (expected {:e})", want.mean_du[j]);
         assert!(f("rms_torque") > 1e-3 * f("torque_limit"), "{who}: rms {} (did the loop run?)", f("rms_torque"));
         assert_eq!(r["within_position_limits"].as_bool(), Some(true), "{who}: left its position limits: {r}");
         // The identifier's own MSE: DNBC has one (its estimate against the
@@ -332,8 +377,13 @@ pub fn check_complete_run(
         // reference); DNBS and PID have no identifier.
         match schemes[j] {
             "dnbc" => {
-                let m = f("ident_mse");
-                assert!(m > 0.0 && m < 1e-3, "{who}: identification MSE {m:e}");
+                let (m, e) = (f("ident_mse"), want.ident_mse[j]);
+                let (lo, hi) = match against {
+                    Against::Expected => (e / 3.0, 2.0 * e),
+                    Against::Nominal => (0.0, NOMINAL_EFFORT * e),
+                    Against::Realtime => (0.0, 10.0 * e),
+                };
+                assert!(m > lo && m <= hi, "{who}: identification MSE {m:e} outside ({lo:e}, {hi:e}] (expected {e:e})");
             }
             _ => assert!(r["ident_mse"].is_null(), "{who}: no identifier, yet ident_mse {}", r["ident_mse"]),
         }

@@ -125,6 +125,7 @@ fn learning_is_what_cancels_gravity_and_coupling() {
     for (name, frozen, learned) in [("dnbc", frozen_dnbc, dnbc_pair()), ("dnbs", frozen_dnbs, dnbs_pair())] {
         let (frozen, learned) = (run(frozen, 10.0), run(learned, 10.0));
         for j in 0..2 {
+            eprintln!("{name} joint {}: frozen/learned MSE {:.1}", j + 1, frozen[j].mse / learned[j].mse);
             assert!(
                 frozen[j].mse > 10.0 * learned[j].mse,
                 "{name} joint {}: frozen {:e} vs learned {:e}",
@@ -154,13 +155,19 @@ fn bad_measurements_are_refused_without_poisoning_the_weights() {
             u = c.step(Measurement::new(0.001 * k as f64, 0.4), r, PERIOD).u;
         }
         assert!(u != 0.0, "{name}: no output to hold");
+        // What it has learned (weights, covariances; PID: its integral and
+        // output) is the whole of what a bad sample must not touch. A good
+        // sample changes it, so the comparison below can fail.
+        let learned = c.snapshot();
+        let mut probe = make(0);
+        probe.restore(&learned).unwrap_or_else(|e| panic!("{name}: {e}"));
+        probe.step(Measurement::new(0.06, 0.4), r, PERIOD);
+        assert_ne!(probe.snapshot(), learned, "{name}: a good sample changed nothing: the check below cannot fail");
         for m in bad {
-            let (w, p) = (c.weight_norm(), c.trace_p());
             let out = c.step(m, r, PERIOD);
             assert_eq!(out.status, Status::MeasurementRejected, "{name}: {m:?} accepted");
             assert_eq!(out.u, u, "{name}: output not held on {m:?}");
-            assert_eq!((c.weight_norm(), c.trace_p()), (w, p), "{name}: {m:?} changed the weights or P");
-            assert!(c.weight_norm().is_finite() && c.trace_p().is_finite());
+            assert_eq!(c.snapshot(), learned, "{name}: {m:?} changed what it has learned");
         }
         // And it goes on working.
         let out = c.step(Measurement::new(0.05, 0.4), r, PERIOD);
@@ -173,7 +180,9 @@ fn bad_measurements_are_refused_without_poisoning_the_weights() {
 fn ekf_covariance_stays_symmetric_positive_definite_over_a_long_run() {
     use nm_dynamics::{ArmSimulator, TwoDofArm, TwoDofParams, TWO_DOF_ENCODERS};
     use nm_trajectory::Trajectory;
-    for (name, make) in SCHEMES {
+    // The schemes with an EKF (the PID has no covariance to check: its
+    // health is a constant, and it is left out rather than passed).
+    for (name, make) in SCHEMES.into_iter().filter(|(name, _)| *name != "pid") {
         let mut ctl: Vec<_> = (0..2).map(make).collect();
         let mut sim = ArmSimulator::new(
             TwoDofArm::new(TwoDofParams::dissertation()),

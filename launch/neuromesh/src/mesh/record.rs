@@ -205,6 +205,10 @@ impl Recorder {
                 header += &format!(",i{j}");
             }
         }
+        // Last, per joint: 1 if its command missed this tick's deadline.
+        for j in 1..=n {
+            header += &format!(",miss{j}");
+        }
         writeln!(csv, "{header}")?;
         Ok(Self {
             trajectory,
@@ -257,6 +261,10 @@ impl Recorder {
             t.longest_round_trip_us = t.longest_round_trip_us.max(s.round_trip_ns as f64 / 1e3);
         }
         let missed = |j: &usize| s.misses[*j] > self.misses[*j];
+        let mut missed_now = [false; ipc_types::MAX_JOINTS];
+        for (j, m) in missed_now.iter_mut().enumerate().take(self.n) {
+            *m = missed(&j);
+        }
         if (0..self.n).any(|j| missed(&j)) {
             let joints = (self.causes.first.len() < 50).then(|| (0..self.n).filter(missed).map(|j| j + 1).collect());
             let c = &mut self.causes;
@@ -301,6 +309,9 @@ impl Recorder {
                 write!(self.csv, ",{}", s.current[j])?;
             }
         }
+        for j in 0..self.n {
+            write!(self.csv, ",{}", u8::from(missed_now[j]))?;
+        }
         writeln!(self.csv).context("cannot write timeseries.csv")?;
         Ok(())
     }
@@ -321,6 +332,11 @@ impl Recorder {
     /// The control period, s.
     pub fn period(&self) -> f64 {
         self.period
+    }
+
+    /// The latest sample's tick (0 before the first).
+    pub fn tick(&self) -> u64 {
+        self.next_tick.saturating_sub(1)
     }
 
     /// Plant time of the latest sample, s.

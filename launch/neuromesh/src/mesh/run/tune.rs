@@ -19,6 +19,8 @@ pub(super) struct Change {
     joint: u32,
     gain: Gain,
     value: f64,
+    /// The plant's tick as this launcher had seen it when it sent the change on.
+    asked_at: u64,
 }
 
 impl Launcher<'_> {
@@ -36,7 +38,10 @@ impl Launcher<'_> {
             Ok((gain, reply))
         });
         match sent {
-            Ok((gain, reply)) => self.tune = Some(PendingTune::new(req, reply, what, Change { joint, gain, value })),
+            Ok((gain, reply)) => {
+                let asked_at = self.rec.tick();
+                self.tune = Some(PendingTune::new(req, reply, what, Change { joint, gain, value, asked_at }))
+            }
             Err(why) => {
                 let message = format!("{what} refused: {why}");
                 self.log.line(self.rec.time(), &format!("ctl: {message}"));
@@ -109,7 +114,10 @@ impl Launcher<'_> {
             ),
         );
         self.publish_detail(a.tick, event_kind::GAIN_CHANGED, p.joint, a.value, p.gain.code());
-        format!("joint {}: {} = {} from tick {} (t = {t:.4} s), was {}", p.joint, p.gain, a.value, a.tick, a.previous)
+        format!(
+            "joint {}: {} = {} from tick {} (t = {t:.4} s), was {}; sent on at tick {}",
+            p.joint, p.gain, a.value, a.tick, a.previous, p.asked_at
+        )
     }
 
     /// A (re)started controller says it was built with a changed gain: its
