@@ -43,6 +43,7 @@ fn check_currents(out: &std::path::Path) {
     let col = |name: &str| header.iter().position(|h| *h == name).unwrap_or_else(|| panic!("no {name} in {header:?}"));
     let rows: Vec<Vec<f64>> = lines.map(|l| l.split(',').map(|x| x.parse().unwrap_or(f64::NAN)).collect()).collect();
     let limits = [500.0, 60.0, 40.0, 20.0, 8.0];
+    let bad_replies = bad_replies(&json(out, "results.json"));
     for (j, limit) in limits.iter().enumerate() {
         let (iu, ii) = (col(&format!("u{}", j + 1)), col(&format!("i{}", j + 1)));
         let tol = 10.0 / 254.0 + 0.005 + 1e-6;
@@ -51,10 +52,16 @@ fn check_currents(out: &std::path::Path) {
             let want = w[0][iu] / (limit / 10.0);
             (t + 1, n + usize::from((w[1][ii] - want).abs() <= tol))
         });
-        println!("joint {}: current within {tol:.3} A of the torque before on {near} of {total} ticks", j + 1);
+        // A bad reply leaves the current held from an older frame: the row
+        // after it, and the one after that, compare against the wrong torque.
+        let bad = bad_replies[j] as usize;
+        println!(
+            "joint {}: current within {tol:.3} A of the torque before on {near} of {total} ticks ({bad} bad replies)",
+            j + 1
+        );
         assert!(
-            near as f64 >= 0.99 * total as f64,
-            "joint {}: current matches the torque on {near} of {total} ticks",
+            (near + 2 * bad) as f64 >= 0.99 * total as f64,
+            "joint {}: current matches the torque on {near} of {total} ticks, with {bad} bad replies",
             j + 1
         );
     }

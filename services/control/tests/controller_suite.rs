@@ -122,12 +122,17 @@ fn learning_is_what_cancels_gravity_and_coupling() {
             Box::new(Dnbs::new(c).unwrap()) as Box<dyn JointController>
         })
         .collect();
-    for (name, frozen, learned) in [("dnbc", frozen_dnbc, dnbc_pair()), ("dnbs", frozen_dnbs, dnbs_pair())] {
+    // Measured 2026-12-19 (deterministic): frozen/learned MSE DNBC 31.4 and
+    // 21.3, DNBS 171.8 and 43.2 (joints 1, 2); each held to half its figure.
+    let at_least = [("dnbc", [15.7, 10.6]), ("dnbs", [85.9, 21.6])];
+    for ((name, frozen, learned), (_, ratio)) in
+        [("dnbc", frozen_dnbc, dnbc_pair()), ("dnbs", frozen_dnbs, dnbs_pair())].into_iter().zip(at_least)
+    {
         let (frozen, learned) = (run(frozen, 10.0), run(learned, 10.0));
         for j in 0..2 {
             eprintln!("{name} joint {}: frozen/learned MSE {:.1}", j + 1, frozen[j].mse / learned[j].mse);
             assert!(
-                frozen[j].mse > 10.0 * learned[j].mse,
+                frozen[j].mse > ratio[j] * learned[j].mse,
                 "{name} joint {}: frozen {:e} vs learned {:e}",
                 j + 1,
                 frozen[j].mse,
@@ -161,7 +166,10 @@ fn bad_measurements_are_refused_without_poisoning_the_weights() {
         let learned = c.snapshot();
         let mut probe = make(0);
         probe.restore(&learned).unwrap_or_else(|e| panic!("{name}: {e}"));
-        probe.step(Measurement::new(0.06, 0.4), r, PERIOD);
+        // (Near the reference: the PID's integral winds only off its limit.)
+        for k in 0..3 {
+            probe.step(Measurement::new(0.0100 + 1e-5 * k as f64, 0.4), r, PERIOD);
+        }
         assert_ne!(probe.snapshot(), learned, "{name}: a good sample changed nothing: the check below cannot fail");
         for m in bad {
             let out = c.step(m, r, PERIOD);
