@@ -44,11 +44,25 @@ fn start_two_hosts(
     extra: &[&str],
     timeout: Duration,
 ) -> (MeshRun, MeshRun, HostMeshes) {
+    start_two_hosts_b_with(ns, &[], launch, tag, extra, timeout)
+}
+
+/// [`start_two_hosts`], host b's launcher started through `b_prefix` too
+/// (e.g. `env VAR=VALUE`: a test hook for its processes).
+fn start_two_hosts_b_with(
+    ns: Option<&Netns>,
+    b_prefix: &[&str],
+    launch: &str,
+    tag: &str,
+    extra: &[&str],
+    timeout: Duration,
+) -> (MeshRun, MeshRun, HostMeshes) {
     let mesh = unique_mesh(tag).chars().take(36).collect::<String>();
     let files = HostMeshes(mesh.clone());
     let prefix = |host| ns.map_or(Vec::new(), |n| n.exec(host).to_vec());
     let with_b: Vec<&str> = ["--host", "b"].iter().chain(extra).copied().collect();
-    let mut b = MeshRun::start_prefixed(&prefix("b"), launch, &mesh, &with_b, timeout);
+    let b_prefix: Vec<&str> = prefix("b").into_iter().chain(b_prefix.iter().copied()).collect();
+    let mut b = MeshRun::start_prefixed(&b_prefix, launch, &mesh, &with_b, timeout);
     b.wait_line("processes:");
     let a = MeshRun::start_prefixed(&prefix("a"), launch, &mesh, extra, timeout);
     (a, b, files)
@@ -133,32 +147,9 @@ fn realtime_check(a: &Ended, b: &Ended, ticks: u64) -> Result<String, String> {
     Ok(format!("{sent} commands of joint 2 sent and arrived; misses {misses:?}; one host's run up to tick {first_miss} of {ticks}"))
 }
 
-/// The longest run of 1s in `flags`: [from, to).
-fn longest_run(flags: &[u8]) -> (usize, usize) {
-    let (mut best, mut start) = ((0, 0), None);
-    for (i, &f) in flags.iter().chain(std::iter::once(&0)).enumerate() {
-        match (f != 0, start) {
-            (true, None) => start = Some(i),
-            (false, Some(s)) => {
-                if i - s > best.1 - best.0 {
-                    best = (s, i);
-                }
-                start = None;
-            }
-            _ => {}
-        }
-    }
-    best
-}
-
 /// The longest run of ticks joint `j` (0-based) spent off its controller, s.
 fn longest_fallback(s: &Series, j: usize, period: f64) -> f64 {
-    let (mut longest, mut run) = (0usize, 0usize);
-    for &m in &s.mode[j] {
-        run = if m != 0 { run + 1 } else { 0 };
-        longest = longest.max(run);
-    }
-    longest as f64 * period
+    longest_run(s.mode[j].iter().map(|&m| m != 0)).len() as f64 * period
 }
 
 #[test]
@@ -214,7 +205,8 @@ fn two_hosts_in_network_namespaces_match_one_host_and_ride_out_a_200_ms_link_cut
     let s = series(&ea.out, 2);
     // The cut: joint 2's longest run of missed ticks (a busy machine misses a
     // few in a row, never 40), under its fallback throughout.
-    let (from, to) = longest_run(&s.miss[1]);
+    let cut_ticks = longest_run(s.miss[1].iter().map(|&m| m != 0));
+    let (from, to) = (cut_ticks.start, cut_ticks.end);
     let cut = (to - from) as f64 * period;
     assert!((0.1..=0.7).contains(&cut), "around the 200 ms cut joint 2 missed {cut} s in a row");
     assert!(s.mode[1][from..to].iter().all(|&m| m != 0), "joint 2 on its fallback throughout the cut");
@@ -248,14 +240,9 @@ fn a_bridge_that_drops_every_tenth_command_fails_the_realtime_check() {
     let _slot = realtime_slot();
     let launch = loopback_launch("remote-lossy", "");
     let launch = launch.to_str().unwrap();
-    let mesh = unique_mesh("lossy").chars().take(36).collect::<String>();
-    let _files = HostMeshes(mesh.clone());
     let rt = ["--clock", "realtime", "--duration", "2"];
     let lossy = ["env", "NEUROMESH_FAULT_BRIDGE_DROP_EVERY=10"];
-    let with_b: Vec<&str> = ["--host", "b"].iter().chain(&rt).copied().collect();
-    let mut b = MeshRun::start_prefixed(&lossy, launch, &mesh, &with_b, Duration::from_secs(120));
-    b.wait_line("processes:");
-    let a = MeshRun::start_prefixed(&[], launch, &mesh, &rt, Duration::from_secs(120));
+    let (a, b, _files) = start_two_hosts_b_with(None, &lossy, launch, "lossy", &rt, Duration::from_secs(120));
     let (ea, eb) = (a.wait(), b.wait());
     assert!(ea.success, "host a failed\nstdout:\n{}\nstderr:\n{}", ea.stdout, ea.stderr);
     let verdict = realtime_check(&ea, &eb, 800);

@@ -380,23 +380,10 @@ fn with_the_futex_wakeup_a_controller_killed_asleep_or_while_the_gateway_waits_f
     // The stop: a run of fallback ticks of at least most of its 0.3 s, while
     // joint 1 stayed with its controller (the gateway never waited for
     // joint 2 past the tick's deadline).
-    let mut longest = (0usize, 0usize);
-    let mut from = None;
-    for (i, &m) in s.mode[1].iter().enumerate().chain(std::iter::once((s.t.len(), &0))) {
-        match (m != 0, from) {
-            (true, None) => from = Some(i),
-            (false, Some(f)) => {
-                if i - f > longest.1 - longest.0 {
-                    longest = (f, i);
-                }
-                from = None;
-            }
-            _ => {}
-        }
-    }
-    let stop_ticks = longest.1 - longest.0;
+    let longest = longest_run(s.mode[1].iter().map(|&m| m != 0));
+    let stop_ticks = longest.len();
     assert!(stop_ticks as f64 * period >= 0.25, "joint 2 under its fallback for {} ticks", stop_ticks);
-    let joint1_controlled = s.mode[0][longest.0..longest.1].iter().filter(|&&m| m == 0).count();
+    let joint1_controlled = s.mode[0][longest].iter().filter(|&&m| m == 0).count();
     assert!(
         joint1_controlled as f64 >= 0.95 * stop_ticks as f64,
         "joint 1 controlled in {joint1_controlled} of {stop_ticks} ticks while joint 2 was stopped"

@@ -253,6 +253,24 @@ pub fn series(out: &std::path::Path, joints: usize) -> Series {
     s
 }
 
+/// The longest run of `true` in `flags`: its ticks [from, to) (0..0 if none).
+pub fn longest_run(flags: impl IntoIterator<Item = bool>) -> std::ops::Range<usize> {
+    let (mut best, mut start) = (0..0, None);
+    for (i, f) in flags.into_iter().chain(std::iter::once(false)).enumerate() {
+        match (f, start) {
+            (true, None) => start = Some(i),
+            (false, Some(s)) => {
+                if i - s > best.len() {
+                    best = s..i;
+                }
+                start = None;
+            }
+            _ => {}
+        }
+    }
+    best
+}
+
 /// Parse a JSON file of the run directory.
 pub fn json(out: &std::path::Path, name: &str) -> serde_json::Value {
     let path = out.join(name);

@@ -219,7 +219,7 @@ fn outbound(
             while let Some(c) = sub.receive().context("bridge: command")?.map(|c| *c) {
                 carried[i] += 1;
                 last_sent[i] |= c.tick >= last_tick.load(Ordering::SeqCst);
-                if drop_every.is_some_and(|n| carried[i] % n == 0) {
+                if drop_every.is_some_and(|n| carried[i].is_multiple_of(n)) {
                     continue;
                 }
                 c.encode(&mut buf);
