@@ -204,11 +204,15 @@ fn two_hosts_in_network_namespaces_match_one_host_and_ride_out_a_200_ms_link_cut
     assert_eq!(run["ticks_received"].as_u64(), Some(2400), "the run completed: {run}");
     let s = series(&ea.out, 2);
     // The cut: joint 2's longest run of missed ticks (a busy machine misses a
-    // few in a row, never 40), under its fallback throughout.
+    // few in a row, never 40), under its fallback throughout. It lasts the
+    // cut, and as long again as TCP takes to resend what the cut dropped:
+    // its retransmission timer starts at 200 ms and doubles, so up to three
+    // resends, 1.4 s, after the cut (measured 0.205-0.21 s in 20 runs, and
+    // 1.25 s once, in the cold run of 2026-12-19).
     let cut_ticks = longest_run(s.miss[1].iter().map(|&m| m != 0));
     let (from, to) = (cut_ticks.start, cut_ticks.end);
     let cut = (to - from) as f64 * period;
-    assert!((0.1..=0.7).contains(&cut), "around the 200 ms cut joint 2 missed {cut} s in a row");
+    assert!((0.1..=1.6).contains(&cut), "around the 200 ms cut joint 2 missed {cut} s in a row");
     assert!(s.mode[1][from..to].iter().all(|&m| m != 0), "joint 2 on its fallback throughout the cut");
     // Back under its controller at the first chance the hand-back rule gives
     // after the link's return — whatever deadlines the busy machine misses
