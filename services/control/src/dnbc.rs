@@ -33,37 +33,12 @@
 //! u(k)     = u_eq            if |u_eq| <= u0,   u0 u_eq / |u_eq| otherwise
 //! ```
 
-use nm_neural::{logistic, EkfConfig, EkfConfigError, EkfTrainer, HighOrderTerms};
+use nm_neural::{logistic, EkfTrainer, HighOrderTerms};
 
+pub use crate::settings::{ConfigError as DnbcConfigError, EkfSettings, GainLearning};
 use crate::tune::{neural_gain, set_neural_gain, Gain, TuneError};
-pub use crate::velocity::GainLearning;
-use crate::velocity::{GainError, InnovationMean, VelocityModel};
+use crate::velocity::{InnovationMean, VelocityModel};
 use crate::{bound, plausible, JointController, Measurement, Output, Reference, Status};
-
-/// EKF settings of one network: diagonal P(0) and Q (uniform), R, eta, and
-/// the cap on the mean variance `trace(P) / L` (infinite: none).
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub struct EkfSettings {
-    pub p0: f64,
-    pub q: f64,
-    pub r: f64,
-    pub eta: f64,
-    pub p_cap: f64,
-}
-
-impl EkfSettings {
-    /// `p0`, `q`, `r`, `eta`, no cap.
-    pub const fn new(p0: f64, q: f64, r: f64, eta: f64) -> Self {
-        Self { p0, q, r, eta, p_cap: f64::INFINITY }
-    }
-
-    /// The configuration of a network of `len` weights (not validated).
-    pub fn config(&self, len: usize) -> EkfConfig {
-        let mut c = EkfConfig::uniform(len, self.p0, self.q, self.r, self.eta);
-        c.p_cap = self.p_cap * len as f64;
-        c
-    }
-}
 
 /// Gains and settings of one DNBC joint controller.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -95,35 +70,6 @@ pub struct DnbcConfig {
     /// the controller compensates (0 or 1; docs/dnbc.md "Delay").
     pub delay_ticks: u32,
 }
-
-/// Why a DNBC configuration is refused.
-#[derive(Debug, Clone, PartialEq)]
-pub enum DnbcConfigError {
-    /// A gain outside (-1, 1); the field name is given.
-    GainOutOfRange(&'static str),
-    /// A value that must be positive and finite is not; the field name is given.
-    NotPositive(&'static str),
-    /// An EKF setting is invalid; the block ("ekf1"/"ekf2") is given.
-    Ekf(&'static str, EkfConfigError),
-    /// The input-gain learning settings are invalid.
-    Gain(GainError),
-    /// A compensated delay other than 0 or 1 period.
-    Delay(u32),
-}
-
-impl core::fmt::Display for DnbcConfigError {
-    fn fmt(&self, f: &mut core::fmt::Formatter<'_>) -> core::fmt::Result {
-        match self {
-            Self::GainOutOfRange(k) => write!(f, "{k} must satisfy |{k}| < 1"),
-            Self::NotPositive(k) => write!(f, "{k} must be positive and finite"),
-            Self::Ekf(b, e) => write!(f, "{b}: {e}"),
-            Self::Gain(e) => write!(f, "{e}"),
-            Self::Delay(d) => write!(f, "delay_ticks = {d}: DNBC compensates 0 or 1 period of delay"),
-        }
-    }
-}
-
-impl std::error::Error for DnbcConfigError {}
 
 const Z1_LEN: usize = 3;
 

@@ -35,9 +35,10 @@
 
 use nm_neural::{EkfTrainer, HighOrderTerms};
 
-use crate::dnbc::{DnbcConfigError as ConfigError, EkfSettings};
+use crate::settings::GainLearning;
+use crate::settings::{ConfigError, EkfSettings};
 use crate::tune::{neural_gain, set_neural_gain, Gain, TuneError};
-use crate::velocity::{GainLearning, VelocityModel};
+use crate::velocity::VelocityModel;
 use crate::{bound, plausible, JointController, Measurement, Output, Reference};
 
 /// Gains and settings of one DNBS joint controller.

@@ -12,6 +12,7 @@ pub mod dnbc;
 pub mod dnbs;
 pub mod metrics;
 pub mod pid;
+pub mod settings;
 pub mod tune;
 pub mod velocity;
 

@@ -121,7 +121,7 @@ impl std::error::Error for TuneError {}
 
 /// Gain `gain` of a DNBC or DNBS configuration with gains `k1`, `k2` and
 /// EKF settings `ekf` (`[ekf1, ekf2]`), if it has that gain.
-pub(crate) fn neural_gain(gain: Gain, k1: f64, k2: f64, ekf: [&crate::dnbc::EkfSettings; 2]) -> Option<f64> {
+pub(crate) fn neural_gain(gain: Gain, k1: f64, k2: f64, ekf: [&crate::settings::EkfSettings; 2]) -> Option<f64> {
     match gain {
         Gain::K1 => Some(k1),
         Gain::K2 => Some(k2),
@@ -135,7 +135,7 @@ pub(crate) fn set_neural_gain(
     gain: Gain,
     value: f64,
     (k1, k2): (&mut f64, &mut f64),
-    ekf: [&mut crate::dnbc::EkfSettings; 2],
+    ekf: [&mut crate::settings::EkfSettings; 2],
     scheme: &'static str,
 ) -> Result<Option<(usize, EkfField)>, TuneError> {
     let field = ekf_field(gain);
@@ -164,7 +164,7 @@ pub(crate) fn ekf_field(gain: Gain) -> Option<(usize, EkfField)> {
     })
 }
 
-/// A field of [`crate::dnbc::EkfSettings`] a gain may change.
+/// A field of [`crate::settings::EkfSettings`] a gain may change.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub(crate) enum EkfField {
     Q,
@@ -174,7 +174,7 @@ pub(crate) enum EkfField {
 
 impl EkfField {
     /// Settings `s` with this field set to `v`.
-    pub(crate) fn set(self, s: &mut crate::dnbc::EkfSettings, v: f64) {
+    pub(crate) fn set(self, s: &mut crate::settings::EkfSettings, v: f64) {
         match self {
             Self::Q => s.q = v,
             Self::R => s.r = v,
@@ -182,7 +182,7 @@ impl EkfField {
         }
     }
 
-    pub(crate) fn get(self, s: &crate::dnbc::EkfSettings) -> f64 {
+    pub(crate) fn get(self, s: &crate::settings::EkfSettings) -> f64 {
         match self {
             Self::Q => s.q,
             Self::R => s.r,
@@ -195,7 +195,7 @@ impl EkfField {
     pub(crate) fn apply(
         self,
         t: &mut nm_neural::EkfTrainer,
-        s: &crate::dnbc::EkfSettings,
+        s: &crate::settings::EkfSettings,
         n: usize,
     ) -> Result<(), nm_neural::EkfConfigError> {
         t.retune(|c| match self {

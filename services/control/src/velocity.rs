@@ -16,67 +16,8 @@
 
 use nm_neural::{logistic, EkfConfig, EkfConfigError, EkfTrainer, HighOrderTerms};
 
-use crate::dnbc::EkfSettings;
-
-/// On-line learning of the input gain: `w2' = (T/m) g`, with `g` a weight
-/// of the velocity block's EKF (start 1, prior variance `p0`, random walk
-/// `q`), projected onto `[min, max]` after every update.
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub struct GainLearning {
-    pub p0: f64,
-    pub q: f64,
-    pub min: f64,
-    pub max: f64,
-}
-
-impl Default for GainLearning {
-    /// The gain may be anything from a quarter to four times the a-priori
-    /// one, and is uncertain by ±2 at the start (docs/dnbc.md has the sweep).
-    fn default() -> Self {
-        Self { p0: 4.0, q: 1e-8, min: 0.25, max: 4.0 }
-    }
-}
-
-/// Why a gain-learning setting is refused.
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub enum GainError {
-    /// `p0`, `min` or `max` is not positive and finite (the key is given).
-    NotPositive(&'static str),
-    /// `q` is negative or not finite.
-    Q(f64),
-    /// `[min, max]` does not contain 1 (the a-priori gain).
-    Range { min: f64, max: f64 },
-}
-
-impl core::fmt::Display for GainError {
-    fn fmt(&self, f: &mut core::fmt::Formatter<'_>) -> core::fmt::Result {
-        match self {
-            Self::NotPositive(k) => write!(f, "{k} must be positive and finite"),
-            Self::Q(q) => write!(f, "gain.q = {q} must be finite and >= 0"),
-            Self::Range { min, max } => write!(f, "gain: min = {min} and max = {max} must satisfy 0 < min <= 1 <= max"),
-        }
-    }
-}
-
-impl std::error::Error for GainError {}
-
-impl GainLearning {
-    /// `p0`, `min`, `max` positive and finite, `q >= 0`, `min <= 1 <= max`.
-    pub fn validate(&self) -> Result<(), GainError> {
-        for (name, v) in [("gain.p0", self.p0), ("gain.min", self.min), ("gain.max", self.max)] {
-            if !(v > 0.0 && v.is_finite()) {
-                return Err(GainError::NotPositive(name));
-            }
-        }
-        if !(self.q >= 0.0 && self.q.is_finite()) {
-            return Err(GainError::Q(self.q));
-        }
-        if !(self.min <= 1.0 && 1.0 <= self.max) {
-            return Err(GainError::Range { min: self.min, max: self.max });
-        }
-        Ok(())
-    }
-}
+use crate::settings::EkfSettings;
+pub use crate::settings::{GainError, GainLearning};
 
 /// With one period of delay, the share of each velocity innovation
 /// (measured minus predicted) that the running mean of the innovations
