@@ -38,41 +38,14 @@ struct Args {
     /// The mesh to watch.
     #[arg(long)]
     mesh: String,
-    /// The mesh's resolved launch file (robot, reference, limits).
+    /// The mesh's resolved launch file (robot, reference, limits, and its
+    /// `[viewer]`: where the data goes, at what rates; docs/viewer.md). A
+    /// relative `viewer.save` is taken beside this file (the run's --out).
     #[arg(long)]
     launch: PathBuf,
-    /// Record everything into this .rrd file.
-    #[arg(long)]
-    save: Option<PathBuf>,
-    /// Serve the data over gRPC on this port, and the web viewer on `--web-port`.
-    #[arg(long)]
-    serve: Option<u16>,
-    /// The web viewer's HTTP port with `--serve` (0: none).
-    #[arg(long, default_value_t = 9090)]
-    web_port: u16,
-    /// Address to serve on.
-    #[arg(long, default_value = "127.0.0.1")]
-    bind: String,
-    /// Also send to a running viewer at this URL (e.g. rerun+http://127.0.0.1:9876/proxy).
-    #[arg(long)]
-    connect: Option<String>,
-    /// Start a local viewer (the `rerun` executable on PATH) and send to it.
-    #[arg(long)]
-    spawn: bool,
     /// Memory the gRPC server keeps for late viewers (oldest dropped first).
     #[arg(long, default_value = "512MiB")]
     server_memory: String,
-    /// Ticks of scalars per batch sent to the sinks.
-    #[arg(long, default_value_t = 100)]
-    batch: usize,
-    /// Display rate of the 3D arm, Hz.
-    #[arg(long, default_value_t = 30.0)]
-    arm_rate: f64,
-    /// Rate of the scalars sent to live viewers, Hz (every tick still goes
-    /// into the recording): a viewer drawing every tick of a 1 kHz 7-joint
-    /// arm falls behind.
-    #[arg(long, default_value_t = 100.0)]
-    display_rate: f64,
 }
 
 fn main() -> std::process::ExitCode {
@@ -97,47 +70,50 @@ fn stream(args: &Args, sinks: Vec<Box<dyn rerun::sink::LogSink>>) -> anyhow::Res
 }
 
 /// The recording, and the live sinks asked for (with the web viewer's server, kept alive).
-fn open_streams(args: &Args, n: usize, period: f64, currents: bool) -> anyhow::Result<(Vec<Out>, Option<impl Drop>)> {
+fn open_streams(
+    args: &Args,
+    v: &nm_config::ViewerSection,
+    n: usize,
+    period: f64,
+    currents: bool,
+) -> anyhow::Result<(Vec<Out>, Option<impl Drop>)> {
     let mut outs = Vec::new();
-    if let Some(path) = &args.save {
-        let sink = rerun::sink::FileSink::new(path).with_context(|| format!("cannot record to {}", path.display()))?;
-        outs.push(Out {
-            rec: stream(args, vec![Box::new(sink)])?,
-            cols: Columns::new(n, args.batch, currents),
-            every: 1,
-        });
+    let beside = args.launch.parent().unwrap_or(std::path::Path::new("."));
+    if let Some(path) = v.save.as_ref().map(|s| beside.join(s)) {
+        let sink = rerun::sink::FileSink::new(&path).with_context(|| format!("cannot record to {}", path.display()))?;
+        outs.push(Out { rec: stream(args, vec![Box::new(sink)])?, cols: Columns::new(n, v.batch, currents), every: 1 });
     }
     let mut live: Vec<Box<dyn rerun::sink::LogSink>> = Vec::new();
     let mut web = None;
-    if let Some(port) = args.serve {
+    if let Some(port) = v.serve.then_some(v.port) {
         let memory_limit =
             rerun::MemoryLimit::parse(&args.server_memory).map_err(|e| anyhow::anyhow!("--server-memory: {e}"))?;
         let options = rerun::ServerOptions { memory_limit, ..Default::default() };
-        let sink = rerun::grpc_server::GrpcServerSink::new(&args.bind, port, options)
-            .with_context(|| format!("cannot serve on {}:{port}", args.bind))?;
-        let url = format!("rerun+http://{}:{port}/proxy", args.bind);
+        let sink = rerun::grpc_server::GrpcServerSink::new(&v.bind, port, options)
+            .with_context(|| format!("cannot serve on {}:{port}", v.bind))?;
+        let url = format!("rerun+http://{}:{port}/proxy", v.bind);
         live.push(Box::new(sink));
-        if args.web_port > 0 {
+        if v.web_port > 0 {
             let config = rerun::web_viewer::WebViewerConfig {
-                bind_ip: args.bind.clone(),
-                web_port: args.web_port.into(),
+                bind_ip: v.bind.clone(),
+                web_port: v.web_port.into(),
                 connect_to: vec![url.clone()],
                 open_browser: false,
                 ..Default::default()
             };
             let server = rerun::serve_web_viewer(config)
-                .with_context(|| format!("cannot serve the web viewer on {}:{}", args.bind, args.web_port))?;
+                .with_context(|| format!("cannot serve the web viewer on {}:{}", v.bind, v.web_port))?;
             let encoded = percent_encoding::utf8_percent_encode(&url, percent_encoding::NON_ALPHANUMERIC);
-            println!("nm-logger: web viewer: http://{}:{}/?url={encoded}", args.bind, args.web_port);
+            println!("nm-logger: web viewer: http://{}:{}/?url={encoded}", v.bind, v.web_port);
             web = Some(server);
         }
         println!("nm-logger: serving {url} (rerun --connect {url})");
     }
-    if let Some(url) = &args.connect {
+    if let Some(url) = &v.connect {
         let uri = url.parse().map_err(|e| anyhow::anyhow!("--connect {url}: {e}"))?;
         live.push(Box::new(rerun::sink::GrpcSink::new(uri)));
     }
-    if args.spawn {
+    if v.spawn {
         let opts = rerun::SpawnOptions::default();
         rerun::spawn(&opts).context(
             "cannot start a local viewer (is the `rerun` executable on PATH? pip install rerun-sdk==0.36.3)",
@@ -146,15 +122,15 @@ fn open_streams(args: &Args, n: usize, period: f64, currents: bool) -> anyhow::R
         live.push(Box::new(rerun::sink::GrpcSink::new(url.parse().map_err(|e| anyhow::anyhow!("{url}: {e}"))?)));
     }
     if !live.is_empty() {
-        let every = ((1.0 / (period * args.display_rate)).round() as u64).max(1);
+        let every = ((1.0 / (period * v.display_rate)).round() as u64).max(1);
         println!(
             "nm-logger: live viewers get every {every}. tick ({:.0} Hz); the recording gets them all",
             1.0 / (period * every as f64)
         );
-        outs.push(Out { rec: stream(args, live)?, cols: Columns::new(n, args.batch, currents), every });
+        outs.push(Out { rec: stream(args, live)?, cols: Columns::new(n, v.batch, currents), every });
     }
     if outs.is_empty() {
-        bail!("nothing to do: give --save, --serve, --connect or --spawn");
+        bail!("{}: its [viewer] asks for nothing (save, serve, connect or spawn)", args.launch.display());
     }
     Ok((outs, web))
 }
@@ -346,10 +322,11 @@ fn describe_event(e: &ipc_types::MeshEvent) -> Option<(String, &'static str)> {
 fn run(args: &Args) -> anyhow::Result<()> {
     nm_runtime::install_stop_handler();
     nm_runtime::set_process_identity("nm-logger");
-    if args.batch == 0 || [args.arm_rate, args.display_rate].iter().any(|r| r.is_nan() || *r <= 0.0) {
-        bail!("--batch, --arm-rate and --display-rate must be positive");
-    }
     let launch = nm_runtime::load_launch(&args.launch)?;
+    let v = &launch.viewer;
+    if v.batch == 0 || [v.arm_rate, v.display_rate].iter().any(|r| r.is_nan() || *r <= 0.0) {
+        bail!("{}: viewer.batch, viewer.arm_rate and viewer.display_rate must be positive", args.launch.display());
+    }
     let robot = launch.robot();
     let chain = robot.chain().map_err(|e| anyhow::anyhow!("robot {}: {e}", robot.name))?;
     let limits = robot.effort_limits();
@@ -358,7 +335,7 @@ fn run(args: &Args) -> anyhow::Result<()> {
     let mut trajectory = launch.trajectory();
     let n = launch.joint.len();
     let currents = launch.plant.backend == nm_config::Backend::Anat;
-    let (mut outs, _web) = open_streams(args, n, launch.run.period, currents)?;
+    let (mut outs, _web) = open_streams(args, v, n, launch.run.period, currents)?;
     for o in &outs {
         send_static(&o.rec, n, currents)?;
         layout::send(&o.rec, n, currents)?;
@@ -371,7 +348,7 @@ fn run(args: &Args) -> anyhow::Result<()> {
     // Subscribed: tell the launcher, which waits for this before the first tick.
     let _announcement = mesh.announce(ipc_types::process_kind::LOGGER, 0)?;
     println!("nm-logger: watching mesh {} ({n} joints)", args.mesh);
-    let arm_every = Duration::from_secs_f64(1.0 / args.arm_rate);
+    let arm_every = Duration::from_secs_f64(1.0 / v.arm_rate);
     let (mut last_arm, mut next_tick, mut lost, mut done) = (Instant::now() - arm_every, None::<u64>, 0u64, false);
     let mut origins = vec![[0.0; 3]; n];
     let mut reference = vec![0.0; n];
@@ -399,7 +376,7 @@ fn run(args: &Args) -> anyhow::Result<()> {
             for o in outs.iter_mut().filter(|o| s.tick % o.every == 0) {
                 o.cols.push(&s, &reference, &limits);
                 // A batch spans `batch` mesh ticks on every stream, so live viewers stay as current as the recording.
-                if o.cols.len() as u64 >= (args.batch as u64 / o.every).max(1) {
+                if o.cols.len() as u64 >= (v.batch as u64 / o.every).max(1) {
                     o.cols.send(&o.rec)?;
                 }
             }

@@ -549,36 +549,16 @@ impl<'a> Launcher<'a> {
     /// until it is subscribed, so it sees tick 0. It is never required: if it
     /// cannot start, the run goes on without it and says so.
     fn start_logger(&mut self) -> anyhow::Result<Option<MeshChild>> {
-        let v = &self.launch.viewer;
         let exe = std::env::current_exe().context("cannot find the neuromesh executable")?;
         let program = exe.with_file_name("nm-logger");
         if !program.exists() {
             eprintln!("neuromesh: the logger is not built ({} is missing): `cargo build --release -p nm-logger`; running without a viewer or recording", program.display());
             return Ok(None);
         }
-        let mut a: Vec<String> =
+        // The viewer settings travel as they are, in the resolved launch
+        // file's [viewer] (a relative `save` is beside it, in --out).
+        let a: Vec<String> =
             vec!["--mesh".into(), self.name.clone(), "--launch".into(), self.resolved.display().to_string()];
-        a.extend([
-            "--batch".into(),
-            v.batch.to_string(),
-            "--arm-rate".into(),
-            v.arm_rate.to_string(),
-            "--bind".into(),
-            v.bind.clone(),
-        ]);
-        a.extend(["--display-rate".into(), v.display_rate.to_string()]);
-        if let Some(save) = &v.save {
-            a.extend(["--save".into(), self.args.out.join(save).display().to_string()]);
-        }
-        if v.serve {
-            a.extend(["--serve".into(), v.port.to_string(), "--web-port".into(), v.web_port.to_string()]);
-        }
-        if let Some(url) = &v.connect {
-            a.extend(["--connect".into(), url.clone()]);
-        }
-        if v.spawn {
-            a.push("--spawn".into());
-        }
         let mut child = spawn_program("logger", &program, &a)?;
         let (watch, sup) = (&self.watch, &mut self.sup);
         let up = wait_for(Duration::from_secs(20), sleep_for(Duration::from_millis(5)), || {
