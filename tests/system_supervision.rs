@@ -265,12 +265,13 @@ fn fifty_kill_restart_cycles_leak_nothing_and_every_joint_still_tracks() {
             mse_last / undisturbed
         );
         assert!(controlled >= 396, "joint {} not under its controller at the end", j + 1);
-        // Measured over eight runs, 2026-12-19: joint 1 1.3e-7 to 8.7e-7
+        // Measured over sixteen runs, 2026-12-19: joint 1 1.1e-7 to 1.3e-6
         // (x24 to x259 the undisturbed run's same ticks: 2 s after the last
-        // of 50 warm restarts it has not re-converged), joint 2 2.6e-7 to
-        // 3.5e-7 (x1.5 to x2.6); twice the worst bounds each (the published
-        // figures it was held to were 8.3e-6 and 1.5e-3).
-        let bound = [1.75e-6, 7.0e-7][j];
+        // of 50 warm restarts it has not re-converged), joint 2 4.4e-8 to
+        // 2.3e-6 (the spread is the kills' random timing); twice the worst
+        // bounds each (the published figures it was held to were 8.3e-6
+        // and 1.5e-3).
+        let bound = [2.65e-6, 4.5e-6][j];
         assert!(
             mse_last <= bound,
             "joint {} not tracking at the end: MSE {mse_last:e} above {bound:e} ({undisturbed:e} undisturbed)",
