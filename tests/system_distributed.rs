@@ -142,8 +142,8 @@ fn realtime_check(a: &Ended, b: &Ended, ticks: u64) -> Result<String, String> {
             line as i64 - 1
         ));
     }
-    let misses: Vec<u64> =
-        (0..2).map(|j| json(&a.out, "results.json")[j]["deadline_misses"].as_u64().unwrap_or(0)).collect();
+    let results = json(&a.out, "results.json");
+    let misses: Vec<u64> = (0..2).map(|j| results[j]["deadline_misses"].as_u64().unwrap_or(0)).collect();
     Ok(format!("{sent} commands of joint 2 sent and arrived; misses {misses:?}; one host's run up to tick {first_miss} of {ticks}"))
 }
 

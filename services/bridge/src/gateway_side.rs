@@ -308,11 +308,9 @@ fn write_round_trips(out: &Path, remote: &[u32], h: &[nm_runtime::Histogram], ca
             (j.to_string(), v)
         })
         .collect();
-    let path = out.join("bridge.json");
-    let commands_in: serde_json::Map<String, serde_json::Value> =
-        remote.iter().zip(carried).map(|(j, n)| (j.to_string(), serde_json::json!(n))).collect();
-    let text = serde_json::json!({ "remote_round_trip_us": per_joint, "remote_commands_in": commands_in }).to_string();
-    if let Err(e) = std::fs::write(&path, text + "\n") {
-        eprintln!("bridge: cannot write {}: {e}", path.display());
-    }
+    let commands_in = crate::per_joint_counts(remote, carried);
+    crate::write_report(
+        out,
+        serde_json::json!({ "remote_round_trip_us": per_joint, "remote_commands_in": commands_in }),
+    );
 }

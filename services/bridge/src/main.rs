@@ -50,6 +50,25 @@ pub struct Args {
     pub key: String,
 }
 
+/// Per joint, a count: `{"2": 1540, …}`.
+fn per_joint_counts(joints: &[u32], counts: &[u64]) -> serde_json::Value {
+    joints
+        .iter()
+        .zip(counts)
+        .map(|(j, n)| (j.to_string(), serde_json::json!(n)))
+        .collect::<serde_json::Map<_, _>>()
+        .into()
+}
+
+/// Write this bridge's `bridge.json` into its run directory `out`, which
+/// its host's launcher reads into run.json or host.json once it has ended.
+fn write_report(out: &std::path::Path, report: serde_json::Value) {
+    let path = out.join("bridge.json");
+    if let Err(e) = std::fs::write(&path, report.to_string() + "\n") {
+        eprintln!("bridge: cannot write {}: {e}", path.display());
+    }
+}
+
 fn main() -> std::process::ExitCode {
     let args = Args::parse();
     nm_runtime::exit_code("nm-bridge", run(&args))

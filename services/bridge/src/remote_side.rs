@@ -163,13 +163,7 @@ fn drop_every() -> Option<u64> {
 /// puts them into host.json as `commands_out`; the gateway's host counts
 /// what arrived, `remote_commands_in`).
 fn write_commands_out(out: &std::path::Path, local: &[u32], carried: &[u64]) {
-    let per_joint: serde_json::Map<String, serde_json::Value> =
-        local.iter().zip(carried).map(|(j, n)| (j.to_string(), serde_json::json!(n))).collect();
-    let path = out.join("bridge.json");
-    let text = serde_json::json!({ "commands_out": per_joint }).to_string();
-    if let Err(e) = std::fs::write(&path, text + "\n") {
-        eprintln!("bridge: cannot write {}: {e}", path.display());
-    }
+    crate::write_report(out, serde_json::json!({ "commands_out": crate::per_joint_counts(local, carried) }));
 }
 
 /// The controllers here → the gateway's host: their commands (woken by

@@ -398,9 +398,8 @@ impl<'a> Launcher<'a> {
         let (joints, mut run) =
             self.rec.finish(self.launch, &self.name, &self.sup.joint_restarts(self.launch.joint.len()))?;
         if self.share.is_some() {
-            // The bridge's round trips of the remote joints (written as it ended).
-            let bridge = std::fs::read_to_string(self.args.out.join("bridge.json")).ok();
-            let v = bridge.and_then(|t| serde_json::from_str::<serde_json::Value>(&t).ok());
+            // The bridge's round trips of the remote joints and the commands that arrived.
+            let v = self.bridge_report();
             run.remote_round_trip_us = v.as_ref().map(|v| v["remote_round_trip_us"].clone());
             run.remote_commands_in = v.map(|v| v["remote_commands_in"].clone());
         }
@@ -444,9 +443,8 @@ impl<'a> Launcher<'a> {
             .map(|p| serde_json::json!({ "joint": p.joint, "restarts": p.restarts, "last_fault": p.last_fault }))
             .collect();
         // What this host's bridge took of its controllers' commands to send
-        // (written as it ended; the gateway's host counts what arrived).
-        let bridge = std::fs::read_to_string(self.args.out.join("bridge.json")).ok();
-        let bridge = bridge.and_then(|t| serde_json::from_str::<serde_json::Value>(&t).ok());
+        // (the gateway's host counts what arrived).
+        let bridge = self.bridge_report();
         let part = serde_json::json!({
             "host": share.host,
             "commands_out": bridge.map(|b| b["commands_out"].clone()),
@@ -460,6 +458,12 @@ impl<'a> Launcher<'a> {
             .with_context(|| format!("cannot write {}", path.display()))?;
         println!("host part: {}", path.display());
         outcome.map(|_| ())
+    }
+
+    /// The bridge's `bridge.json` in the run directory, written as it ended (None: none, or unreadable).
+    fn bridge_report(&self) -> Option<serde_json::Value> {
+        let text = std::fs::read_to_string(self.args.out.join("bridge.json")).ok()?;
+        serde_json::from_str(&text).ok()
     }
 
     /// Stop every process still running, in order; the virtual device's exit
