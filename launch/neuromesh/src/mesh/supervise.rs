@@ -61,6 +61,29 @@ pub struct HostShare {
 /// A process up this long is stable again: its next restart waits the initial back-off.
 const STABLE_NS: u64 = 10_000_000_000;
 
+/// The restart rules, apart from the process and the clock (so they are
+/// tested in-process). A process its policy wants back exited, up `up_ns`
+/// since its last start and restarted `restarts` times so far; `backoff` is
+/// its back-off (s). Returns the wait before its restart (s), `backoff` moved
+/// on to the next one's, or None once `restarts` has reached the limit. Up
+/// over [`STABLE_NS`], it waits the initial back-off again.
+fn restart_wait(policy: &Restart, restarts: u32, up_ns: u64, backoff: &mut f64) -> Option<f64> {
+    if restarts >= policy.limit {
+        return None;
+    }
+    if up_ns > STABLE_NS {
+        *backoff = policy.backoff;
+    }
+    let wait = *backoff;
+    *backoff = doubled(wait, policy);
+    Some(wait)
+}
+
+/// The back-off after `b`: twice as long, up to `max_backoff`.
+fn doubled(b: f64, policy: &Restart) -> f64 {
+    (b * 2.0).min(policy.max_backoff).max(policy.backoff)
+}
+
 /// What the supervisor saw happen.
 pub enum Happening {
     /// The gateway finished its run (Ok) or failed (Err: its exit).
@@ -243,7 +266,9 @@ impl Supervisor {
             p.state = process_state::STOPPED; // a clean end (after the last tick)
             return None;
         }
-        if !wanted || p.restarts >= p.policy.limit {
+        let up_ns = now.saturating_sub(p.started_ns);
+        let wait = if wanted { restart_wait(&p.policy, p.restarts, up_ns, &mut p.backoff) } else { None };
+        let Some(wait) = wait else {
             p.state = process_state::STOPPED;
             let why = if wanted {
                 format!("restart limit {} reached", p.policy.limit)
@@ -251,12 +276,7 @@ impl Supervisor {
                 "restart policy never".to_string()
             };
             return Some(Happening::Fatal(format!("{} stopped ({}): {why}", p.name, p.last_fault)));
-        }
-        if now.saturating_sub(p.started_ns) > STABLE_NS {
-            p.backoff = p.policy.backoff;
-        }
-        let wait = p.backoff;
-        p.backoff = (p.backoff * 2.0).min(p.policy.max_backoff).max(p.policy.backoff);
+        };
         p.restart_at = Some(now + (wait * 1e9) as u64);
         p.state = process_state::BACKOFF;
         Some(Happening::Exited {
@@ -292,7 +312,7 @@ impl Supervisor {
         let r = &p.policy;
         let budget = match r.policy {
             RestartPolicy::Never => 0.0,
-            _ => (0..r.limit).fold((0.0, r.backoff), |(t, b), _| (t + b, (b * 2.0).min(r.max_backoff))).0,
+            _ => (0..r.limit).fold((0.0, r.backoff), |(t, b), _| (t + b, doubled(b, r))).0,
         };
         let lost = (now - since) as f64 * 1e-9;
         (lost >= budget || p.restarts > r.limit).then(|| {
@@ -428,3 +448,6 @@ impl Proc {
         }
     }
 }
+
+#[cfg(test)]
+mod tests;
