@@ -121,24 +121,120 @@ struct Generator {
 }
 
 impl Generator {
-    /// With the plant at tick k: if fewer than half the lead is left, publish up
+    /// With the plant at tick k: if no more than half the lead is left, publish up
     /// to k + LEAD and wake the controllers once.
     fn top_up(&mut self, k: u64, outs: &[JointOut]) -> anyhow::Result<()> {
-        let target = (k + REFERENCE_LEAD).min(self.end);
-        if self.next >= target || self.next > k + REFERENCE_LEAD / 2 {
+        let due = self.take_due(k);
+        if due.is_empty() {
             return Ok(());
         }
-        for tick in self.next..target {
+        for tick in due {
             for (j, out) in outs.iter().enumerate() {
-                let x1d = self.tr.window(j, tick, self.period).expect("joint count checked at start");
-                let w = ReferenceWindow { tick, x1d, joint: j as u32 + 1, _reserved: 0 };
-                out.publisher.send_copy(w).with_context(|| format!("reference: joint {} send", j + 1))?;
+                out.publisher
+                    .send_copy(self.window(j, tick))
+                    .with_context(|| format!("reference: joint {} send", j + 1))?;
             }
         }
-        self.next = target;
         for (j, out) in outs.iter().enumerate() {
             out.wake.notify().with_context(|| format!("reference: wake joint {}", j + 1))?;
         }
         Ok(())
+    }
+
+    /// The ticks whose windows go out with the plant at tick k, `next` moved
+    /// past them: once no more than half the lead is left, from `next` up to
+    /// k + LEAD (at most `end`); none before.
+    fn take_due(&mut self, k: u64) -> std::ops::Range<u64> {
+        let target = (k + REFERENCE_LEAD).min(self.end);
+        if self.next >= target || self.next > k + REFERENCE_LEAD / 2 {
+            return self.next..self.next;
+        }
+        let due = self.next..target;
+        self.next = target;
+        due
+    }
+
+    /// Joint j's (0-based) window of `tick`.
+    fn window(&self, j: usize, tick: u64) -> ReferenceWindow {
+        let x1d = self.tr.window(j, tick, self.period).expect("joint count checked at start");
+        ReferenceWindow { tick, x1d, joint: j as u32 + 1, _reserved: 0 }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    const LEAD: u64 = REFERENCE_LEAD;
+    const PERIOD: f64 = 0.001;
+
+    fn generator(start: u64, end: u64) -> Generator {
+        Generator { tr: Trajectory::two_dof(), period: PERIOD, end, next: start }
+    }
+
+    /// The ticks published as the plant reports `ticks` in turn (the first
+    /// one the start, as `run` tops up before its loop), each look checked
+    /// against the lead: a top-up only once no more than half of it is left,
+    /// and then to exactly LEAD ahead (short only at the end); never less
+    /// than half of it ahead after a look, never more than all of it.
+    fn follow(g: &mut Generator, ticks: impl IntoIterator<Item = u64>) -> Vec<u64> {
+        let mut out = Vec::new();
+        for k in ticks {
+            let due = g.take_due(k);
+            assert_eq!(due.end, g.next, "plant at {k}: next moved past what went out");
+            if !due.is_empty() {
+                assert!(due.start <= k + LEAD / 2, "plant at {k}: topped up with {} left", due.start - k);
+                assert_eq!(due.end, (k + LEAD).min(g.end), "plant at {k}: topped up to the whole lead");
+            }
+            assert!(g.next == g.end || g.next > k + LEAD / 2, "plant at {k}: only {} ahead", g.next - k);
+            assert!(g.next <= k + LEAD, "plant at {k}: {} ahead, over the lead", g.next - k);
+            out.extend(due);
+        }
+        out
+    }
+
+    #[test]
+    fn the_start_publishes_the_whole_lead_and_nothing_more_until_half_is_gone() {
+        let mut g = generator(0, u64::MAX);
+        assert_eq!(g.take_due(0), 0..LEAD);
+        for k in 0..LEAD / 2 {
+            assert!(g.take_due(k).is_empty(), "plant at {k}: {} windows ahead, over half the lead", LEAD - k);
+        }
+        // Half the lead left: topped up to the full lead in one chunk.
+        assert_eq!(g.take_due(LEAD / 2), LEAD..LEAD / 2 + LEAD);
+        assert!(g.take_due(LEAD / 2).is_empty(), "the same tick again: nothing twice");
+    }
+
+    #[test]
+    fn every_tick_goes_out_once_in_order_however_the_plant_advances() {
+        let end = 5000;
+        // Steps of 1, of a few, of exactly half the lead, of more than the
+        // whole lead (a plant that ran ahead: the windows it passed go out
+        // late rather than never), and a step that reports the same tick again.
+        for step in [1, 7, LEAD / 2, LEAD / 2 + 1, LEAD + 44, 3 * LEAD] {
+            let mut g = generator(0, end);
+            let ticks = (0..end).step_by(step as usize).flat_map(|k| [k, k]);
+            let out = follow(&mut g, ticks.chain([end]));
+            assert_eq!(out, (0..end).collect::<Vec<_>>(), "plant steps of {step}");
+        }
+    }
+
+    #[test]
+    fn a_resumed_generator_starts_at_the_plant_and_stops_at_the_end() {
+        let (start, end) = (1000, 1300);
+        let mut g = generator(start, end);
+        let out = follow(&mut g, start..=end + 10);
+        assert_eq!(out, (start..end).collect::<Vec<_>>());
+        assert_eq!(g.next, end);
+    }
+
+    #[test]
+    fn a_window_is_its_tick_and_the_two_after() {
+        let g = generator(0, u64::MAX);
+        for (j, tick) in [(0, 0), (1, 417)] {
+            let w = g.window(j, tick);
+            let x = |i: u64| g.tr.position(j, (tick + i) as f64 * PERIOD).unwrap();
+            assert_eq!((w.tick, w.joint, w.x1d), (tick, j as u32 + 1, [x(0), x(1), x(2)]));
+        }
     }
 }
