@@ -42,6 +42,11 @@ struct Run {
 
 impl Run {
     fn start(tag: &str, extra: &[&str], timeout: Duration) -> Self {
+        Self::start_with(tag, extra, &[], timeout)
+    }
+
+    /// [`Run::start`] with environment variables for the mesh's processes.
+    fn start_with(tag: &str, extra: &[&str], env: &[(&str, &str)], timeout: Duration) -> Self {
         let mesh = unique(tag);
         let out = std::env::temp_dir().join(format!("neuromesh-test-{mesh}"));
         let child = Command::new(neuromesh())
@@ -49,6 +54,7 @@ impl Run {
             .args(["run", "launch/two_dof.toml", "--clock", "lockstep", "--quiet", "--mesh", &mesh, "--out"])
             .arg(&out)
             .args(extra)
+            .envs(env.iter().copied())
             .stdin(Stdio::null())
             .stdout(Stdio::piped())
             .stderr(Stdio::inherit())
@@ -114,6 +120,22 @@ fn rows_per_entity(rrd: &std::path::Path) -> HashMap<String, usize> {
         }
     }
     rows
+}
+
+/// The texts of the recording's `/events` (TextLog), in the order logged.
+fn event_texts(rrd: &std::path::Path) -> Vec<String> {
+    let file = std::fs::File::open(rrd).unwrap_or_else(|e| panic!("{}: {e}", rrd.display()));
+    let mut texts = vec![];
+    for msg in DecoderApp::decode_lazy(std::io::BufReader::new(file)) {
+        let LogMsg::ArrowMsg(store, arrow) = msg.unwrap_or_else(|e| panic!("{}: {e}", rrd.display())) else { continue };
+        let chunk = Chunk::from_arrow_msg(&arrow).expect("a chunk");
+        if store.kind() != rerun::StoreKind::Recording || chunk.entity_path().to_string() != "/events" {
+            continue;
+        }
+        let text = rerun::TextLog::descriptor_text().component;
+        texts.extend(chunk.iter_slices::<String>(text).flatten().map(|t| t.to_string()));
+    }
+    texts
 }
 
 /// The blueprint stored in the recording: (blueprint entity paths, activation commands for it).
@@ -191,4 +213,42 @@ fn killing_the_logger_mid_run_leaves_the_control_unaffected() {
         assert_eq!(b[j]["deadline_misses"].as_u64(), Some(0));
     }
     assert_eq!(ipc_types::mesh::count_mesh_files(&run.mesh), 0);
+}
+
+/// A controller that rejects its measurements (an encoder spike: 1000 rad
+/// added to joint 2's reading on ticks 400-404, far outside its
+/// plausibility box) is reported: its count in results.json, the first and
+/// last tick of the run in events.log, both as events in the recording.
+#[test]
+fn a_rejected_measurement_shows_in_the_results_the_events_log_and_the_viewer() {
+    let rrd = std::env::temp_dir().join(format!("{}.rrd", unique("spike")));
+    let mut run = Run::start_with(
+        "spike",
+        &["--duration", "2", "--save", &rrd.display().to_string()],
+        &[("NEUROMESH_FAULT_ENCODER_SPIKE", "2@400@5")],
+        Duration::from_secs(120),
+    );
+    let (ok, stdout) = run.wait(|_| {});
+    assert!(ok, "run failed:\n{stdout}");
+    let r = results(&run.out);
+    let count = |key: &str| -> Vec<u64> { (0..2).map(|j| r[j][key].as_u64().unwrap()).collect() };
+    assert_eq!(count("measurements_rejected"), [0, 5], "{r}");
+    assert_eq!(count("no_reference"), [0, 0], "{r}");
+    let log = std::fs::read_to_string(run.out.join("events.log")).unwrap();
+    println!("{log}");
+    assert!(log.contains("joint 2: from tick 400, measurement rejected"), "{log}");
+    assert!(log.contains("joint 2: measurements rejected on 5 ticks, 400 to 404; normal again"), "{log}");
+    assert!(!log.contains("joint 1: from tick"), "{log}");
+    let texts = event_texts(&rrd);
+    println!("viewer events: {texts:?}");
+    assert!(texts.iter().any(|t| t.starts_with("joint 2: from tick 400, measurement rejected")), "{texts:?}");
+    assert!(
+        texts.iter().any(|t| t.starts_with("joint 2: normal again after 5 ticks to tick 404 of: measurement rejected")),
+        "{texts:?}"
+    );
+    // Held, not learned from: joint 2 still tracks (its MSE a fraction of
+    // the published figure, as without the spike).
+    let mse = r[1]["mse"].as_f64().unwrap();
+    assert!(mse < r[1]["published_mse"].as_f64().unwrap(), "{r}");
+    let _ = std::fs::remove_file(&rrd);
 }

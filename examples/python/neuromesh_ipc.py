@@ -47,6 +47,8 @@ class PlantState(ctypes.Structure):
         ("dq_meas", F64s),
         ("u", F64s),
         ("chi1", F64s),
+        ("chi2", F64s),
+        ("surface", F64s),
         ("ident_error", F64s),
         ("trace_p", F64s),
         ("weight_norm", F64s),
@@ -54,13 +56,14 @@ class PlantState(ctypes.Structure):
         ("misses", U32s),
         ("bad_replies", U32s),
         ("mode", ctypes.c_uint8 * MAX_JOINTS),
+        ("status", ctypes.c_uint8 * MAX_JOINTS),
         ("joints", ctypes.c_uint32),
         ("flags", ctypes.c_uint32),
     ]
 
     @staticmethod
     def type_name():
-        return "neuromesh.PlantState.v5"
+        return "neuromesh.PlantState.v6"
 
 
 class MotionRequest(ctypes.Structure):

@@ -77,12 +77,26 @@ pub mod command_status {
     pub const MEASUREMENT_REJECTED: u32 = 1;
     /// The controller had no reference for this tick and held its previous output.
     pub const NO_REFERENCE: u32 = 2;
+    /// [`super::PlantState::status`]: no command of this tick came in (the
+    /// joint's fallback ran).
+    pub const NO_COMMAND: u32 = 255;
+
+    /// The status in words (events.log, the viewer).
+    pub fn describe(status: u32) -> &'static str {
+        match status {
+            OK => "computed from its measurement",
+            MEASUREMENT_REJECTED => "measurement rejected (implausible or not finite): output held, nothing learned",
+            NO_REFERENCE => "no reference window in time: output held, nothing learned",
+            NO_COMMAND => "no command",
+            _ => "unknown status",
+        }
+    }
 }
 
 /// Controller i → gateway (and observers): the torque for tick k with diagnostics.
 #[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
 #[repr(C)]
-#[type_name("neuromesh.JointCommand.v1")]
+#[type_name("neuromesh.JointCommand.v2")]
 pub struct JointCommand {
     /// The tick this command answers.
     pub tick: u64,
@@ -92,8 +106,6 @@ pub struct JointCommand {
     pub chi1: f64,
     /// Identifier estimate chi2(k) of the velocity (DNBC); NaN where the scheme has none.
     pub chi2: f64,
-    /// Tracking error x1(k) - x1d(k) as the controller saw it.
-    pub tracking_error: f64,
     /// Identification error of the position block x1(k) - chi1(k).
     pub ident_error: f64,
     /// Sliding surface / second-block error.
@@ -118,7 +130,6 @@ impl JointCommand {
             u,
             chi1: nan,
             chi2: nan,
-            tracking_error: nan,
             ident_error: nan,
             surface: nan,
             trace_p: nan,
@@ -146,7 +157,7 @@ pub mod joint_mode {
 /// computed off the critical path by whoever subscribes.
 #[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
 #[repr(C)]
-#[type_name("neuromesh.PlantState.v5")]
+#[type_name("neuromesh.PlantState.v6")]
 pub struct PlantState {
     /// Tick k; the state is the one at t = k T, before `u` was applied.
     pub tick: u64,
@@ -173,6 +184,10 @@ pub struct PlantState {
     pub u: [f64; MAX_JOINTS],
     /// The controllers' identifier estimate chi1(k) (NaN under fallback or without identifier).
     pub chi1: [f64; MAX_JOINTS],
+    /// The controllers' identifier estimate chi2(k) of the velocity (NaN as chi1).
+    pub chi2: [f64; MAX_JOINTS],
+    /// The controllers' sliding surface / second-block error (NaN under fallback).
+    pub surface: [f64; MAX_JOINTS],
     /// The controllers' identification error (NaN under fallback or without identifier).
     pub ident_error: [f64; MAX_JOINTS],
     /// EKF health: trace of the covariance P, and the weight vector's norm (NaN under fallback).
@@ -187,6 +202,9 @@ pub struct PlantState {
     pub bad_replies: [u32; MAX_JOINTS],
     /// [`joint_mode`] per joint for this tick.
     pub mode: [u8; MAX_JOINTS],
+    /// The [`command_status`] of each joint's command this tick
+    /// (`NO_COMMAND` where none came in).
+    pub status: [u8; MAX_JOINTS],
     /// Number of joints in use.
     pub joints: u32,
     /// [`state_flags`] bits (LAST_TICK on the final tick).
@@ -232,6 +250,8 @@ impl PlantState {
             dq_meas: [0.0; MAX_JOINTS],
             u: [0.0; MAX_JOINTS],
             chi1: [f64::NAN; MAX_JOINTS],
+            chi2: [f64::NAN; MAX_JOINTS],
+            surface: [f64::NAN; MAX_JOINTS],
             ident_error: [f64::NAN; MAX_JOINTS],
             trace_p: [f64::NAN; MAX_JOINTS],
             weight_norm: [f64::NAN; MAX_JOINTS],
@@ -239,6 +259,7 @@ impl PlantState {
             misses: [0; MAX_JOINTS],
             bad_replies: [0; MAX_JOINTS],
             mode: [joint_mode::CONTROLLER; MAX_JOINTS],
+            status: [command_status::NO_COMMAND as u8; MAX_JOINTS],
             joints: joints as u32,
             flags: 0,
         }
@@ -281,6 +302,11 @@ pub mod event_kind {
     pub const HOST_LOST: u32 = 11;
     /// Another host's bridge is reachable (again); fields as [`HOST_LOST`].
     pub const HOST_UP: u32 = 12;
+    /// A joint's controller answered with a status other than OK (value:
+    /// the [`super::command_status`]; tick: the first such tick; detail 0),
+    /// or such a run of ticks ended (tick: its last; detail: its length in
+    /// ticks). Published by the launcher, from plant/state.
+    pub const CONTROLLER_STATUS: u32 = 13;
 }
 
 /// The gains `ctl set` may change, by code (the code is the index + 1):

@@ -104,7 +104,7 @@ impl Wire for JointState {
 }
 
 impl Wire for JointCommand {
-    const LEN: usize = 1 + 8 + 8 * 8 + 2 * 4;
+    const LEN: usize = 1 + 8 + 7 * 8 + 2 * 4;
     const TAG: u8 = 2;
     fn encode(&self, out: &mut [u8]) {
         Put::new(out, Self::TAG)
@@ -112,7 +112,6 @@ impl Wire for JointCommand {
             .f64(self.u)
             .f64(self.chi1)
             .f64(self.chi2)
-            .f64(self.tracking_error)
             .f64(self.ident_error)
             .f64(self.surface)
             .f64(self.trace_p)
@@ -127,7 +126,6 @@ impl Wire for JointCommand {
             u: g.f64(),
             chi1: g.f64(),
             chi2: g.f64(),
-            tracking_error: g.f64(),
             ident_error: g.f64(),
             surface: g.f64(),
             trace_p: g.f64(),
@@ -205,7 +203,6 @@ mod tests {
         round(JointCommand {
             chi1: 0.1,
             chi2: 0.2,
-            tracking_error: 0.3,
             ident_error: 0.4,
             surface: 0.5,
             trace_p: 1e9,

@@ -218,6 +218,9 @@ pub struct Series {
     pub mode: Vec<Vec<u8>>,
     /// 1 where the joint's command missed the tick's deadline.
     pub miss: Vec<Vec<u8>>,
+    /// 1 where the joint's reply over a hardware link was bad (its reading
+    /// held); all 0 for a run without `bad` columns (a simulated plant).
+    pub bad: Vec<Vec<u8>>,
 }
 
 /// The time series of a finished run with `joints` joints.
@@ -227,6 +230,8 @@ pub fn series(out: &std::path::Path, joints: usize) -> Series {
     let miss_col: Vec<usize> = (1..=joints)
         .map(|j| header.iter().position(|h| *h == format!("miss{j}")).expect("a miss column per joint"))
         .collect();
+    let bad_col: Vec<Option<usize>> =
+        (1..=joints).map(|j| header.iter().position(|h| *h == format!("bad{j}"))).collect();
     let per_joint = || vec![vec![]; joints];
     let mut s = Series {
         t: vec![],
@@ -236,6 +241,7 @@ pub fn series(out: &std::path::Path, joints: usize) -> Series {
         u: per_joint(),
         mode: vec![vec![]; joints],
         miss: vec![vec![]; joints],
+        bad: vec![vec![]; joints],
     };
     for line in text.lines().skip(1) {
         let v: Vec<f64> = line.split(',').map(|x| x.parse().unwrap_or(f64::NAN)).collect();
@@ -248,6 +254,7 @@ pub fn series(out: &std::path::Path, joints: usize) -> Series {
             s.u[j].push(v[c + 3]);
             s.mode[j].push(v[c + 4] as u8);
             s.miss[j].push(v[miss_col[j]] as u8);
+            s.bad[j].push(bad_col[j].map_or(0, |c| v[c] as u8));
         }
     }
     s
@@ -287,6 +294,9 @@ pub struct Expected {
     pub ident_mse: Vec<f64>,
     pub saturated: Vec<f64>,
     pub mean_du: Vec<f64>,
+    /// A realtime entry's worst MSE over many runs (`mse_max`; their
+    /// learning takes different paths: a 3x spread), if it has one.
+    pub mse_max: Option<Vec<f64>>,
 }
 
 /// The expected figures of `name` (the launch file's stem, e.g. "two_dof").
@@ -304,7 +314,13 @@ pub fn expected(name: &str) -> Expected {
             .map(|v| v.as_float().unwrap_or_else(|| panic!("{}: [{name}] {key}: {v} is not a number", path.display())))
             .collect()
     };
-    Expected { mse: list("mse"), ident_mse: list("ident_mse"), saturated: list("saturated"), mean_du: list("mean_du") }
+    Expected {
+        mse: list("mse"),
+        ident_mse: list("ident_mse"),
+        saturated: list("saturated"),
+        mean_du: list("mean_du"),
+        mse_max: entry.get("mse_max").map(|_| list("mse_max")),
+    }
 }
 
 /// What a run's figures are held to.
@@ -320,7 +336,9 @@ pub enum Against {
     Nominal,
     /// A realtime run against the virtual ANAT (the serial link's bad
     /// replies vary from run to run: 29-330 in four runs on one machine):
-    /// MSE within 3x both ways; the identifier's MSE at most 10x the median
+    /// MSE at most twice the worst of many runs (`mse_max`; the learning
+    /// takes different paths from run to run, whatever the bad replies: 3x
+    /// apart in twelve runs) and at least a third of the expected; the identifier's MSE at most 10x the median
     /// of those runs (they spanned 6x); the effort within the SPEC §8 rule
     /// (their worst mean |du|, 2.5 %, is half of it).
     Realtime,
@@ -367,10 +385,20 @@ pub fn check_complete_run(
             assert!(mse > 0.0 && mse <= p, "{who}: mse {mse:e} vs published {p:e}");
         }
         match against {
-            Against::Expected | Against::Realtime => assert!(
+            Against::Expected => assert!(
                 mse <= 3.0 * e && mse >= e / 3.0,
                 "{who}: mse {mse:e} is not within 3x of the expected {e:e} (tests/expected.toml)"
             ),
+            Against::Realtime => {
+                let worst = want.mse_max.as_ref().map_or(e, |m| m[j]);
+                assert!(
+                    mse <= 2.0 * worst && mse >= e / 3.0,
+                    "{who}: mse {mse:e} outside [{:e}, {:e}]: a third of the expected {e:e}, twice the worst \
+                     {worst:e} (tests/expected.toml)",
+                    e / 3.0,
+                    2.0 * worst
+                )
+            }
             Against::Nominal => {
                 assert!(mse <= 3.0 * e, "{who}: mse {mse:e} is above 3x the nominal {e:e} (tests/expected.toml)")
             }

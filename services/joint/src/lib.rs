@@ -104,7 +104,8 @@ pub fn run(args: &Args) -> anyhow::Result<()> {
     // tick's wake-up (seen: every run's tick 0 waited the 100 ms timeout).
     let seen = ports.tick_sequence();
     let _announcement = mesh.announce(process_kind::JOINT, args.joint)?;
-    let result = serve(&ports, seen, refs, Stepper::new(controller, args.joint), writer.map(|w| (w, every)));
+    let stepper = Stepper::new(controller, args.joint);
+    let result = serve(&ports, seen, refs, stepper, writer.map(|w| (w, every)), reference_wait(&launch));
     knobs.leave();
     result
 }
@@ -182,6 +183,19 @@ const REFERENCES_PER_STEP: usize = 4;
 /// waits at most 16 ms, and the tick path saves a server receive per step.
 const TUNE_EVERY: u64 = 16;
 
+/// How long a state waits for its reference window before the controller
+/// answers it without one (held torque, NO_REFERENCE): in realtime half the
+/// deadline, so the held torque still makes it; in lockstep a quarter of
+/// the watchdog, so a reference generator being restarted does not stop
+/// the mesh.
+fn reference_wait(launch: &nm_config::Launch) -> std::time::Duration {
+    let s = match launch.run.clock {
+        nm_config::ClockMode::Realtime => launch.run.deadline * launch.run.period / 2.0,
+        nm_config::ClockMode::Lockstep => launch.run.watchdog / 4.0,
+    };
+    std::time::Duration::from_secs_f64(s)
+}
+
 /// The loop: sleep until woken; when the state of a new tick and its reference
 /// are both in, compute and publish the command; now and then, hand a
 /// snapshot to the writer thread (after the command is out). `seen`: the
@@ -192,8 +206,10 @@ fn serve(
     mut refs: ReferenceRing,
     mut stepper: Stepper,
     snapshots: Option<(snapshot::Writer, u64)>,
+    reference_wait: std::time::Duration,
 ) -> anyhow::Result<()> {
     let mut pending = None;
+    let mut pending_since = std::time::Instant::now();
     let mut steps = 0u64;
     // The per-tick extras (reference top-up, gain-change look, snapshot)
     // each at a phase of this joint's own: the windows of every joint arrive
@@ -208,14 +224,15 @@ fn serve(
         }
         if pending.is_some() {
             // A state without its reference window: the generator's event wakes us.
-            ports.wait(std::time::Duration::from_millis(5));
+            ports.wait(reference_wait.saturating_sub(pending_since.elapsed()).min(std::time::Duration::from_millis(5)));
         } else {
             ports.wait_tick(seen, std::time::Duration::from_millis(100));
         }
         seen = ports.tick_sequence();
         if let Some(s) = ports.latest_state()? {
-            if stepper.is_new(s.tick) {
+            if stepper.is_new(s.tick) && pending.is_none_or(|p: ipc_types::JointState| p.tick != s.tick) {
                 pending = Some(s);
+                pending_since = std::time::Instant::now();
             }
         }
         let Some(state) = pending else { continue };
@@ -231,7 +248,16 @@ fn serve(
         } else if refs.newest().is_none_or(|n| n < state.tick + top_up_below) {
             ports.drain_references(&mut refs, REFERENCES_PER_STEP)?;
         }
-        let Some(window) = refs.get(state.tick) else { continue };
+        let Some(window) = refs.get(state.tick) else {
+            if pending_since.elapsed() >= reference_wait {
+                ports.send_command(stepper.hold(&state))?;
+                pending = None;
+                if state.flags & state_flags::LAST_TICK != 0 {
+                    return Ok(());
+                }
+            }
+            continue;
+        };
         // A gain change is taken here, between two steps, never inside one;
         // looked for every TUNE_EVERY steps (a request waits in the service).
         if (steps + phase).is_multiple_of(TUNE_EVERY) {

@@ -67,11 +67,13 @@ pub struct Stepper {
     last_stale: bool,
     /// Stale states answered without learning.
     pub stale: u64,
+    /// The last torque sent (what a tick without a reference holds).
+    last_u: f64,
 }
 
 impl Stepper {
     pub fn new(controller: Box<dyn JointController + Send>, joint: u32) -> Self {
-        Self { controller, joint, last_tick: None, gaps: 0, last_stale: false, stale: 0 }
+        Self { controller, joint, last_tick: None, gaps: 0, last_stale: false, stale: 0, last_u: 0.0 }
     }
 
     /// The controller (for snapshots).
@@ -132,12 +134,12 @@ impl Stepper {
         let m = Measurement { q: state.q, dq: state.dq, applied: state.u_applied };
         let out = self.controller.step(m, Reference(x1d), state.period);
         self.last_tick = Some(state.tick);
+        self.last_u = out.u;
         JointCommand {
             tick: state.tick,
             u: out.u,
             chi1: out.chi1,
             chi2: out.chi2,
-            tracking_error: out.tracking_error,
             ident_error: out.ident_error,
             surface: out.surface,
             trace_p: self.controller.trace_p(),
@@ -147,6 +149,22 @@ impl Stepper {
                 Status::Ok => command_status::OK,
                 Status::MeasurementRejected => command_status::MEASUREMENT_REJECTED,
             },
+        }
+    }
+
+    /// Answer `state` without its reference window (it did not come in
+    /// time): the last torque held, status NO_REFERENCE, nothing learned —
+    /// the controller is resynchronized, so its next step learns nothing
+    /// from a prediction this tick never checked.
+    pub fn hold(&mut self, state: &JointState) -> JointCommand {
+        self.controller.resync();
+        self.last_tick = Some(state.tick);
+        self.last_stale = false;
+        JointCommand {
+            status: command_status::NO_REFERENCE,
+            trace_p: self.controller.trace_p(),
+            weight_norm: self.controller.weight_norm(),
+            ..JointCommand::torque(state.tick, self.joint, self.last_u)
         }
     }
 }
@@ -179,6 +197,23 @@ mod tests {
         let r = s.tune(&TuneRequest::new("k2", 0.3), 10);
         assert_eq!((r.ok, r.tick, r.previous, r.value), (1, 10, 0.5, 0.3));
         assert_eq!(s.controller().gain(Gain::K2), Some(0.3));
+    }
+
+    #[test]
+    fn a_state_without_its_reference_holds_the_last_torque_and_learns_nothing() {
+        let mut s = Stepper::new(build_controller(&launch(), 0).unwrap(), 1);
+        let mut u = 0.0;
+        for k in 0..10 {
+            u = s.step(&state(k, 0.01 * k as f64), [0.2; 3]).u;
+        }
+        let held = s.hold(&state(10, 0.1));
+        assert_eq!((held.tick, held.joint, held.status), (10, 1, command_status::NO_REFERENCE));
+        assert_eq!(held.u, u, "the last torque held");
+        assert!(held.chi1.is_nan() && held.ident_error.is_nan(), "nothing identified: {held:?}");
+        assert!(!s.is_new(10), "tick 10 is answered");
+        // The next tick is a step again, not a gap.
+        let next = s.step(&state(11, 0.11), [0.2; 3]);
+        assert_eq!((next.status, s.gaps), (command_status::OK, 0));
     }
 
     #[test]

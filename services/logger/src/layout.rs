@@ -102,7 +102,7 @@ fn overview(n: usize, no_legend: &mut Vec<EntityPath>) -> ContainerLike {
 fn joint(j: usize, currents: bool, no_legend: &mut Vec<EntityPath>) -> ContainerLike {
     let mut views = vec![
         ("position", "position (rad): reference grey, measured blue, identifier orange"),
-        ("error", "error (rad): tracking red, identification purple"),
+        ("error", "error (rad): tracking red, identification purple, sliding surface brown"),
         ("torque", "torque (N·m): applied green, ±limit thin grey"),
         ("ekf", "EKF health: trace P cyan, weight norm olive"),
     ];

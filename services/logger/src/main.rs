@@ -139,8 +139,9 @@ fn open_streams(
 struct Columns {
     ticks: Vec<i64>,
     times: Vec<f64>,
-    /// Per joint: (reference, measured, identifier), (tracking, identification),
-    /// (torque, +limit, -limit), (trace P, weight norm), velocity, mode,
+    /// Per joint: (reference, measured, identifier), (tracking, identification,
+    /// sliding surface), (torque, +limit, -limit), (trace P, weight norm),
+    /// (velocity, its identifier estimate), mode,
     /// torque / limit (the overview's effort).
     position: Vec<Vec<f64>>,
     error: Vec<Vec<f64>>,
@@ -161,10 +162,10 @@ impl Columns {
             ticks: Vec::with_capacity(cap),
             times: Vec::with_capacity(cap),
             position: v(3),
-            error: v(2),
+            error: v(3),
             torque: v(3),
             ekf: v(2),
-            velocity: v(1),
+            velocity: v(2),
             mode: v(1),
             effort: v(1),
             current: v(usize::from(currents)),
@@ -182,10 +183,10 @@ impl Columns {
         self.times.push(s.time);
         for (j, &qd) in reference.iter().enumerate() {
             self.position[j].extend([qd, s.q_meas[j], s.chi1[j]]);
-            self.error[j].extend([s.q[j] - qd, s.ident_error[j]]);
+            self.error[j].extend([s.q[j] - qd, s.ident_error[j], s.surface[j]]);
             self.torque[j].extend([s.u[j], limits[j], -limits[j]]);
             self.ekf[j].extend([s.trace_p[j], s.weight_norm[j]]);
-            self.velocity[j].push(s.dq_meas[j]);
+            self.velocity[j].extend([s.dq_meas[j], s.chi2[j]]);
             self.mode[j].push(match s.mode[j] {
                 joint_mode::CONTROLLER => 0.0,
                 joint_mode::FALLBACK => 1.0,
@@ -212,10 +213,10 @@ impl Columns {
         };
         let groups: [(&str, &mut Vec<Vec<f64>>, usize); 8] = [
             ("position", &mut self.position, 3),
-            ("error", &mut self.error, 2),
+            ("error", &mut self.error, 3),
             ("torque", &mut self.torque, 3),
             ("ekf", &mut self.ekf, 2),
-            ("velocity", &mut self.velocity, 1),
+            ("velocity", &mut self.velocity, 2),
             ("mode", &mut self.mode, 1),
             ("effort", &mut self.effort, 1),
             ("current", &mut self.current, 1),
@@ -245,7 +246,12 @@ fn send_static(rec: &RecordingStream, n: usize, currents: bool) -> anyhow::Resul
     let grey = [140, 140, 140];
     let series: [Series; 6] = [
         ("position", &["reference", "measured", "identifier"], &[grey, [31, 119, 180], [255, 127, 14]], &[1.5; 3]),
-        ("error", &["tracking error", "identification error"], &[[214, 39, 40], [148, 103, 189]], &[1.5; 2]),
+        (
+            "error",
+            &["tracking error", "identification error", "sliding surface"],
+            &[[214, 39, 40], [148, 103, 189], [140, 86, 75]],
+            &[1.5; 3],
+        ),
         (
             "torque",
             &["applied", "+limit", "-limit"],
@@ -253,7 +259,7 @@ fn send_static(rec: &RecordingStream, n: usize, currents: bool) -> anyhow::Resul
             &[1.5, 0.5, 0.5],
         ),
         ("ekf", &["trace P", "weight norm"], &[[23, 190, 207], [188, 189, 34]], &[1.5; 2]),
-        ("velocity", &["measured velocity"], &[[31, 119, 180]], &[1.5]),
+        ("velocity", &["measured velocity", "identifier"], &[[31, 119, 180], [255, 127, 14]], &[1.5; 2]),
         ("mode", &["0 controller, 1 fallback, 2 hand-back"], &[[227, 119, 194]], &[1.5]),
     ];
     for j in 1..=n {
@@ -315,6 +321,19 @@ fn describe_event(e: &ipc_types::MeshEvent) -> Option<(String, &'static str)> {
         ),
         event_kind::HOST_LOST => (format!("host of joint {j}: link lost, its joints on their fallbacks"), "WARN"),
         event_kind::HOST_UP => (format!("host of joint {j}: link up"), "INFO"),
+        event_kind::CONTROLLER_STATUS if e.detail == 0 => (
+            format!("joint {j}: from tick {}, {}", e.tick, ipc_types::command_status::describe(e.value as u32)),
+            "WARN",
+        ),
+        event_kind::CONTROLLER_STATUS => (
+            format!(
+                "joint {j}: normal again after {} ticks to tick {} of: {}",
+                e.detail,
+                e.tick,
+                ipc_types::command_status::describe(e.value as u32)
+            ),
+            "INFO",
+        ),
         _ => return None,
     })
 }

@@ -1,6 +1,6 @@
 //! The mesh, as the launcher runs it: start and watch it (`run`), supervise
 //! its processes (`supervise`, `children`), record what the plant did
-//! (`record`), tell the user (`console`), and `neuromesh ctl`, the client of a
+//! (`record`; the controllers' own statuses, `status`), tell the user (`console`), and `neuromesh ctl`, the client of a
 //! running mesh (`ctl`).
 
 mod children;
@@ -8,4 +8,5 @@ mod console;
 pub mod ctl;
 pub mod record;
 pub mod run;
+mod status;
 mod supervise;

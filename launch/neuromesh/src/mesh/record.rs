@@ -36,6 +36,10 @@ pub struct JointResult {
     pub deadline_misses: u32,
     /// Hardware link: replies from this joint's card that were bad and not used.
     pub bad_replies: u32,
+    /// Ticks the controller rejected its measurement (implausible or not
+    /// finite) and held its output, and ticks it had no reference window for.
+    pub measurements_rejected: u64,
+    pub no_reference: u64,
     /// Ticks the joint was under its fallback or in the hand-over back to its controller.
     pub fallback_ticks: u64,
     /// Times the supervisor started this joint's controller again.
@@ -186,6 +190,8 @@ pub struct Recorder {
     ekf_max: Vec<(f64, f64)>,
     /// Per joint: the bound u0, and (ticks under the controller, those with |u| < u0).
     reaching: Vec<(f64, u64, u64)>,
+    /// The controllers' statuses: counts, and runs as they begin and end.
+    pub statuses: super::status::Statuses,
 }
 
 impl Recorder {
@@ -208,6 +214,13 @@ impl Recorder {
         // Last, per joint: 1 if its command missed this tick's deadline.
         for j in 1..=n {
             header += &format!(",miss{j}");
+        }
+        // A hardware link, after those: 1 if the joint's reply this tick was
+        // bad (its reading held, STALE to the controller).
+        if currents {
+            for j in 1..=n {
+                header += &format!(",bad{j}");
+            }
         }
         writeln!(csv, "{header}")?;
         Ok(Self {
@@ -236,6 +249,7 @@ impl Recorder {
             ident: vec![(0.0, 0); n],
             ekf_max: vec![(f64::NAN, f64::NAN); n],
             reaching: (0..n).map(|j| (launch.u0(j), 0, 0)).collect(),
+            statuses: super::status::Statuses::new(n),
         })
     }
 
@@ -282,7 +296,12 @@ impl Recorder {
                 });
             }
         }
+        let mut bad_now = [false; ipc_types::MAX_JOINTS];
+        for (j, b) in bad_now.iter_mut().enumerate().take(self.n) {
+            *b = s.bad_replies[j] > self.bad_replies[j];
+        }
         self.bad_replies.copy_from_slice(&s.bad_replies[..self.n]);
+        self.statuses.add(s.tick, &s.status[..self.n]);
         write!(self.csv, "{}", s.time)?;
         for j in 0..self.n {
             let qd = self.trajectory.position(j, s.time).unwrap_or(f64::NAN);
@@ -311,6 +330,11 @@ impl Recorder {
         }
         for j in 0..self.n {
             write!(self.csv, ",{}", u8::from(missed_now[j]))?;
+        }
+        if self.currents {
+            for j in 0..self.n {
+                write!(self.csv, ",{}", u8::from(bad_now[j]))?;
+            }
         }
         writeln!(self.csv).context("cannot write timeseries.csv")?;
         Ok(())
@@ -378,6 +402,8 @@ impl Recorder {
                     torque_limit: robot.link[j].effort_limit,
                     deadline_misses: self.misses[j],
                     bad_replies: self.bad_replies[j],
+                    measurements_rejected: self.statuses.rejected[j],
+                    no_reference: self.statuses.no_reference[j],
                     fallback_ticks: self.fallback_ticks[j],
                     restarts: restarts.get(j).copied().unwrap_or(0),
                     saturated_fraction: f.saturated_fraction,

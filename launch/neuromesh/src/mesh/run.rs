@@ -394,6 +394,8 @@ impl<'a> Launcher<'a> {
         let outcome = self.start_device().and_then(|()| self.start_mesh()).and_then(|()| self.watch_run());
         let device_status = self.stop_processes(outcome.is_ok());
         self.drain()?;
+        self.rec.statuses.close();
+        self.log_statuses();
         self.drain_events();
         let (joints, mut run) =
             self.rec.finish(self.launch, &self.name, &self.sup.joint_restarts(self.launch.joint.len()))?;
@@ -698,8 +700,19 @@ impl<'a> Launcher<'a> {
     fn drain(&mut self) -> anyhow::Result<()> {
         while let Some(s) = self.watch.plant.receive().context("launcher: plant/state")? {
             self.rec.add(&s, monotonic_ns())?;
+            self.log_statuses();
         }
         Ok(())
+    }
+
+    /// The controllers' status changes (rejected measurements, missing
+    /// references) into events.log and onto mesh/events (the viewer).
+    fn log_statuses(&mut self) {
+        let changes: Vec<_> = self.rec.statuses.take_changes().collect();
+        for c in changes {
+            self.log.line(c.tick() as f64 * self.rec.period(), &c.describe());
+            let _ = self.watch.events_out.send_copy(c.event());
+        }
     }
 
     fn drain_ready(&mut self) -> anyhow::Result<()> {

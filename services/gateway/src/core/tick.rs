@@ -5,7 +5,7 @@
 //! out, how commands come back, how time passes. So a lockstep mesh and
 //! `neuromesh sim` compute the same numbers by construction.
 
-use ipc_types::{state_flags, JointCommand, JointState, PlantState, MAX_JOINTS};
+use ipc_types::{command_status, state_flags, JointCommand, JointState, PlantState, MAX_JOINTS};
 
 use super::{CommandMixer, Plant, PlantFault, Transition};
 
@@ -44,6 +44,38 @@ pub struct Tick {
     states: [JointState; MAX_JOINTS],
     got: [Option<JointCommand>; MAX_JOINTS],
     out: PlantState,
+    /// Test hook ([`EncoderSpike`]).
+    spike: Option<EncoderSpike>,
+}
+
+/// Test hook (docs/supervision.md, "Testing hooks"):
+/// `NEUROMESH_FAULT_ENCODER_SPIKE=J@K@N` adds 1000 (rad, or m) to joint J's
+/// reading on the N ticks from tick K, as a glitching encoder would: far
+/// outside every controller's plausibility box, so its controller must
+/// reject those measurements (and the run report it).
+#[derive(Debug, Clone, PartialEq)]
+pub struct EncoderSpike {
+    /// 0-based joint index.
+    pub j: usize,
+    pub ticks: std::ops::Range<u64>,
+}
+
+impl EncoderSpike {
+    /// The spike `spec` (`J@K@N`) asks for, if it parses.
+    pub fn parse(spec: &str) -> Option<Self> {
+        let mut p = spec.splitn(3, '@').map(|x| x.trim().parse::<u64>().ok());
+        let (j, k, n) = (p.next()??, p.next()??, p.next()??);
+        (j >= 1 && (j as usize) <= MAX_JOINTS).then(|| Self { j: j as usize - 1, ticks: k..k + n })
+    }
+
+    fn from_env() -> Option<Self> {
+        let spec = std::env::var("NEUROMESH_FAULT_ENCODER_SPIKE").ok()?;
+        let spike = Self::parse(&spec);
+        if spike.is_none() {
+            eprintln!("gateway: NEUROMESH_FAULT_ENCODER_SPIKE={spec:?} ignored (want J@K@N)");
+        }
+        spike
+    }
 }
 
 impl Tick {
@@ -68,6 +100,7 @@ impl Tick {
             states: [none; MAX_JOINTS],
             got: [None; MAX_JOINTS],
             out: PlantState::empty(n),
+            spike: EncoderSpike::from_env(),
         }
     }
 
@@ -93,6 +126,9 @@ impl Tick {
         let time = k as f64 * self.period;
         let last = if k + 1 == self.ticks { state_flags::LAST_TICK } else { 0 };
         self.plant.read(self.period, &mut self.q[..n], &mut self.dq[..n]);
+        if let Some(spike) = self.spike.as_ref().filter(|s| s.j < n && s.ticks.contains(&k)) {
+            self.q[spike.j] += 1000.0;
+        }
         for j in 0..n {
             let flags = if self.plant.fresh(j) { last } else { last | state_flags::STALE };
             let u_applied = if k == 0 { f64::NAN } else { self.u[j] };
@@ -115,6 +151,9 @@ impl Tick {
             self.u[j] = a.u;
             o.u[j] = a.u;
             o.chi1[j] = c.map_or(f64::NAN, |c| c.chi1);
+            o.chi2[j] = c.map_or(f64::NAN, |c| c.chi2);
+            o.surface[j] = c.map_or(f64::NAN, |c| c.surface);
+            o.status[j] = c.map_or(command_status::NO_COMMAND, |c| c.status) as u8;
             o.ident_error[j] = c.map_or(f64::NAN, |c| c.ident_error);
             o.trace_p[j] = c.map_or(f64::NAN, |c| c.trace_p);
             o.weight_norm[j] = c.map_or(f64::NAN, |c| c.weight_norm);
