@@ -9,6 +9,7 @@
 mod launch;
 mod published;
 pub mod robot;
+pub mod urdf;
 
 pub use launch::*;
 pub use published::published_mse;

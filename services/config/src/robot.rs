@@ -1,10 +1,12 @@
-//! Robot description files: a serial chain in TOML, one `[[link]]` per joint.
-//! A user with another arm writes a new file, not code. Parsing is pure; the
+//! Robot description files: a serial chain in TOML, one `[[link]]` per joint,
+//! placed by Denavit–Hartenberg parameters or by each joint's frame (the
+//! `frames` convention, what a URDF gives: see [`crate::urdf`]). A user with
+//! another arm writes a new file, or brings its URDF, not code. Parsing is pure; the
 //! caller reads the file. Every error names the file and the link.
 
 use serde::{Deserialize, Serialize};
 
-use nm_dynamics::{ChainError, DhConvention, JointType, LinkSpec, SerialChain};
+use nm_dynamics::{ChainError, DhConvention, JointFrame, JointType, LinkSpec, SerialChain};
 
 /// Which Denavit–Hartenberg convention the `[[link]]` parameters follow.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
@@ -14,6 +16,9 @@ pub enum Convention {
     ModifiedDh,
     /// T = Rz(theta) Tz(d) Tx(a) Rx(alpha).
     StandardDh,
+    /// Each link's `origin_xyz`, `origin_rpy` and `axis`, as a URDF joint's
+    /// (the DH keys unused; centre of mass and inertia in the joint's frame).
+    Frames,
 }
 
 /// The joint that moves a link.
@@ -71,6 +76,15 @@ pub struct LinkFile {
     /// …position per count (rad or m). Neither: positions are read exactly.
     #[serde(default)]
     pub encoder_resolution: Option<f64>,
+    /// `frames` convention: the joint's frame in the previous link's (m; rad,
+    /// R = Rz(yaw) Ry(pitch) Rx(roll)), and its axis in its own frame
+    /// (default z).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub origin_xyz: Option<[f64; 3]>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub origin_rpy: Option<[f64; 3]>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub axis: Option<[f64; 3]>,
 }
 
 fn default_eps() -> f64 {
@@ -204,14 +218,15 @@ impl RobotFile {
         let convention = match self.convention {
             Convention::ModifiedDh => DhConvention::Modified,
             Convention::StandardDh => DhConvention::Standard,
+            Convention::Frames => DhConvention::Frames,
         };
-        let links = self.link.iter().map(LinkFile::spec).collect();
+        let links = self.link.iter().map(|l| l.spec(convention == DhConvention::Frames)).collect();
         SerialChain::new(links, convention, self.gravity)
     }
 }
 
 impl LinkFile {
-    fn spec(&self) -> LinkSpec {
+    fn spec(&self, frames: bool) -> LinkSpec {
         let [ixx, iyy, izz] = self.inertia;
         let [ixy, ixz, iyz] = self.inertia_products;
         LinkSpec {
@@ -234,6 +249,11 @@ impl LinkFile {
             position_limits: (self.position_limits[0], self.position_limits[1]),
             velocity_limit: self.velocity_limit,
             effort_limit: self.effort_limit,
+            frame: frames.then(|| JointFrame {
+                xyz: self.origin_xyz.unwrap_or_default(),
+                rpy: self.origin_rpy.unwrap_or_default(),
+                axis: self.axis.unwrap_or([0.0, 0.0, 1.0]),
+            }),
         }
     }
 }

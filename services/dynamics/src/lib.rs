@@ -31,7 +31,7 @@ mod locked;
 mod sim;
 mod two_dof;
 
-pub use chain::{ChainError, DhConvention, JointType, LinkSpec, SerialChain, MAX_DOF};
+pub use chain::{ChainError, DhConvention, JointFrame, JointType, LinkSpec, SerialChain, MAX_DOF};
 pub use encoder::{DifferentiatingEncoder, Encoder, TWO_DOF_ENCODERS};
 pub use integrate::Rk4;
 pub use locked::LockedArm;

@@ -42,13 +42,59 @@ pub enum JointType {
     Prismatic,
 }
 
-/// Which Denavit–Hartenberg convention the link parameters follow.
+/// Which convention places each joint: Denavit–Hartenberg parameters, or
+/// each joint's own frame (URDF).
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum DhConvention {
     /// Khalil–Kleinfinger / Craig modified DH: T_{j-1,j} = Rx(alpha_j) Tx(a_j) Rz(theta_j) Tz(d_j)
     Modified,
     /// Standard DH: T_{j-1,j} = Rz(theta_j) Tz(d_j) Tx(a_j) Rx(alpha_j)
     Standard,
+    /// Each link's [`LinkSpec::frame`], as a URDF joint: T_{j-1,j} =
+    /// Origin_j Motion(axis_j, q_j), link frame j = joint frame j (the DH
+    /// parameters are unused).
+    Frames,
+}
+
+/// Where a joint sits and how it moves, as a URDF `<joint>` says it: its
+/// frame in the parent link's frame (`xyz`, m; `rpy`, rad: R = Rz(yaw)
+/// Ry(pitch) Rx(roll)), and its axis in its own frame (normalized on use).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct JointFrame {
+    pub xyz: [f64; 3],
+    pub rpy: [f64; 3],
+    pub axis: [f64; 3],
+}
+
+impl JointFrame {
+    /// The rotation of `rpy`: Rz(yaw) Ry(pitch) Rx(roll).
+    pub fn rotation(&self) -> Matrix3<f64> {
+        let [r, p, y] = self.rpy;
+        let (sp, cp) = p.sin_cos();
+        let (sy, cy) = y.sin_cos();
+        let rz = Matrix3::new(cy, -sy, 0.0, sy, cy, 0.0, 0.0, 0.0, 1.0);
+        let ry = Matrix3::new(cp, 0.0, sp, 0.0, 1.0, 0.0, -sp, 0.0, cp);
+        rz * ry * rot_x(r)
+    }
+
+    /// A rotation taking the z axis onto the (unit) joint axis: the motion
+    /// frame's axes in the joint frame. The identity for axis z.
+    fn align(&self) -> Matrix3<f64> {
+        let a = Vector3::from(self.axis).normalize();
+        let z = Vector3::z();
+        let c = z.dot(&a);
+        if c > 1.0 - 1e-15 {
+            return Matrix3::identity();
+        }
+        if c < -1.0 + 1e-15 {
+            // Half a turn about x.
+            return Matrix3::new(1.0, 0.0, 0.0, 0.0, -1.0, 0.0, 0.0, 0.0, -1.0);
+        }
+        // Rodrigues: rotation about z x a by acos(c).
+        let v = z.cross(&a);
+        let k = Matrix3::new(0.0, -v.z, v.y, v.z, 0.0, -v.x, -v.y, v.x, 0.0);
+        Matrix3::identity() + k + k * k * (1.0 / (1.0 + c))
+    }
 }
 
 /// One link and the joint that moves it (all SI units). For a revolute joint theta_j = theta + q_j, for a prismatic one d_j = d + q_j.
@@ -80,6 +126,9 @@ pub struct LinkSpec {
     pub position_limits: (f64, f64),
     pub velocity_limit: f64,
     pub effort_limit: f64,
+    /// [`DhConvention::Frames`]: the joint's frame and axis (the centre of
+    /// mass and inertia are then in this joint's frame); None otherwise.
+    pub frame: Option<JointFrame>,
 }
 
 /// Why [`SerialChain::new`] refused a description.
@@ -162,22 +211,36 @@ impl Joint {
         let l = &links[j];
         let com = Vector3::from(l.com);
         let inertia = Matrix3::from_fn(|r, c| l.inertia[r][c]);
-        // (alpha, a) of the fixed part F_j, and link frame in the motion frame.
-        let ((alpha, a), (com, inertia), link_origin) = match convention {
-            DhConvention::Modified => ((l.alpha, l.a), (com, inertia), Vector3::zeros()),
+        // The fixed part F_j, and the link's inertia and frame in the motion frame.
+        let ((fixed_r, fixed_p), (com, inertia), link_origin, (theta, d)) = match convention {
+            DhConvention::Modified => {
+                ((rot_x(l.alpha), Vector3::new(l.a, 0.0, 0.0)), (com, inertia), Vector3::zeros(), (l.theta, l.d))
+            }
             DhConvention::Standard => {
                 let prev = if j == 0 { (0.0, 0.0) } else { (links[j - 1].alpha, links[j - 1].a) };
                 let (rl, pl) = (rot_x(l.alpha), Vector3::new(l.a, 0.0, 0.0));
-                (prev, (rl * com + pl, rl * inertia * rl.transpose()), pl)
+                let fixed = (rot_x(prev.0), Vector3::new(prev.1, 0.0, 0.0));
+                (fixed, (rl * com + pl, rl * inertia * rl.transpose()), pl, (l.theta, l.d))
+            }
+            DhConvention::Frames => {
+                // Motion frame j = joint frame j rotated by A_j (z onto the
+                // axis): F_j = A_{j-1}^T Origin_j A_j, so the motion is Rz(q)
+                // or Tz(q) as for DH; the inertia re-expressed by A_j^T.
+                let frame = |i: usize| links[i].frame.expect("validated: Frames links have a frame");
+                let f = frame(j);
+                let a = f.align();
+                let a_prev = if j == 0 { Matrix3::identity() } else { frame(j - 1).align() };
+                let fixed = (a_prev.transpose() * f.rotation() * a, a_prev.transpose() * Vector3::from(f.xyz));
+                (fixed, (a.transpose() * com, a.transpose() * inertia * a), Vector3::zeros(), (0.0, 0.0))
             }
         };
         let inertia_o = inertia + (Matrix3::identity() * com.dot(&com) - com * com.transpose()) * l.mass;
         Self {
             kind: l.joint,
-            fixed_r: rot_x(alpha),
-            fixed_p: Vector3::new(a, 0.0, 0.0),
-            theta: l.theta,
-            d: l.d,
+            fixed_r,
+            fixed_p,
+            theta,
+            d,
             mass: l.mass,
             com,
             inertia,
@@ -221,6 +284,9 @@ impl SerialChain {
         }
         for (index, link) in links.iter().enumerate() {
             validate::check_link(index, link)?;
+            if convention == DhConvention::Frames {
+                validate::check_frame(index, link)?;
+            }
         }
         if !gravity.iter().all(|g| g.is_finite()) {
             return Err(ChainError::Gravity);

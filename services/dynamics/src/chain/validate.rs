@@ -102,3 +102,18 @@ fn check_limits(link: &LinkSpec) -> Result<(), &'static str> {
     }
     Ok(())
 }
+
+/// A [`super::DhConvention::Frames`] link: it has a frame, finite, with a
+/// non-zero axis.
+pub(super) fn check_frame(index: usize, link: &LinkSpec) -> Result<(), ChainError> {
+    let Some(f) = link.frame else {
+        return Err(refuse(index, link, "no joint frame (origin and axis): every link of a frames chain needs one"));
+    };
+    if !f.xyz.iter().chain(&f.rpy).chain(&f.axis).all(|v| v.is_finite()) {
+        return Err(refuse(index, link, "non-finite value in the joint frame"));
+    }
+    if f.axis.iter().map(|v| v * v).sum::<f64>().sqrt() < 1e-9 {
+        return Err(refuse(index, link, "the joint axis is zero"));
+    }
+    Ok(())
+}

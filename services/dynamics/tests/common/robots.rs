@@ -24,6 +24,7 @@ pub fn link(name: &str, joint: JointType, dh: [f64; 4], mass: f64, com: [f64; 3]
         position_limits: (-3.0, 3.0),
         velocity_limit: 3.0,
         effort_limit: 100.0,
+        frame: None,
     }
 }
 
