@@ -240,3 +240,24 @@ fn two_hundred_seconds_keep_the_weights_and_covariances_bounded_and_the_tracking
         }
     }
 }
+
+/// Issue 27: the arms brought from their URDF (launch/robots/*.urdf, the
+/// launch files made by `neuromesh init`) as lockstep meshes, one controller
+/// process per joint, 20 s: every joint's MSE at most 1e-5 rad² besides its
+/// expected figure, the effort rule, inside its position limits.
+#[test]
+fn the_arms_from_their_urdf_track_within_1e_5_as_lockstep_meshes() {
+    for (launch, scheme, joints) in [
+        ("launch/ur5_dnbc.toml", "dnbc", 6),
+        ("launch/panda_dnbc.toml", "dnbc", 7),
+        ("launch/panda_dnbs.toml", "dnbs", 7),
+    ] {
+        let (e, _) = lockstep_run_with(launch, stem(launch), &[]);
+        let results = check_complete_run(&e.out, stem(launch), Against::Expected, &vec![scheme; joints], 20_000);
+        for r in results.as_array().unwrap() {
+            let mse = r["mse"].as_f64().unwrap();
+            assert!(mse <= 1e-5, "{launch} joint {}: MSE {mse:e} above 1e-5 rad²", r["joint"]);
+        }
+        let _ = std::fs::remove_dir_all(&e.out);
+    }
+}

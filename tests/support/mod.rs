@@ -416,7 +416,8 @@ pub fn check_complete_run(
         let du_bound = effort_bound(want.mean_du[j], factor, 1e-6, 0.05);
         assert!(sat <= sat_bound, "{who}: saturated {sat:e} above {sat_bound:e} (expected {:e})", want.saturated[j]);
         assert!(du <= du_bound, "{who}: mean |du| {du:e} above {du_bound:e} (expected {:e})", want.mean_du[j]);
-        assert!(f("rms_torque") > 1e-3 * f("torque_limit"), "{who}: rms {} (did the loop run?)", f("rms_torque"));
+        // Did the loop run? (A wrist's torque can be 5e-4 of its limit: the UR5's joint 6.)
+        assert!(f("rms_torque") > 1e-5 * f("torque_limit"), "{who}: rms {} (did the loop run?)", f("rms_torque"));
         assert_eq!(r["within_position_limits"].as_bool(), Some(true), "{who}: left its position limits: {r}");
         // The identifier's own MSE: DNBC has one (its estimate against the
         // measured position, far below the tracking MSE's scale of the

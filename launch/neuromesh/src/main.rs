@@ -10,7 +10,7 @@ mod mesh;
 mod tools;
 
 use mesh::{ctl, run};
-use tools::{bench, compare, plot, sim};
+use tools::{bench, compare, init, plot, sim};
 
 use clap::{Parser, Subcommand};
 
@@ -38,6 +38,9 @@ enum Command {
     Ctl(ctl::CtlArgs),
     /// A run's results as PNG figures: per joint tracking, error and torque (no viewer needed).
     Plot(plot::PlotArgs),
+    /// Write a launch file for a robot (its URDF and tip link, or a robot TOML), ready to run:
+    /// reference, rough inertias, fallback and the scheme's gains, each explained in the file.
+    Init(init::InitArgs),
     /// A virtual ANAT robot on a pseudo-terminal, answering the RS-485 protocol (prints its tty).
     AnatDevice(nm_anat_device::DeviceArgs),
     /// Measure the mesh beside the OS wake-up floor, a Unix-socket mesh and the in-process bound
@@ -65,6 +68,7 @@ fn main() -> std::process::ExitCode {
         Command::Bridge(a) => ("neuromesh bridge", bench::bridge(a)),
         Command::AnatDevice(a) => ("anat device", nm_anat_device::run(a)),
         Command::Plot(a) => ("neuromesh plot", plot::plot(a)),
+        Command::Init(a) => ("neuromesh init", init::init(a)),
         Command::Gateway(a) => ("gateway", nm_gateway::run(a)),
         Command::Joint(a) => ("joint", nm_joint::run(a)),
         Command::Reference(a) => ("reference", nm_reference::run(a)),

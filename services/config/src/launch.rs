@@ -135,8 +135,13 @@ impl Launch {
         let robot = match raw.robot {
             Some(table) => RobotFile::parse(&toml::to_string(&table).unwrap_or_default(), &format!("{file} [robot]")),
             None => {
-                let (text, name) = load_robot(&raw.run.robot).map_err(|e| fail(None, "run.robot", e.to_string()))?;
-                RobotFile::parse(&text, &name)
+                let run = &raw.run;
+                let urdf = crate::urdf::ChainSpec {
+                    tip: run.tip.clone().unwrap_or_default(),
+                    root: run.root.clone(),
+                    locked: run.locked.clone(),
+                };
+                load_robot_file(&run.robot, &urdf, load_robot)
             }
         }
         .map_err(robot_err)?;
@@ -204,3 +209,33 @@ impl Launch {
 
 #[cfg(test)]
 mod tests;
+
+/// The robot file `robot` names (relative, read by `load`): a robot TOML,
+/// or a URDF (`.urdf`), whose chain `urdf` picks (its tip must be given),
+/// completed by the overlay beside it (`<name>.overlay.toml`) if there is one.
+pub fn load_robot_file(
+    robot: &str,
+    urdf: &crate::urdf::ChainSpec,
+    load: &RobotLoader<'_>,
+) -> Result<RobotFile, RobotError> {
+    let read_fail =
+        |e: RobotReadError| RobotError { file: e.file, link: None, message: format!("cannot read it: {}", e.error) };
+    let (text, name) = load(robot).map_err(read_fail)?;
+    if !robot.ends_with(".urdf") {
+        return RobotFile::parse(&text, &name);
+    }
+    if urdf.tip.is_empty() {
+        return Err(RobotError {
+            file: name,
+            link: None,
+            message: "a URDF robot needs [run] tip = \"LINK\": the last link of the chain to control".to_string(),
+        });
+    }
+    let overlay_rel = format!("{}.overlay.toml", robot.trim_end_matches(".urdf"));
+    let (overlay, overlay_name) = match load(&overlay_rel) {
+        Ok((text, name)) => (crate::urdf::Overlay::parse(&text, &name)?, name),
+        Err(e) if e.error.kind() == std::io::ErrorKind::NotFound => (crate::urdf::Overlay::default(), e.file),
+        Err(e) => return Err(read_fail(e)),
+    };
+    crate::urdf::robot(&text, &name, urdf, &overlay, &overlay_name)
+}

@@ -6,6 +6,7 @@
 
 #![forbid(unsafe_code)]
 
+pub mod init;
 mod launch;
 mod published;
 pub mod robot;

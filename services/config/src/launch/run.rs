@@ -32,8 +32,18 @@ impl core::str::FromStr for ClockMode {
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct RunSection {
-    /// The robot description file, relative to the launch file (docs/robots.md).
+    /// The robot description file, relative to the launch file (docs/robots.md):
+    /// a robot TOML, or a URDF (`.urdf`; then `tip` names the chain's last link).
     pub robot: String,
+    /// A URDF robot: the chain's last link, its first (default: the URDF's
+    /// root link), and the movable joints off the chain locked at a value
+    /// (rad or m; every other is locked at 0).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub tip: Option<String>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub root: Option<String>,
+    #[serde(default, skip_serializing_if = "std::collections::BTreeMap::is_empty")]
+    pub locked: std::collections::BTreeMap<String, f64>,
     /// Control period T, s.
     pub period: f64,
     /// Length of the run, s; 0: until `neuromesh ctl stop` (`neuromesh run` only).
