@@ -261,3 +261,39 @@ fn the_arms_from_their_urdf_track_within_1e_5_as_lockstep_meshes() {
         let _ = std::fs::remove_dir_all(&e.out);
     }
 }
+
+/// The shipped URDF launch files are what `neuromesh init` makes, unedited
+/// (the robot's path aside, which is relative to where the file is written).
+#[test]
+fn neuromesh_init_makes_the_shipped_urdf_launch_files() {
+    let dir = std::env::temp_dir().join(unique_mesh("init"));
+    std::fs::create_dir_all(&dir).unwrap();
+    for (file, robot, tip, scheme) in [
+        ("ur5_dnbc.toml", "ur5_robot.urdf", "ee_link", "dnbc"),
+        ("panda_dnbc.toml", "panda.urdf", "panda_link8", "dnbc"),
+        ("panda_dnbs.toml", "panda.urdf", "panda_link8", "dnbs"),
+    ] {
+        let out = dir.join(file);
+        let o = std::process::Command::new(&*NEUROMESH)
+            .current_dir(repo())
+            .args(["init", "--robot", &format!("launch/robots/{robot}"), "--tip", tip, "--scheme", scheme, "--out"])
+            .arg(&out)
+            .output()
+            .unwrap();
+        assert!(o.status.success(), "init {file}: {}", String::from_utf8_lossy(&o.stderr));
+        let robot_line = |t: &str| t.lines().find(|l| l.starts_with("robot = ")).unwrap_or_default().to_string();
+        let made = std::fs::read_to_string(&out).unwrap();
+        let shipped = std::fs::read_to_string(repo().join("launch").join(file)).unwrap();
+        assert_eq!(robot_line(&shipped), format!("robot = \"robots/{robot}\""));
+        assert_eq!(made.replace(&robot_line(&made), &robot_line(&shipped)), shipped, "launch/{file} is not init's");
+        // A second time it refuses to overwrite.
+        let again = std::process::Command::new(&*NEUROMESH)
+            .current_dir(repo())
+            .args(["init", "--robot", &format!("launch/robots/{robot}"), "--tip", tip, "--scheme", scheme, "--out"])
+            .arg(&out)
+            .output()
+            .unwrap();
+        assert!(!again.status.success() && String::from_utf8_lossy(&again.stderr).contains("--force"));
+    }
+    let _ = std::fs::remove_dir_all(&dir);
+}
