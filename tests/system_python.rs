@@ -108,6 +108,8 @@ fn the_python_mirrors_have_the_rust_payloads_sizes_offsets_and_type_names() {
                 dq_meas,
                 u,
                 chi1,
+                chi2,
+                surface,
                 ident_error,
                 trace_p,
                 weight_norm,
@@ -115,6 +117,7 @@ fn the_python_mirrors_have_the_rust_payloads_sizes_offsets_and_type_names() {
                 misses,
                 bad_replies,
                 mode,
+                status,
                 joints,
                 flags
             ]

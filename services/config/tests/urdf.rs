@@ -196,3 +196,21 @@ fn a_robot_from_a_urdf_survives_its_toml_round_trip() {
     let again = nm_config::RobotFile::parse(&toml::to_string(&robot).unwrap(), "inline").unwrap();
     assert_eq!(again, robot);
 }
+
+/// The arm the viewer draws is the model's frames (`frame_origins`): the
+/// UR5 at q = 0 is the textbook stretched-out pose, its wrist 3 joint at
+/// (0.81725, 0.10915, -0.005491) m (the URDF's offsets: 0.425 + 0.39225 along
+/// x, 0.13585 - 0.1197 + 0.093 along y, 0.089159 - 0.09465 along z).
+#[test]
+fn the_ur5_at_zero_stands_where_its_geometry_says() {
+    let (text, name) = file("ur5");
+    let spec = ChainSpec { tip: "ee_link".into(), root: None, locked: BTreeMap::new() };
+    let chain = urdf::robot(&text, &name, &spec, &Overlay::default(), "overlay").unwrap().chain().unwrap();
+    let mut o = [[0.0; 3]; 6];
+    chain.frame_origins(&[0.0; 6], &mut o);
+    let want = [0.81725, 0.10915, -0.005491];
+    for (a, b) in o[5].iter().zip(want) {
+        assert!((a - b).abs() < 1e-9, "wrist 3 at {:?}, want {want:?}", o[5]);
+    }
+    assert!((o[0][2] - 0.089159).abs() < 1e-12 && o[0][0].abs() < 1e-12, "shoulder pan at {:?}", o[0]);
+}

@@ -509,3 +509,6 @@ pub fn table(joints: &[JointResult], run: &RunResult) -> String {
     }
     s
 }
+
+#[cfg(test)]
+mod tests;
