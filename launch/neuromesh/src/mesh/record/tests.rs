@@ -22,11 +22,11 @@ fn state(k: u64, tr: &nm_trajectory::Trajectory) -> PlantState {
     let mut s = PlantState::empty(2);
     s.tick = k;
     s.time = k as f64 * 0.0025;
-    let sign = if k % 2 == 0 { 1.0 } else { -1.0 };
+    let sign = if k.is_multiple_of(2) { 1.0 } else { -1.0 };
     s.q[0] = tr.position(0, s.time).unwrap() + 0.01;
     s.q[1] = tr.position(1, s.time).unwrap() + 0.02 * sign;
-    s.u[0] = if s.time >= 1.0 && k % 4 == 0 { 150.0 } else { 75.0 };
-    s.u[1] = if k % 2 == 0 { 1.0 } else { 3.0 };
+    s.u[0] = if s.time >= 1.0 && k.is_multiple_of(4) { 150.0 } else { 75.0 };
+    s.u[1] = if k.is_multiple_of(2) { 1.0 } else { 3.0 };
     s.ident_error[0] = 1e-3;
     s.misses[1] = u32::from(k >= 100);
     s.mode[1] = if (100..110).contains(&k) { joint_mode::FALLBACK } else { joint_mode::CONTROLLER };
