@@ -24,10 +24,10 @@ fn bad_replies(results: &serde_json::Value) -> Vec<u64> {
 const SETTLE: usize = 40;
 
 /// The largest ratio of a serial run's MSE to the simulated plant's, per
-/// joint, in twelve realtime runs of 2026-12-19 beside a CPU hog: the
-/// learning takes a different path now and then (j5: 1.7-5.2x; the 25 Hz
-/// velocity filter of docs/anat-protocol.md cost 100-200x).
-const WORST_RATIO: [f64; 5] = [1.23, 0.86, 1.55, 2.34, 5.17];
+/// joint, in 27 realtime runs of 2026-12-19 beside a CPU hog: the learning
+/// takes a different path now and then (j1: 0.7-5.2x, j5: 1.7-5.2x; the
+/// 25 Hz velocity filter of docs/anat-protocol.md cost 100-200x).
+const WORST_RATIO: [f64; 5] = [5.19, 0.86, 1.55, 2.34, 5.17];
 
 /// The ticks at least `settle` after any joint's bad reply.
 fn delivered_ticks(s: &Series, settle: usize) -> Vec<bool> {
@@ -113,7 +113,7 @@ fn serial_tracking_matches_the_simulated_plant_and_survives_corrupted_replies() 
     check_complete_run(&ended.out, "anat_serial", Against::Realtime, &["dnbc"; 5], 4000);
     check_currents(&ended.out);
     // What the link's velocity filter, quantization and realtime timing cost
-    // over the simulated plant: at most twice the worst ratio of twelve runs
+    // over the simulated plant: at most twice the worst ratio of 27 runs
     // (WORST_RATIO), on the ticks the link delivered. A reply the host's
     // scheduler made late is bad (its reading held), and how many there are
     // is this machine's, not the link's (5 to 650 a run here): both runs are

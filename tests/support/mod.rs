@@ -337,8 +337,8 @@ pub enum Against {
     /// A realtime run against the virtual ANAT (the serial link's bad
     /// replies vary from run to run: 29-330 in four runs on one machine):
     /// MSE at most twice the worst of many runs (`mse_max`; the learning
-    /// takes different paths from run to run, whatever the bad replies: 3x
-    /// apart in twelve runs) and at least a third of the expected; the identifier's MSE at most 10x the median
+    /// takes different paths from run to run, whatever the bad replies: 7x
+    /// apart in 27 runs) and at least a third of the expected; the identifier's MSE at most 10x the median
     /// of those runs (they spanned 6x); the effort within the SPEC §8 rule
     /// (their worst mean |du|, 2.5 %, is half of it).
     Realtime,
