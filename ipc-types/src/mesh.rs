@@ -117,7 +117,12 @@ pub fn setup_config(mesh: &str) -> Result<&'static Config, MeshError> {
     }
     let path = config_path(mesh);
     let body = format!("[global]\nprefix = \"{}\"\n", iceoryx2_prefix(mesh));
-    let tmp = path.with_extension(format!("{}.tmp", std::process::id()));
+    // A name of this call's own: two threads of one process (the bridge's
+    // two sides) joining at once shared the pid's, and the second rename
+    // found the file gone ("cannot open …: NotFound"; once in a cold run).
+    static CALLS: std::sync::atomic::AtomicU64 = std::sync::atomic::AtomicU64::new(0);
+    let call = CALLS.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
+    let tmp = path.with_extension(format!("{}.{call}.tmp", std::process::id()));
     std::fs::write(&tmp, body)
         .and_then(|_| std::fs::rename(&tmp, &path))
         .map_err(|e| err(path.display().to_string(), e))?;
@@ -458,5 +463,24 @@ pub fn connect_now<'a>(who: &str, ports: impl IntoIterator<Item = (String, &'a d
         .collect();
     if !failed.is_empty() {
         eprintln!("{who}: not connected before the first tick (retried on the tick path): {}", failed.join("; "));
+    }
+}
+
+#[cfg(test)]
+mod config_tests {
+    /// Threads of one process joining one mesh at once (the bridge's two
+    /// sides do) each write the config file through a name of their own.
+    #[test]
+    fn threads_joining_one_mesh_at_once_all_get_its_config() {
+        let mesh = format!("t-cfg-race-{}", std::process::id());
+        let threads: Vec<_> = (0..8)
+            .map(|_| {
+                let mesh = mesh.clone();
+                std::thread::spawn(move || (0..50).filter(|_| super::setup_config(&mesh).is_err()).count())
+            })
+            .collect();
+        let failed: usize = threads.into_iter().map(|t| t.join().unwrap()).sum();
+        let _ = std::fs::remove_file(super::config_path(&mesh));
+        assert_eq!(failed, 0, "{failed} of 400 set-ups failed");
     }
 }
