@@ -93,21 +93,35 @@ pub fn effective_inertias(robot: &RobotFile, refs: &[JointReference]) -> Result<
     Ok(least)
 }
 
-/// The scheme's gains: the first joint's `[joint.<scheme>]` of its shipped file, `inertia` replaced.
-fn gains(scheme: Scheme, inertia: f64) -> (String, String) {
-    let (text, key, file) = match scheme {
-        Scheme::Dnbc => (DNBC, "dnbc", "launch/pa10_dnbc.toml"),
-        Scheme::Dnbs => (DNBS, "dnbs", "launch/pa10_dnbs.toml"),
-        Scheme::Pid => (PID, "pid", "launch/two_dof_pid.toml"),
-    };
-    let table: toml::Table = text.parse().expect("a shipped launch file parses");
-    let section = table["joint"].as_array().and_then(|j| j[0].get(key)).and_then(|s| s.as_table()).expect("its gains");
-    let mut out = format!("[joint.{key}]\n");
-    for (k, v) in section {
-        let v = if k == "inertia" { toml::Value::Float(round(inertia)) } else { v.clone() };
-        out += &format!("{k} = {v}\n");
+/// A scheme's gains: the first joint's `[joint.<scheme>]` of its shipped file.
+struct Gains {
+    scheme: Scheme,
+    /// The shipped file they come from.
+    file: &'static str,
+    section: toml::Table,
+}
+
+impl Gains {
+    fn of(scheme: Scheme) -> Self {
+        let (text, file) = match scheme {
+            Scheme::Dnbc => (DNBC, "launch/pa10_dnbc.toml"),
+            Scheme::Dnbs => (DNBS, "launch/pa10_dnbs.toml"),
+            Scheme::Pid => (PID, "launch/two_dof_pid.toml"),
+        };
+        let table: toml::Table = text.parse().expect("a shipped launch file parses");
+        let section = table["joint"].as_array().and_then(|j| j[0].get(scheme.name())).and_then(|s| s.as_table());
+        Self { scheme, file, section: section.expect("its gains").clone() }
     }
-    (out, file.to_string())
+
+    /// The `[joint.<scheme>]` section, `inertia` replaced.
+    fn with_inertia(&self, inertia: f64) -> String {
+        let mut out = format!("[joint.{}]\n", self.scheme.name());
+        for (k, v) in &self.section {
+            let v = if k == "inertia" { toml::Value::Float(round(inertia)) } else { v.clone() };
+            out += &format!("{k} = {v}\n");
+        }
+        out
+    }
 }
 
 /// Four significant digits.
@@ -129,12 +143,9 @@ pub fn launch_text(robot: &RobotFile, spec: &InitSpec) -> Result<String, String>
         .map(|(j, l)| reference(j, l.joint == crate::robot::JointKind::Prismatic, l.position_limits, l.velocity_limit))
         .collect();
     let inertias = effective_inertias(robot, &refs)?;
-    let scheme = match spec.scheme {
-        Scheme::Dnbc => "dnbc",
-        Scheme::Dnbs => "dnbs",
-        Scheme::Pid => "pid",
-    };
-    let (_, gains_file) = gains(spec.scheme, 1.0);
+    let scheme = spec.scheme.name();
+    let gains = Gains::of(spec.scheme);
+    let gains_file = gains.file;
     let mut s = format!(
         "# {name} ({n} joints) under {upper} on every joint: made by `neuromesh init`.\n\
          #\n\
@@ -179,7 +190,7 @@ pub fn launch_text(robot: &RobotFile, spec: &InitSpec) -> Result<String, String>
         );
     }
     for (j, (l, &m)) in robot.link.iter().zip(&inertias).enumerate() {
-        let (gains, _) = gains(spec.scheme, m);
+        let gains = gains.with_inertia(m);
         s += &format!(
             "\n# Joint {} ({}, {} N m; effective inertia {:.4e})\n[[joint]]\nscheme = \"{scheme}\"\n\
              fallback = \"gravity\"  # on a missed deadline: the model's gravity torque + PD hold\n\
@@ -216,13 +227,14 @@ mod tests {
 
     #[test]
     fn the_gains_are_the_shipped_files_with_the_inertia_replaced() {
-        let (g, file) = gains(Scheme::Dnbc, 0.1234);
-        assert_eq!(file, "launch/pa10_dnbc.toml");
+        let dnbc = Gains::of(Scheme::Dnbc);
+        let g = dnbc.with_inertia(0.1234);
+        assert_eq!(dnbc.file, "launch/pa10_dnbc.toml");
         assert!(
             g.starts_with("[joint.dnbc]\n") && g.contains("inertia = 0.1234\n") && g.contains("k1 = 0.97\n"),
             "{g}"
         );
-        let (g, _) = gains(Scheme::Dnbs, 2.0);
+        let g = Gains::of(Scheme::Dnbs).with_inertia(2.0);
         assert!(g.contains("c2 = 2.0\n") && g.contains("p_cap = 20.0"), "{g}");
     }
 }

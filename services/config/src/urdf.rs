@@ -296,15 +296,14 @@ pub fn robot(
                 body.add(i.mass.value, at.p, at.r * inertia * at.r.transpose());
             }
             for j in children.get(name).into_iter().flatten() {
+                // The next chain joint starts the next body; everything else
+                // is rigid here (a fixed joint moves by nothing, a locked one
+                // by its value: `locked` never names a chain joint).
                 if on_path.contains(j.name.as_str()) && movable(&j.joint_type) {
                     continue;
                 }
-                if on_path.contains(j.name.as_str()) || !movable(&j.joint_type) {
-                    stack.push((j.child.link.as_str(), pose.then(&joint_pose(j, 0.0))));
-                } else {
-                    let q = spec.locked.get(&j.name).copied().unwrap_or(0.0);
-                    stack.push((j.child.link.as_str(), pose.then(&joint_pose(j, q))));
-                }
+                let q = spec.locked.get(&j.name).copied().unwrap_or(0.0);
+                stack.push((j.child.link.as_str(), pose.then(&joint_pose(j, q))));
             }
         }
         Ok(())
