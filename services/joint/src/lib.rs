@@ -209,7 +209,9 @@ fn serve(
     reference_wait: std::time::Duration,
 ) -> anyhow::Result<()> {
     let mut pending = None;
-    let mut pending_since = std::time::Instant::now();
+    // When the pending state was first found without its window (read only
+    // then: no clock read on a tick whose window is in, as nearly all are).
+    let mut missing_since: Option<std::time::Instant> = None;
     let mut steps = 0u64;
     // The per-tick extras (reference top-up, gain-change look, snapshot)
     // each at a phase of this joint's own: the windows of every joint arrive
@@ -224,7 +226,8 @@ fn serve(
         }
         if pending.is_some() {
             // A state without its reference window: the generator's event wakes us.
-            ports.wait(reference_wait.saturating_sub(pending_since.elapsed()).min(std::time::Duration::from_millis(5)));
+            let five_ms = std::time::Duration::from_millis(5);
+            ports.wait(missing_since.map_or(five_ms, |t| reference_wait.saturating_sub(t.elapsed()).min(five_ms)));
         } else {
             ports.wait_tick(seen, std::time::Duration::from_millis(100));
         }
@@ -232,7 +235,7 @@ fn serve(
         if let Some(s) = ports.latest_state()? {
             if stepper.is_new(s.tick) && pending.is_none_or(|p: ipc_types::JointState| p.tick != s.tick) {
                 pending = Some(s);
-                pending_since = std::time::Instant::now();
+                missing_since = None;
             }
         }
         let Some(state) = pending else { continue };
@@ -248,26 +251,26 @@ fn serve(
         } else if refs.newest().is_none_or(|n| n < state.tick + top_up_below) {
             ports.drain_references(&mut refs, REFERENCES_PER_STEP)?;
         }
-        let Some(window) = refs.get(state.tick) else {
-            if pending_since.elapsed() >= reference_wait {
-                ports.send_command(stepper.hold(&state))?;
-                pending = None;
-                if state.flags & state_flags::LAST_TICK != 0 {
-                    return Ok(());
+        let stepped = match refs.get(state.tick) {
+            Some(window) => {
+                // A gain change is taken here, between two steps, never inside
+                // one; looked for every TUNE_EVERY steps (a request waits in the service).
+                if (steps + phase).is_multiple_of(TUNE_EVERY) {
+                    ports.take_tune(|r| stepper.tune(r, state.tick))?;
                 }
+                steps += 1;
+                ports.send_command(stepper.step(&state, window))?;
+                true
             }
-            continue;
+            // Waited long enough: the last torque held, nothing learned.
+            None if missing_since.get_or_insert_with(std::time::Instant::now).elapsed() >= reference_wait => {
+                ports.send_command(stepper.hold(&state))?;
+                false
+            }
+            None => continue,
         };
-        // A gain change is taken here, between two steps, never inside one;
-        // looked for every TUNE_EVERY steps (a request waits in the service).
-        if (steps + phase).is_multiple_of(TUNE_EVERY) {
-            ports.take_tune(|r| stepper.tune(r, state.tick))?;
-        }
-        steps += 1;
-        let command = stepper.step(&state, window);
-        ports.send_command(command)?;
         pending = None;
-        if let Some((writer, every)) = &snapshots {
+        if let Some((writer, every)) = snapshots.as_ref().filter(|_| stepped) {
             if (state.tick + snapshot_phase) % every == every - 1 {
                 writer.offer(state.tick, state.time, stepper.controller().snapshot());
             }
