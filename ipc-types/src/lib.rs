@@ -10,9 +10,11 @@
 pub mod mesh;
 pub mod names;
 pub mod payloads;
+pub mod plant;
 pub mod wire;
 
 pub use iceoryx2;
 pub use mesh::{Mesh, MeshError};
 pub use names::{service_name, ServiceId};
 pub use payloads::*;
+pub use plant::{PlantReading, PlantTorques};

@@ -273,6 +273,28 @@ impl Mesh {
         self.event(ServiceId::PlantTick)
     }
 
+    /// `plant/reading` (an outside plant): the gateway's subscriber keeps
+    /// the last 16 readings (it takes the newest); history 1, so a gateway
+    /// that joins after the plant's first reading still gets it.
+    pub fn plant_reading(&self) -> Result<PubSub<crate::PlantReading>, MeshError> {
+        self.pubsub_with_ports(ServiceId::PlantReading, 16, 1, 2, 2)
+    }
+
+    /// `plant/reading-event` event.
+    pub fn plant_reading_event(&self) -> Result<Event, MeshError> {
+        self.event(ServiceId::PlantReadingEvent)
+    }
+
+    /// `plant/torques` (an outside plant): as `plant/reading`, the other way.
+    pub fn plant_torques(&self) -> Result<PubSub<crate::PlantTorques>, MeshError> {
+        self.pubsub_with_ports(ServiceId::PlantTorques, 16, 1, 2, 2)
+    }
+
+    /// `plant/torques-event` event.
+    pub fn plant_torques_event(&self) -> Result<Event, MeshError> {
+        self.event(ServiceId::PlantTorquesEvent)
+    }
+
     /// `mesh/ready`: announcements, with history so a late subscriber sees them all.
     pub fn ready(&self) -> Result<PubSub<Ready>, MeshError> {
         self.pubsub(ServiceId::Ready, 4 * MAX_JOINTS, 4 * MAX_JOINTS)

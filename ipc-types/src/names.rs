@@ -23,6 +23,14 @@ pub enum ServiceId {
     PlantState,
     /// `plant/tick` (event): a plant state was published.
     PlantTick,
+    /// `plant/reading`: an outside plant → gateway, each plant period.
+    PlantReading,
+    /// `plant/reading-event` (event): a reading was published.
+    PlantReadingEvent,
+    /// `plant/torques`: gateway → an outside plant, each tick.
+    PlantTorques,
+    /// `plant/torques-event` (event): torques were published.
+    PlantTorquesEvent,
     /// `mesh/ready`: process announcements.
     Ready,
     /// `mesh/ready` (event).
@@ -46,6 +54,10 @@ pub fn service_name(mesh: &str, id: ServiceId) -> String {
         ServiceId::GatewayWake => "gateway/wake".to_string(),
         ServiceId::PlantState => "plant/state".to_string(),
         ServiceId::PlantTick => "plant/tick".to_string(),
+        ServiceId::PlantReading => "plant/reading".to_string(),
+        ServiceId::PlantReadingEvent => "plant/reading-event".to_string(),
+        ServiceId::PlantTorques => "plant/torques".to_string(),
+        ServiceId::PlantTorquesEvent => "plant/torques-event".to_string(),
         ServiceId::Ready => "mesh/ready".to_string(),
         ServiceId::ReadyEvent => "mesh/ready-event".to_string(),
         ServiceId::Events => "mesh/events".to_string(),

@@ -336,6 +336,15 @@ pub mod plant_fault {
     pub const ENCODER_STUCK: u32 = 6;
     /// A command that was not finite reached the link (never sent).
     pub const NON_FINITE_COMMAND: u32 = 7;
+    /// The plant fell silent: no reading within its timeout (an outside
+    /// plant that died or hung, a driver thread that stalled).
+    pub const SILENT: u32 = 8;
+    /// The plant broke the plant interface's rules (a torque before a
+    /// reading, the wrong number of joints, a reading out of sequence).
+    pub const PROTOCOL: u32 = 9;
+    /// The plant stopped on a fault of its own that has no code here (its
+    /// message says what).
+    pub const OTHER: u32 = 10;
 
     /// What a code means, for logs.
     pub fn describe(code: u32) -> &'static str {
@@ -347,6 +356,9 @@ pub mod plant_fault {
             LIMIT_SWITCH => "limit switch tripped",
             ENCODER_STUCK => "encoder stuck",
             NON_FINITE_COMMAND => "non-finite command refused",
+            SILENT => "the plant fell silent",
+            PROTOCOL => "the plant broke the plant interface's rules",
+            OTHER => "the plant stopped on a fault of its own",
             _ => "unknown plant fault",
         }
     }

@@ -93,6 +93,32 @@ pub fn run(args: &DeviceArgs) -> anyhow::Result<()> {
     }
 }
 
+/// The virtual device of `launch` in a thread of this process, for tests
+/// (the ANAT plant's conformance): its tty's path, and the thread. Setting
+/// `stop` ends the thread within 100 ms and closes the pty: the device is
+/// gone, as a pulled cable.
+pub fn spawn_in_thread(
+    launch: &Launch,
+    stop: std::sync::Arc<std::sync::atomic::AtomicBool>,
+) -> anyhow::Result<(String, std::thread::JoinHandle<()>)> {
+    let serial = launch.plant.serial.as_ref().context("the virtual ANAT needs a [plant.serial] section")?;
+    let virt = launch.plant.virtual_device.clone().unwrap_or_default();
+    let dev = virtual_anat(launch, device_faults(&virt, None, launch.run.period)?)?;
+    let n = launch.robot().joints();
+    let pace = if virt.line_rate { nm_anat::exchange_time(n, serial.baud) } else { 0.0 };
+    let pty = Pty::open().context("cannot open a pseudo-terminal")?;
+    let path = pty.path.display().to_string();
+    let thread = std::thread::spawn(move || {
+        let mut server = Server::new(dev, n, pace);
+        while !stop.load(std::sync::atomic::Ordering::Relaxed) {
+            if server.serve(&pty).is_err() {
+                break;
+            }
+        }
+    });
+    Ok((path, thread))
+}
+
 /// The launch file's faults (`[plant.virtual] faults`, and `inject` at plant
 /// times turned into frame numbers), the rate replaced by `--fault-rate` if given.
 fn device_faults(virt: &VirtualDeviceSection, fault_rate: Option<f64>, period: f64) -> anyhow::Result<FaultConfig> {

@@ -135,7 +135,7 @@ struct Sockets<'a> {
 }
 
 impl Exchange for Sockets<'_> {
-    fn begin(&mut self, k: u64) -> anyhow::Result<()> {
+    fn begin(&mut self, k: u64, _pacing: nm_plant::Pacing) -> anyhow::Result<()> {
         self.due = self.start + k * self.period_ns;
         if self.realtime {
             nm_runtime::sleep_until_ns(self.due);
@@ -186,7 +186,7 @@ impl Exchange for Sockets<'_> {
 fn drive(launch: &Launch, gw: &UnixDatagram, dir: &Path) -> anyhow::Result<(Histogram, f64, u64)> {
     let n = launch.joint.len();
     let period = launch.run.period;
-    let mut tick = Tick::new(launch, nm_gateway::build_plant(launch)?);
+    let mut tick = Tick::new(launch, nm_plant_sim::open(launch)?)?;
     let mut x = Sockets {
         gw,
         joints: (1..=n).map(|j| dir.join(format!("j{j}"))).collect(),

@@ -24,8 +24,8 @@ pub use error::{MissingGains, ParseClockModeError, PidError, RobotReadError};
 pub use hosts::HostSection;
 pub use joint::{DnbcSection, DnbsSection, EkfSection, Fallback, GainSection, JointSection, PidSection, Scheme};
 pub use plant::{
-    Backend, Disturbance, DisturbanceKind, Injection, PlantSection, Realism, SerialSection, VirtualDeviceSection,
-    VIRTUAL_PORT,
+    Backend, Disturbance, DisturbanceKind, ExternalSection, Injection, PlantSection, Realism, SerialSection,
+    VirtualDeviceSection, VIRTUAL_PORT,
 };
 pub use reference::{parse_csv, ReferenceSection, ShapeSection, Trajectory};
 pub use run::{ClockMode, Placement, RunSection, Wakeup};

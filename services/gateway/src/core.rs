@@ -1,80 +1,12 @@
 //! The gateway's testable core, no IPC: the tick ([`Tick`], the one loop every
 //! driver of a run calls), which torque each joint gets this tick (its
-//! controller's, or its fallback; [`CommandMixer`]), the actuator limit, the plant.
+//! controller's, or its fallback; [`CommandMixer`]), the actuator limit. The
+//! plant is any [`nm_plant::Plant`].
 
 use nm_config::Fallback;
-use nm_dynamics::{ArmSimulator, Dynamics};
 
-mod disturbance;
-mod locked;
-mod realism;
 mod tick;
-pub use disturbance::DisturbedPlant;
-pub use locked::LockedPlant;
-pub use realism::{plant_robot, RealisticPlant, RIPPLE_ORDER};
 pub use tick::{Exchange, Tick};
-
-/// A plant the gateway drives: read sensors, apply torques for one period.
-pub trait Plant {
-    /// Sensor readings now (call once per period: velocity is differentiated).
-    fn read(&mut self, period: f64, q: &mut [f64], dq: &mut [f64]);
-    /// The true state where known (simulation), else the last measurement.
-    fn truth(&self, q: &mut [f64], dq: &mut [f64]);
-    /// Apply `u` (zero-order hold) for one period. Err when the plant can
-    /// no longer be driven: the motors are already stopped then, and the
-    /// fault is latched (the gateway reports it and exits).
-    fn apply(&mut self, u: &[f64], period: f64) -> Result<(), PlantFault>;
-    /// The model's gravity torque at `q`, if the plant has a model (false: unknown).
-    fn gravity(&self, q: &[f64], g: &mut [f64]) -> bool;
-    /// Hardware link: cumulative bad replies per joint (a simulation has none).
-    fn bad_replies(&self, _out: &mut [u32]) {}
-    /// Motor currents measured with the latest reading, A (NaN: no current sensor, e.g. a simulation).
-    fn current(&self, out: &mut [f64]) {
-        out.fill(f64::NAN);
-    }
-    /// Whether joint j's reading (from [`Plant::read`]) is a new measurement
-    /// (false: held after a bad reply). A simulation always measures.
-    fn fresh(&self, _j: usize) -> bool {
-        true
-    }
-}
-
-/// Why a plant stopped: the joint (1-based; 0: the plant or link as a
-/// whole), an [`ipc_types::plant_fault`] code and the full message.
-#[derive(Debug, Clone, PartialEq)]
-pub struct PlantFault {
-    pub joint: u32,
-    pub code: u32,
-    pub message: String,
-}
-
-impl std::fmt::Display for PlantFault {
-    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        f.write_str(&self.message)
-    }
-}
-
-impl<D: Dynamics> Plant for ArmSimulator<D> {
-    fn read(&mut self, period: f64, q: &mut [f64], dq: &mut [f64]) {
-        self.measure(period, q, dq);
-    }
-    fn truth(&self, q: &mut [f64], dq: &mut [f64]) {
-        q.copy_from_slice(self.q());
-        dq.copy_from_slice(self.dq());
-    }
-    fn gravity(&self, q: &[f64], g: &mut [f64]) -> bool {
-        self.model.gravity(q, g);
-        true
-    }
-    fn apply(&mut self, u: &[f64], period: f64) -> Result<(), PlantFault> {
-        if self.step(u, period) {
-            Ok(())
-        } else {
-            let message = format!("plant integration failed (u = {u:?}, q = {:?})", self.q());
-            Err(PlantFault { joint: 0, code: ipc_types::plant_fault::INTEGRATION, message })
-        }
-    }
-}
 
 /// How one joint is driven when its controller is silent.
 #[derive(Debug, Clone, Copy, PartialEq)]

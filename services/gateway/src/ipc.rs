@@ -144,8 +144,8 @@ impl Ports {
     }
 
     /// Tell the mesh the plant stopped (the launcher names it when the gateway exits).
-    pub fn plant_fault(&self, tick: u64, f: &crate::core::PlantFault) {
-        let e = MeshEvent::new(tick, event_kind::PLANT_FAULT, f.joint, f.code as f64);
+    pub fn plant_fault(&self, tick: u64, f: &nm_plant::PlantFault) {
+        let e = MeshEvent::new(tick, event_kind::PLANT_FAULT, f.joint, f.kind.code() as f64);
         let _ = self.events.send_copy(e);
     }
 

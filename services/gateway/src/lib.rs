@@ -4,19 +4,17 @@
 
 #![forbid(unsafe_code)]
 
-pub mod anat;
 pub mod core;
 mod ipc;
 
 use anyhow::bail;
 use ipc_types::{process_kind, JointCommand, JointState, Mesh, PlantState, MAX_JOINTS};
 use nm_config::{ClockMode, Launch};
-use nm_dynamics::{ArmSimulator, Encoder, LockedArm};
+use nm_plant::{Pacing, Plant};
 use std::time::Duration;
 
 use nm_runtime::{monotonic_ns, sleep_until_ns, stop_requested, MeshArgs, WaitEnd};
 
-use crate::core::Plant;
 pub use crate::core::Transition;
 use crate::ipc::Ports;
 
@@ -34,55 +32,20 @@ pub struct Args {
     pub port: Option<String>,
 }
 
-/// What this gateway drives: the ANAT over its serial port for `backend =
-/// "anat"`, else the simulated plant.
-pub fn gateway_plant(launch: &Launch, port: Option<&str>) -> anyhow::Result<Box<dyn Plant>> {
-    match (&launch.plant.backend, &launch.plant.serial) {
-        (nm_config::Backend::Anat, Some(serial)) => {
-            let port = port.unwrap_or(&serial.port);
-            if port == nm_config::VIRTUAL_PORT {
-                bail!("plant.serial.port = \"virtual\": the launcher starts the virtual device and passes its tty with --port");
-            }
-            Ok(Box::new(anat::AnatPlant::open(launch, port)?))
-        }
-        _ => build_plant(launch),
-    }
-}
-
-/// The simulated plant a launch file names: the robot's serial chain, its
-/// encoders, the `[plant]` initial state, RK4 with the run's sub-steps.
-pub fn build_plant(launch: &Launch) -> anyhow::Result<Box<dyn Plant>> {
-    let realism = launch.plant.realism();
-    let robot = core::plant_robot(launch.robot(), &realism);
-    let chain = robot.chain().map_err(|e| anyhow::anyhow!("robot {}: {e}", robot.name))?;
-    let resolutions = robot.encoder_resolutions();
-    let encoders: Vec<Encoder> = resolutions.iter().copied().map(Encoder::with_resolution).collect();
-    let n = robot.joints();
-    let (q0, dq0, substeps) = (launch.q0(), vec![0.0; n], launch.run.substeps);
-    let mut plant: Box<dyn Plant> = if launch.plant.lock.is_empty() {
-        Box::new(ArmSimulator::new(chain, &q0, &dq0, &encoders, substeps))
-    } else {
-        let locked: Vec<bool> = (1..=n).map(|j| launch.plant.lock.contains(&j)).collect();
-        let arm = LockedArm::new(chain, &locked, locked_motion(launch), &q0, &dq0, &encoders, substeps);
-        Box::new(core::LockedPlant::new(arm))
-    };
-    let d = &launch.plant.disturbance;
-    if !d.is_empty() {
-        plant = Box::new(core::DisturbedPlant::new(plant, n, d, launch.run.period, realism.seed));
-    }
-    if !realism.acts_on_signals() {
-        return Ok(plant);
-    }
-    let prismatic: Vec<bool> = robot.link.iter().map(|l| l.joint == nm_config::robot::JointKind::Prismatic).collect();
-    Ok(Box::new(core::RealisticPlant::new(plant, realism, &resolutions, &prismatic)))
-}
-
-/// The motion of a locked joint: the launch file's reference (position,
-/// velocity, acceleration at t). Motion commands (`neuromesh ctl move`) do
-/// not reach it: a locked joint follows the reference the run started with.
-fn locked_motion(launch: &Launch) -> impl Fn(usize, f64) -> [f64; 3] + 'static {
-    let trajectory = launch.trajectory();
-    move |j, t| trajectory.sample(j, t).map_or([f64::NAN; 3], |s| [s.q, s.dq, s.ddq])
+/// The plant a launch file names, from its backend's crate: the one place
+/// backends are chosen (a new backend is one crate and one line here).
+/// `mesh`: the gateway's (an outside plant's services live on it); `port`:
+/// the ANAT's serial port instead of the launch file's.
+pub fn open_plant(launch: &Launch, mesh: Option<&Mesh>, port: Option<&str>) -> anyhow::Result<Box<dyn Plant>> {
+    use nm_config::Backend;
+    Ok(match launch.plant.backend {
+        Backend::Sim => nm_plant_sim::open(launch)?,
+        Backend::Anat => Box::new(nm_plant_anat::AnatPlant::open(launch, port)?),
+        Backend::External => match mesh {
+            Some(mesh) => Box::new(nm_plant_external::ExternalPlant::open(launch, mesh)?),
+            None => bail!("backend = \"external\" needs a mesh (`neuromesh run`): the outside plant joins it"),
+        },
+    })
 }
 
 /// Run the gateway until the launch file's duration is done (Ok) or something fails.
@@ -98,9 +61,12 @@ pub fn run(args: &Args) -> anyhow::Result<()> {
     let path = ipc_types::mesh::tick_signal_path(&args.mesh.mesh);
     let signal = nm_runtime::TickSignal::for_launch(&launch, &path, true, "gateway")?;
     let ports = Ports::open(&mesh, n, signal)?;
+    // The plant before the mesh: an outside plant's services must be there
+    // for it to join (the ANAT reads its start position at the first tick).
+    let plant = open_plant(&launch, Some(&mesh), args.port.as_deref())?;
+    let mut tick = core::Tick::new(&launch, plant)?;
     let _announcement = mesh.announce(process_kind::GATEWAY, 0)?;
     wait_for_mesh(&ports, &launch, args.startup_timeout)?;
-    let mut tick = core::Tick::new(&launch, gateway_plant(&launch, args.port.as_deref())?);
     // The first tick's connections and page faults now, not in tick 0.
     ports.connect();
     nm_runtime::prefault();
@@ -189,23 +155,28 @@ impl<'a> Gateway<'a> {
 }
 
 impl core::Exchange for Gateway<'_> {
-    fn begin(&mut self, k: u64) -> anyhow::Result<()> {
+    fn begin(&mut self, k: u64, pacing: Pacing) -> anyhow::Result<()> {
         if stop_requested() {
             bail!("gateway: stopped by signal at tick {k}");
         }
-        self.tick_start = match self.clock {
-            ClockMode::Realtime => {
+        self.tick_start = match (self.clock, pacing) {
+            // The plant's clock: the tick starts when its reading is in (at `send`).
+            (_, Pacing::Plant) => 0,
+            (ClockMode::Realtime, Pacing::Caller) => {
                 let t = self.start_ns + k * self.period_ns;
                 sleep_until_ns(t);
                 t
             }
-            ClockMode::Lockstep => monotonic_ns(),
+            (ClockMode::Lockstep, Pacing::Caller) => monotonic_ns(),
         };
         Ok(())
     }
 
     fn send(&mut self, _k: u64, states: &[JointState]) -> anyhow::Result<()> {
         self.sent = monotonic_ns();
+        if self.tick_start == 0 {
+            self.tick_start = self.sent;
+        }
         self.ports.send_states(states)
     }
 
@@ -298,7 +269,7 @@ impl core::Exchange for Gateway<'_> {
         self.ports.report(k, j, t, fallback_ticks);
     }
 
-    fn plant_fault(&mut self, k: u64, fault: &core::PlantFault) {
+    fn plant_fault(&mut self, k: u64, fault: &nm_plant::PlantFault) {
         self.ports.plant_fault(k, fault);
     }
 

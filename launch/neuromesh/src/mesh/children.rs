@@ -25,10 +25,13 @@ pub fn spawn(name: &str, kind: &str, mesh: &str, launch: &Path, extra: &[String]
 }
 
 /// Start another program the same way (own process group, SIGTERM if the
-/// launcher dies, stdin closed).
-pub fn spawn_program(name: &str, program: &Path, args: &[String]) -> anyhow::Result<MeshChild> {
+/// launcher dies, stdin closed), in `dir` if given.
+pub fn spawn_program(name: &str, program: &Path, args: &[String], dir: Option<&Path>) -> anyhow::Result<MeshChild> {
     let mut cmd = Command::new(program);
     cmd.args(args);
+    if let Some(d) = dir {
+        cmd.current_dir(d);
+    }
     start(name, cmd)
 }
 

@@ -427,6 +427,7 @@ impl Recorder {
             plant: match launch.plant.backend {
                 nm_config::Backend::Sim => "sim",
                 nm_config::Backend::Anat => "anat",
+                nm_config::Backend::External => "external",
             },
             robot: robot.name.clone(),
             clock: format!("{:?}", launch.run.clock).to_lowercase(),

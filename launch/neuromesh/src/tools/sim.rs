@@ -10,8 +10,9 @@ use std::rc::Rc;
 
 use anyhow::Context;
 use ipc_types::{JointCommand, JointState, PlantState};
-use nm_gateway::core::{Exchange, Plant, PlantFault, Tick};
+use nm_gateway::core::{Exchange, Tick};
 use nm_joint::step::{build_controller, Stepper};
+use nm_plant::{Pacing, Plant, PlantFault, Readings};
 use nm_runtime::{monotonic_ns, Histogram};
 use nm_trajectory::Trajectory;
 
@@ -89,7 +90,7 @@ struct InProcess {
 }
 
 impl Exchange for InProcess {
-    fn begin(&mut self, _k: u64) -> anyhow::Result<()> {
+    fn begin(&mut self, _k: u64, _pacing: Pacing) -> anyhow::Result<()> {
         Ok(())
     }
 
@@ -118,36 +119,36 @@ impl Exchange for InProcess {
     }
 }
 
-/// A plant whose every `apply` is timed (`--time-steps`).
+/// A plant whose every `write` (a period's integration) is timed (`--time-steps`).
 struct TimedPlant {
     plant: Box<dyn Plant>,
     ns: Rc<RefCell<Histogram>>,
 }
 
 impl Plant for TimedPlant {
-    fn read(&mut self, period: f64, q: &mut [f64], dq: &mut [f64]) {
-        self.plant.read(period, q, dq);
+    fn joints(&self) -> usize {
+        self.plant.joints()
     }
-    fn truth(&self, q: &mut [f64], dq: &mut [f64]) {
-        self.plant.truth(q, dq);
+    fn period(&self) -> f64 {
+        self.plant.period()
     }
-    fn apply(&mut self, u: &[f64], period: f64) -> Result<(), PlantFault> {
+    fn pacing(&self) -> Pacing {
+        self.plant.pacing()
+    }
+    fn read(&mut self, r: &mut Readings) -> Result<(), PlantFault> {
+        self.plant.read(r)
+    }
+    fn truth(&self, q: &mut [f64], dq: &mut [f64]) -> bool {
+        self.plant.truth(q, dq)
+    }
+    fn write(&mut self, u: &[f64]) -> Result<(), PlantFault> {
         let t0 = monotonic_ns();
-        let r = self.plant.apply(u, period);
+        let r = self.plant.write(u);
         self.ns.borrow_mut().add(monotonic_ns() - t0);
         r
     }
-    fn gravity(&self, q: &[f64], g: &mut [f64]) -> bool {
-        self.plant.gravity(q, g)
-    }
-    fn bad_replies(&self, out: &mut [u32]) {
-        self.plant.bad_replies(out);
-    }
-    fn current(&self, out: &mut [f64]) {
-        self.plant.current(out);
-    }
-    fn fresh(&self, j: usize) -> bool {
-        self.plant.fresh(j)
+    fn stop(&mut self) -> Result<(), PlantFault> {
+        self.plant.stop()
     }
 }
 
@@ -191,7 +192,7 @@ pub fn run_in_process(
     let trajectory = launch.trajectory();
     let recorder = Recorder::new(launch, trajectory.clone(), out)?;
     let plant_ns = Rc::new(RefCell::new(step_histogram()));
-    let mut plant = nm_gateway::build_plant(launch)?;
+    let mut plant = nm_plant_sim::open(launch)?;
     if time_steps {
         plant = Box::new(TimedPlant { plant, ns: plant_ns.clone() });
     }
@@ -204,7 +205,7 @@ pub fn run_in_process(
         recorder,
         timing,
     };
-    Tick::new(launch, plant).run(&mut x)?;
+    Tick::new(launch, plant)?.run(&mut x)?;
     let (joints, run) = x.recorder.finish(launch, "in-process", &[])?;
     write_results(out, &joints, &run)?;
     if let Some(timing) = &x.timing {

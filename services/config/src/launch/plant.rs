@@ -22,6 +22,9 @@ pub struct PlantSection {
     /// `backend = "anat"`: the RS-485 link (docs/anat-protocol.md).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub serial: Option<SerialSection>,
+    /// `backend = "external"`: the outside plant (docs/external-plant.md).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub external: Option<ExternalSection>,
     /// `serial.port = "virtual"`: the virtual ANAT device the launcher starts.
     #[serde(default, rename = "virtual", skip_serializing_if = "Option::is_none")]
     pub virtual_device: Option<VirtualDeviceSection>,
@@ -99,6 +102,7 @@ impl Default for PlantSection {
             q0: vec![],
             backend: Backend::default(),
             serial: None,
+            external: None,
             virtual_device: None,
             delay_ticks: r.delay_ticks,
             motor_lag: r.motor_lag,
@@ -186,6 +190,38 @@ pub enum Backend {
     Sim,
     /// The ANAT modular robot over RS-485 (real, or the virtual device on a pty).
     Anat,
+    /// A plant in another process, on the mesh's iceoryx2 services
+    /// (`[plant.external]`, docs/external-plant.md).
+    External,
+}
+
+/// `[plant.external]`: the outside plant.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ExternalSection {
+    /// The plant's command line, if the launcher is to start it (empty: it
+    /// is started by hand, with `--mesh NAME`). Run in the launch file's
+    /// directory, with `--mesh NAME --period T --clock C --joints a,b,..
+    /// --q0 x,y,..` appended; the launcher stops it with the mesh.
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub command: Vec<String>,
+    /// Realtime: a plant silent this long is a fault and the run stops, s
+    /// (default 20 periods, at least 10 ms). Lockstep: the run's watchdog.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub timeout: Option<f64>,
+    /// How long the gateway waits for the plant's first reading, s.
+    #[serde(default = "default_startup_timeout")]
+    pub startup_timeout: f64,
+}
+
+impl Default for ExternalSection {
+    fn default() -> Self {
+        Self { command: vec![], timeout: None, startup_timeout: default_startup_timeout() }
+    }
+}
+
+fn default_startup_timeout() -> f64 {
+    30.0
 }
 
 /// The port name that makes the launcher start the virtual ANAT device.

@@ -166,6 +166,38 @@ impl Launch {
     }
 
     /// The realism keys: in range, and only on the simulated plant.
+    fn validate_external(&self) -> Result<(), (String, String)> {
+        let p = &self.plant;
+        let Some(e) = &p.external else { return Ok(()) };
+        if p.backend != super::Backend::External {
+            return Err(("plant.external".into(), "an outside plant needs backend = \"external\"".into()));
+        }
+        if let Some(t) = e.timeout {
+            if !(t > 0.0 && t.is_finite()) {
+                return Err(("plant.external.timeout".into(), format!("must be a time > 0 s, got {t}")));
+            }
+            if t < 2.0 * self.run.period {
+                return Err((
+                    "plant.external.timeout".into(),
+                    format!(
+                        "{t} s is under two periods ({} s): a plant's ordinary jitter would stop the run",
+                        2.0 * self.run.period
+                    ),
+                ));
+            }
+        }
+        if !(e.startup_timeout > 0.0 && e.startup_timeout.is_finite()) {
+            return Err((
+                "plant.external.startup_timeout".into(),
+                format!("must be a time > 0 s, got {}", e.startup_timeout),
+            ));
+        }
+        if e.command.first().is_some_and(|c| c.trim().is_empty()) {
+            return Err(("plant.external.command".into(), "its first entry must name the program".into()));
+        }
+        Ok(())
+    }
+
     fn validate_realism(&self) -> Result<(), (String, String)> {
         let p = &self.plant;
         let r = p.realism();
@@ -283,6 +315,7 @@ impl Launch {
 
     fn validate_plant(&self, n: usize) -> Result<(), (String, String)> {
         self.validate_realism()?;
+        self.validate_external()?;
         let p = &self.plant;
         let Some(serial) = &p.serial else {
             if p.backend == super::Backend::Anat {

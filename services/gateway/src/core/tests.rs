@@ -106,3 +106,25 @@ fn a_short_miss_holds_the_torque_and_the_controller_takes_over_at_once() {
         "now it must earn the joint back"
     );
 }
+
+#[test]
+fn the_plant_fault_kinds_are_the_wire_codes() {
+    use ipc_types::plant_fault as wire;
+    use nm_plant::FaultKind::*;
+    let pairs = [
+        (Integration, wire::INTEGRATION),
+        (LinkLost, wire::LINK_LOST),
+        (BadPeriods, wire::BAD_PERIODS),
+        (Workspace, wire::WORKSPACE),
+        (LimitSwitch, wire::LIMIT_SWITCH),
+        (EncoderStuck, wire::ENCODER_STUCK),
+        (NonFiniteCommand, wire::NON_FINITE_COMMAND),
+        (Silent, wire::SILENT),
+        (Protocol, wire::PROTOCOL),
+        (Other, wire::OTHER),
+    ];
+    for (kind, code) in pairs {
+        assert_eq!(kind.code(), code, "{kind:?}");
+        assert_ne!(wire::describe(code), "unknown plant fault", "{kind:?} has no description");
+    }
+}

@@ -6,14 +6,17 @@
 //! `neuromesh sim` compute the same numbers by construction.
 
 use ipc_types::{command_status, state_flags, JointCommand, JointState, PlantState, MAX_JOINTS};
+use nm_dynamics::{Dynamics, SerialChain};
+use nm_plant::{Pacing, Plant, PlantFault, Readings};
 
-use super::{CommandMixer, Plant, PlantFault, Transition};
+use super::{CommandMixer, Transition};
 
 /// How a tick's states reach the controllers and their commands come back.
 pub trait Exchange {
-    /// Tick `k` is about to start: wait for its time (realtime), or refuse to
-    /// go on (a stop was asked for).
-    fn begin(&mut self, k: u64) -> anyhow::Result<()>;
+    /// Tick `k` is about to start: wait for its time (realtime, when the
+    /// caller paces the plant; a plant with its own clock paces the tick by
+    /// its reading), or refuse to go on (a stop was asked for).
+    fn begin(&mut self, k: u64, pacing: Pacing) -> anyhow::Result<()>;
     /// Hand every joint its state of tick `k` (index j = joint j + 1).
     fn send(&mut self, k: u64, states: &[JointState]) -> anyhow::Result<()>;
     /// The commands answering tick `k`, per joint; `None` where a joint's did
@@ -29,11 +32,17 @@ pub trait Exchange {
     fn publish(&mut self, out: &mut PlantState) -> anyhow::Result<()>;
 }
 
-/// The gateway's side of a run: the plant, the command mixer and the
-/// per-tick buffers (allocated once: nothing is allocated per tick).
+/// The gateway's side of a run: the plant, the command mixer, the robot
+/// file's model (the gravity fallback's: what the controllers are told, not
+/// the plant's truth) and the per-tick buffers (allocated once: nothing is
+/// allocated per tick).
 pub struct Tick {
     plant: Box<dyn Plant>,
     mixer: CommandMixer,
+    model: SerialChain,
+    readings: Readings,
+    /// The last tick's positions, for a plant that measures no velocity.
+    q_last: [f64; MAX_JOINTS],
     n: usize,
     period: f64,
     ticks: u64,
@@ -79,17 +88,26 @@ impl EncoderSpike {
 }
 
 impl Tick {
-    /// The tick of a launch file's run (its joints, period, duration, mixer)
-    /// driving `plant`. Panics if the launch file has more joints than the
-    /// wire carries (the launch file's validation refuses that).
-    pub fn new(launch: &nm_config::Launch, plant: Box<dyn Plant>) -> Self {
+    /// The tick of a launch file's run (its joints, period, duration, mixer,
+    /// the robot file's model) driving `plant`. Panics if the launch file has
+    /// more joints than the wire carries (the launch file's validation
+    /// refuses that).
+    pub fn new(launch: &nm_config::Launch, plant: Box<dyn Plant>) -> anyhow::Result<Self> {
         let n = launch.joint.len();
         assert!(n <= MAX_JOINTS, "{n} joints: the wire carries at most {MAX_JOINTS}");
+        let robot = launch.robot();
+        let model = robot.chain().map_err(|e| anyhow::anyhow!("robot {}: {e}", robot.name))?;
+        if plant.joints() != n {
+            anyhow::bail!("the plant drives {} joints, the launch file has {n}", plant.joints());
+        }
         let none =
             JointState { tick: 0, time: 0.0, q: 0.0, dq: 0.0, u_applied: f64::NAN, period: 0.0, joint: 0, flags: 0 };
-        Self {
+        Ok(Self {
             plant,
             mixer: super::mixer(launch),
+            model,
+            readings: Readings::new(n),
+            q_last: [f64::NAN; MAX_JOINTS],
             n,
             period: launch.run.period,
             ticks: launch.ticks(),
@@ -101,7 +119,7 @@ impl Tick {
             got: [None; MAX_JOINTS],
             out: PlantState::empty(n),
             spike: EncoderSpike::from_env(),
-        }
+        })
     }
 
     /// Ticks in the run.
@@ -109,15 +127,24 @@ impl Tick {
         self.ticks
     }
 
-    /// Run every tick of the run through `x`. Err on the first failure: the
-    /// exchange's, or the plant's (then `x` has been told, and the message
-    /// names the tick).
+    /// Run every tick of the run through `x`, then stop the plant (whatever
+    /// ended the run). Err on the first failure: the exchange's, or the
+    /// plant's (then `x` has been told, and the message names the tick).
     pub fn run(&mut self, x: &mut impl Exchange) -> anyhow::Result<()> {
-        for k in 0..self.ticks {
-            x.begin(k)?;
-            self.step(k, x)?;
-        }
-        Ok(())
+        let pacing = self.plant.pacing();
+        let ran = (0..self.ticks).try_for_each(|k| {
+            x.begin(k, pacing)?;
+            self.step(k, x)
+        });
+        let stopped = self.plant.stop();
+        ran?;
+        stopped.map_err(|f| anyhow::anyhow!("stopping the plant: {f}"))
+    }
+
+    /// The plant failed at tick k: tell `x`, and the error that ends the run.
+    fn failed(k: u64, fault: &PlantFault, x: &mut impl Exchange) -> anyhow::Error {
+        x.plant_fault(k, fault);
+        anyhow::anyhow!("tick {k}: {fault}")
     }
 
     /// One tick.
@@ -125,12 +152,25 @@ impl Tick {
         let n = self.n;
         let time = k as f64 * self.period;
         let last = if k + 1 == self.ticks { state_flags::LAST_TICK } else { 0 };
-        self.plant.read(self.period, &mut self.q[..n], &mut self.dq[..n]);
+        if let Err(f) = self.plant.read(&mut self.readings) {
+            return Err(Self::failed(k, &f, x));
+        }
+        let r = &self.readings;
+        self.q[..n].copy_from_slice(&r.q);
+        for j in 0..n {
+            // A plant without a velocity sensor: the position's backward difference.
+            self.dq[j] = match r.dq[j] {
+                dq if dq.is_finite() => dq,
+                _ if self.q_last[j].is_finite() => (r.q[j] - self.q_last[j]) / self.period,
+                _ => 0.0,
+            };
+        }
+        self.q_last[..n].copy_from_slice(&r.q);
         if let Some(spike) = self.spike.as_ref().filter(|s| s.j < n && s.ticks.contains(&k)) {
             self.q[spike.j] += 1000.0;
         }
         for j in 0..n {
-            let flags = if self.plant.fresh(j) { last } else { last | state_flags::STALE };
+            let flags = if self.readings.fresh[j] { last } else { last | state_flags::STALE };
             let u_applied = if k == 0 { f64::NAN } else { self.u[j] };
             let (q, dq, period, joint) = (self.q[j], self.dq[j], self.period, j as u32 + 1);
             self.states[j] = JointState { tick: k, time, q, dq, u_applied, period, joint, flags };
@@ -141,9 +181,12 @@ impl Tick {
         let o = &mut self.out;
         o.q_meas[..n].copy_from_slice(&self.q[..n]);
         o.dq_meas[..n].copy_from_slice(&self.dq[..n]);
-        self.plant.truth(&mut o.q[..n], &mut o.dq[..n]);
-        if (0..n).any(|j| self.mixer.needs_gravity(j)) && !self.plant.gravity(&self.q[..n], &mut self.gravity[..n]) {
-            self.gravity[..n].fill(f64::NAN);
+        if !self.plant.truth(&mut o.q[..n], &mut o.dq[..n]) {
+            o.q[..n].copy_from_slice(&self.q[..n]);
+            o.dq[..n].copy_from_slice(&self.dq[..n]);
+        }
+        if (0..n).any(|j| self.mixer.needs_gravity(j)) {
+            self.model.gravity(&self.q[..n], &mut self.gravity[..n]);
         }
         for j in 0..n {
             let c = self.got[j];
@@ -165,11 +208,10 @@ impl Tick {
         }
         (o.tick, o.time, o.flags, o.round_trip_ns, o.publish_late_ns, o.wait_past_deadline_ns) =
             (k, time, last, 0, 0, 0);
-        self.plant.bad_replies(&mut o.bad_replies[..n]);
-        self.plant.current(&mut o.current[..n]);
-        if let Err(fault) = self.plant.apply(&self.u[..n], self.period) {
-            x.plant_fault(k, &fault);
-            anyhow::bail!("tick {k}: {fault}");
+        o.bad_replies[..n].copy_from_slice(&self.readings.bad);
+        o.current[..n].copy_from_slice(&self.readings.current);
+        if let Err(f) = self.plant.write(&self.u[..n]) {
+            return Err(Self::failed(k, &f, x));
         }
         x.publish(&mut self.out)
     }

@@ -37,7 +37,7 @@ impl Launcher<'_> {
         println!("results: {}", self.args.out.join("results.json").display());
         let outcome = outcome.map_err(|e| match device_status {
             // A device that died on its own (not stopped by us) is part of the story.
-            Some(st) if !st.success() => e.context(format!("the virtual ANAT device ended with {}", describe(st))),
+            Some((name, st)) if !st.success() => e.context(format!("the {name} ended with {}", describe(st))),
             _ => e,
         });
         match outcome? {
@@ -95,9 +95,10 @@ impl Launcher<'_> {
         serde_json::from_str(&text).ok()
     }
 
-    /// Stop every process still running, in order; the virtual device's exit
-    /// status if it had ended on its own.
-    fn stop_processes(&mut self, completed: bool) -> Option<std::process::ExitStatus> {
+    /// Stop every process still running, in order; the plant's own
+    /// process's name and exit status (the virtual device, the outside
+    /// plant) if it had ended on its own.
+    fn stop_processes(&mut self, completed: bool) -> Option<(String, std::process::ExitStatus)> {
         self.sup.ending();
         stop_all(self.sup.children(), Duration::from_secs(3));
         // The logger finishes on its own after the last tick (flushing its
@@ -109,9 +110,11 @@ impl Launcher<'_> {
             }
             stop_all(vec![l], Duration::from_secs(10));
         }
-        // The device last: the gateway's final zero-PWM frame must reach it.
+        // The plant's process last: the gateway's final zero-PWM frame (or
+        // stop) must reach it. It ended on its own if it is gone already.
         let d = self.device.as_mut()?;
+        let own = d.poll();
         stop_all(vec![&mut *d], Duration::from_secs(2));
-        d.exited
+        own.map(|st| (d.name.clone(), st))
     }
 }

@@ -15,9 +15,48 @@ use crate::mesh::supervise::Supervisor;
 use super::{Launcher, Watch};
 
 impl Launcher<'_> {
+    /// The plant's own process, if the launch file has one: the virtual
+    /// ANAT device, or the outside plant's `[plant.external] command`.
+    pub(super) fn start_device(&mut self) -> anyhow::Result<()> {
+        self.start_virtual_anat()?;
+        self.start_external_plant()
+    }
+
+    /// With `[plant.external] command`: start it in the launch file's
+    /// directory, with the mesh, the period, the clock, the joints' names
+    /// and the start position appended (docs/external-plant.md).
+    fn start_external_plant(&mut self) -> anyhow::Result<()> {
+        let l = self.launch;
+        let Some(command) = l.plant.external.as_ref().map(|e| &e.command).filter(|c| !c.is_empty()) else {
+            return Ok(());
+        };
+        let dir = self.args.launch.parent().filter(|d| !d.as_os_str().is_empty()).unwrap_or(std::path::Path::new("."));
+        let csv = |v: Vec<String>| v.join(",");
+        let mut args = command[1..].to_vec();
+        args.extend([
+            "--mesh".to_string(),
+            self.name.clone(),
+            "--period".to_string(),
+            l.run.period.to_string(),
+            "--clock".to_string(),
+            format!("{:?}", l.run.clock).to_lowercase(),
+            "--joints".to_string(),
+            csv(l.robot().link.iter().map(|k| k.name.clone()).collect()),
+            "--q0".to_string(),
+            csv(l.q0().iter().map(|q| q.to_string()).collect()),
+        ]);
+        let program = std::path::Path::new(&command[0]);
+        let d = self.device.insert(
+            spawn_program("outside plant", program, &args, Some(dir))
+                .with_context(|| format!("[plant.external] command {:?} (run in {})", command, dir.display()))?,
+        );
+        println!("outside plant: pid {} ({})", d.pid(), command.join(" "));
+        Ok(())
+    }
+
     /// With `plant.serial.port = "virtual"`: start the virtual ANAT device, wait
     /// for its tty, and point the gateway at it.
-    pub(super) fn start_device(&mut self) -> anyhow::Result<()> {
+    fn start_virtual_anat(&mut self) -> anyhow::Result<()> {
         let l = self.launch;
         if l.plant.backend != nm_config::Backend::Anat
             || l.plant.serial.as_ref().is_none_or(|s| s.port != nm_config::VIRTUAL_PORT)
@@ -34,7 +73,7 @@ impl Launcher<'_> {
             "--report".to_string(),
             report.display().to_string(),
         ];
-        let d = self.device.insert(spawn("anat device", "anat-device", &self.name, &self.resolved, &extra)?);
+        let d = self.device.insert(spawn("virtual ANAT device", "anat-device", &self.name, &self.resolved, &extra)?);
         let tty = wait_for(Duration::from_secs(10), sleep_for(Duration::from_millis(5)), || {
             if let Ok(tty) = std::fs::read_to_string(&path_file) {
                 return Ok(Some(tty));
@@ -92,7 +131,7 @@ impl Launcher<'_> {
         // file's [viewer] (a relative `save` is beside it, in --out).
         let a: Vec<String> =
             vec!["--mesh".into(), self.name.clone(), "--launch".into(), self.resolved.display().to_string()];
-        let mut child = spawn_program("logger", &program, &a)?;
+        let mut child = spawn_program("logger", &program, &a, None)?;
         let (watch, sup) = (&self.watch, &mut self.sup);
         let up = wait_for(Duration::from_secs(20), sleep_for(Duration::from_millis(5)), || {
             if take_ready(watch, sup, Some(process_kind::LOGGER))? {

@@ -1,13 +1,13 @@
 //! What a real arm adds to the simulated plant (`[plant]` delay_ticks,
 //! motor_lag, encoder_noise, torque_ripple; issue 18, docs/plant-realism.md):
-//! a [`Plant`] around the plant that delays, lags and ripples the torque on
+//! a [`Stage`] around the plant that delays, lags and ripples the torque on
 //! its way in and adds encoder noise on the way out. friction_scale and
 //! payload change the model itself ([`plant_robot`]). With every key at its
 //! default none of this is built, and the plant is exactly what it was.
 
 use nm_config::{Realism, RobotFile};
 
-use super::{Plant, PlantFault};
+use crate::Stage;
 
 /// Ripple periods per joint revolution (or per 2 pi m of a prismatic joint).
 pub const RIPPLE_ORDER: f64 = 36.0;
@@ -39,7 +39,7 @@ pub fn plant_robot(robot: &RobotFile, r: &Realism) -> RobotFile {
 
 /// A deterministic normal stream (SplitMix64 and Box-Muller), so a lockstep
 /// run with noise repeats bit for bit.
-pub(super) struct Gauss(pub(super) u64);
+pub(crate) struct Gauss(pub(crate) u64);
 
 impl Gauss {
     fn uniform(&mut self) -> f64 {
@@ -51,7 +51,7 @@ impl Gauss {
         (((z ^ (z >> 31)) >> 11) as f64 + 1.0) / (1u64 << 53) as f64
     }
 
-    pub(super) fn next(&mut self) -> f64 {
+    pub(crate) fn next(&mut self) -> f64 {
         let (a, b) = (self.uniform(), self.uniform());
         (-2.0 * a.ln()).sqrt() * (std::f64::consts::TAU * b).cos()
     }
@@ -59,7 +59,7 @@ impl Gauss {
 
 /// The plant as a real arm's drives and sensors present it.
 pub struct RealisticPlant {
-    inner: Box<dyn Plant>,
+    inner: Box<dyn Stage>,
     r: Realism,
     /// The last `delay_ticks` commands, oldest at `head`.
     queue: Vec<Vec<f64>>,
@@ -80,7 +80,7 @@ pub struct RealisticPlant {
 impl RealisticPlant {
     /// Wrap `inner` (n joints; `prismatic[j]` and the encoder resolutions of
     /// the robot file, for the noise's count size).
-    pub fn new(inner: Box<dyn Plant>, r: Realism, resolutions: &[Option<f64>], prismatic: &[bool]) -> Self {
+    pub fn new(inner: Box<dyn Stage>, r: Realism, resolutions: &[Option<f64>], prismatic: &[bool]) -> Self {
         let n = resolutions.len();
         let count = resolutions.iter().zip(prismatic).map(|(res, &p)| res.unwrap_or(default_count(p))).collect();
         Self {
@@ -99,12 +99,12 @@ impl RealisticPlant {
     }
 }
 
-impl Plant for RealisticPlant {
+impl Stage for RealisticPlant {
     /// The reading with white noise of `encoder_noise` counts RMS on each
     /// position; the velocity, differentiated from the noisy positions as
     /// the plant's own is, sees the noise's difference over the period.
-    fn read(&mut self, period: f64, q: &mut [f64], dq: &mut [f64]) {
-        self.inner.read(period, q, dq);
+    fn measure(&mut self, period: f64, q: &mut [f64], dq: &mut [f64]) {
+        self.inner.measure(period, q, dq);
         if self.r.encoder_noise > 0.0 {
             for j in 0..q.len() {
                 let n = self.r.encoder_noise * self.count[j] * self.gauss.next();
@@ -123,7 +123,7 @@ impl Plant for RealisticPlant {
     /// `delay_ticks` periods ago, through the first-order lag (exact for a
     /// torque held over the period, evaluated once per period), times the
     /// position ripple.
-    fn apply(&mut self, u: &[f64], period: f64) -> Result<(), PlantFault> {
+    fn step(&mut self, u: &[f64], period: f64) -> Result<(), String> {
         if self.queue.is_empty() {
             self.out.copy_from_slice(u);
         } else {
@@ -144,10 +144,6 @@ impl Plant for RealisticPlant {
                 *o *= 1.0 + self.r.torque_ripple * (RIPPLE_ORDER * q).sin();
             }
         }
-        self.inner.apply(&self.out, period)
-    }
-
-    fn gravity(&self, q: &[f64], g: &mut [f64]) -> bool {
-        self.inner.gravity(q, g)
+        self.inner.step(&self.out, period)
     }
 }

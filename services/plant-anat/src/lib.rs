@@ -11,14 +11,11 @@ pub mod link;
 
 use std::time::Duration;
 
-use ipc_types::plant_fault;
 use link::{open_serial, Link};
 use nm_anat::{JointWire, LinkFault, ReplyDecoder};
 use nm_config::Launch;
-use nm_dynamics::{Dynamics, SerialChain};
+use nm_plant::{FaultKind, Guard, Pacing, Plant, PlantFault, Readings};
 use serialport::TTYPort;
-
-use crate::core::{Plant, PlantFault};
 
 /// The ANAT robot driven through a serial port.
 pub struct AnatPlant {
@@ -26,8 +23,6 @@ pub struct AnatPlant {
     link: Link<TTYPort>,
     decoder: ReplyDecoder,
     wires: Vec<JointWire>,
-    /// The robot file's model, for the gravity fallback.
-    model: SerialChain,
     names: Vec<String>,
     frame: Vec<u8>,
     reply: Vec<u8>,
@@ -40,12 +35,18 @@ pub struct AnatPlant {
     /// (a virtual device that does not pace its replies).
     min_reply_time: f64,
     max_bad: u64,
-    /// The latched fault: from then on only zero frames go out.
-    fault: Option<PlantFault>,
+    /// The interface's rules, and the latched fault: from then on only
+    /// zero frames go out.
+    guard: Guard,
+    period: f64,
+    /// Periods exchanged since the start-up frame: this reading is at k T.
+    k: u64,
     /// The last period was bad: wait for a quiet line before the next frame.
     resync: bool,
     /// Joints whose last reply was bad (bit j): their reading is held.
     stale: u8,
+    /// The start-up frames have been answered.
+    started: bool,
 }
 
 /// The reply deadline when the launch file gives none: the frame's and the
@@ -68,11 +69,19 @@ pub fn min_reply_time(launch: &Launch, n: usize, baud: u32) -> f64 {
 }
 
 impl AnatPlant {
-    /// Open `port` (the launch file's, or the virtual device's tty), and read
-    /// the arm's start position with one zero-PWM frame.
-    pub fn open(launch: &Launch, port: &str) -> anyhow::Result<Self> {
+    /// Open `port` (None: the launch file's `[plant.serial] port`; the
+    /// launcher passes the virtual device's tty). The first [`Plant::read`]
+    /// reads the arm's start position with a zero-PWM frame, so it is fresh
+    /// when the first tick starts.
+    pub fn open(launch: &Launch, port: Option<&str>) -> anyhow::Result<Self> {
         let serial =
             launch.plant.serial.as_ref().ok_or_else(|| anyhow::anyhow!("backend \"anat\" needs [plant.serial]"))?;
+        let port = port.unwrap_or(&serial.port);
+        if port == nm_config::VIRTUAL_PORT {
+            anyhow::bail!(
+                "plant.serial.port = \"virtual\": the launcher starts the virtual device and passes its tty with --port"
+            );
+        }
         let robot = launch.robot();
         let wires = launch.anat_wires();
         let n = wires.len();
@@ -80,16 +89,14 @@ impl AnatPlant {
         let decoder = ReplyDecoder::new(wires.clone(), serial.decoder, period)
             .map_err(|e| anyhow::anyhow!("[plant.serial]: {e}"))?;
         let tty = open_serial(port, serial.baud, Duration::from_millis(10))?;
-        let model = robot.chain().map_err(|e| anyhow::anyhow!("robot {}: {e}", robot.name))?;
         let mut zero_frame = vec![0u8; 1 + n];
         nm_anat::encode_command(&wires, &vec![0.0; n], &mut zero_frame).map_err(|e| anyhow::anyhow!("{e}"))?;
-        let mut plant = Self {
+        Ok(Self {
             port: port.to_string(),
             link: Link::new(tty),
             decoder,
             names: robot.link.iter().map(|l| l.name.clone()).collect(),
             wires,
-            model,
             frame: vec![0u8; 1 + n],
             reply: vec![0u8; nm_anat::CARD_BYTES * n],
             zero_frame,
@@ -97,41 +104,47 @@ impl AnatPlant {
             quiet_gap: Link::<TTYPort>::default_quiet_gap(serial.baud),
             min_reply_time: min_reply_time(launch, n, serial.baud),
             max_bad: serial.max_bad_periods as u64,
-            fault: None,
+            guard: Guard::new(format!("ANAT on {port}"), n),
+            period,
+            k: 0,
             resync: false,
             stale: 0,
-        };
-        // The start-up frame: motors off, read where the arm is.
-        let mut tries = 0;
-        loop {
-            let zero = vec![0.0; n];
-            match plant.exchange(&zero, period) {
-                Ok(true) => break,
-                Ok(false) if tries < 10 => tries += 1,
-                Ok(false) => anyhow::bail!(
-                    "ANAT on {port}: no good reply to 10 start-up frames (is the robot powered and on this port?)"
-                ),
-                Err(f) => anyhow::bail!("ANAT on {port}: {f}"),
+            started: false,
+        })
+    }
+
+    /// The start-up frames: motors off, read where the arm is.
+    fn start_up(&mut self) -> Result<(), PlantFault> {
+        let zero = vec![0.0; self.wires.len()];
+        for _ in 0..10 {
+            if self.exchange(&zero, self.period)? {
+                self.started = true;
+                return Ok(());
             }
         }
-        Ok(plant)
+        let what = "no good reply to 10 start-up frames (is the robot powered and on this port?)".to_string();
+        Err(self.trip(0, FaultKind::LinkLost, what))
     }
 
     fn joint_name(&self, joint: usize) -> String {
         format!("joint {joint} ({})", self.names.get(joint - 1).map_or("?", |s| s.as_str()))
     }
 
-    /// Latch `fault`, stop the motors, return the fault.
-    fn trip(&mut self, joint: u32, code: u32, what: String) -> PlantFault {
-        let stopped = match self.link.transact(&self.zero_frame, &mut self.reply, self.reply_timeout, 0.0) {
-            Ok(_) => "motors stopped (zero PWM sent)".to_string(),
-            Err(e) => format!(
+    /// Send the zero-PWM frame: Ok, or what state the motors were left in.
+    fn zero_pwm(&mut self) -> Result<(), String> {
+        match self.link.transact(&self.zero_frame, &mut self.reply, self.reply_timeout, 0.0) {
+            Ok(_) => Ok(()),
+            Err(e) => Err(format!(
                 "zero PWM could not be sent ({e}): the cards hold their last PWM unless their own watchdog stops them"
-            ),
-        };
-        let f = PlantFault { joint, code, message: format!("ANAT on {}: {what}; {stopped}", self.port) };
-        self.fault = Some(f.clone());
-        f
+            )),
+        }
+    }
+
+    /// Latch a fault, stop the motors, return the fault.
+    fn trip(&mut self, joint: u32, kind: FaultKind, what: String) -> PlantFault {
+        let stopped = self.zero_pwm().map_or_else(|e| e, |()| "motors stopped (zero PWM sent)".to_string());
+        let f = PlantFault::new(joint, kind, format!("ANAT on {}: {what}; {stopped}", self.port));
+        self.guard.fail(f)
     }
 
     /// One frame and its reply; Ok(whether the period was good).
@@ -143,7 +156,7 @@ impl AnatPlant {
                 }
                 _ => 0,
             };
-            return Err(self.trip(joint, plant_fault::NON_FINITE_COMMAND, format!("command refused: {e}")));
+            return Err(self.trip(joint, FaultKind::NonFiniteCommand, format!("command refused: {e}")));
         }
         self.decoder.commanded(u);
         if self.resync {
@@ -158,7 +171,7 @@ impl AnatPlant {
                 let since = self.decoder.consecutive_bad_periods() + 1;
                 return Err(self.trip(
                     0,
-                    plant_fault::LINK_LOST,
+                    FaultKind::LinkLost,
                     format!("device lost: {e} ({since} periods after the last good reply)"),
                 ));
             }
@@ -175,12 +188,12 @@ impl AnatPlant {
                 LinkFault::LimitSwitch { joint, upper } => {
                     let which = if upper { "upper" } else { "lower" };
                     let what = format!("{}: {which} limit switch tripped", self.joint_name(joint));
-                    return Err(self.trip(joint as u32, plant_fault::LIMIT_SWITCH, what));
+                    return Err(self.trip(joint as u32, FaultKind::LimitSwitch, what));
                 }
                 LinkFault::EncoderStuck { joint } => {
                     let what =
                         format!("{}: encoder stuck (no count change under a large command)", self.joint_name(joint));
-                    return Err(self.trip(joint as u32, plant_fault::ENCODER_STUCK, what));
+                    return Err(self.trip(joint as u32, FaultKind::EncoderStuck, what));
                 }
                 _ => {}
             }
@@ -195,7 +208,7 @@ impl AnatPlant {
                         self.joint_name(j + 1),
                         q[j]
                     );
-                    return Err(self.trip(j as u32 + 1, plant_fault::WORKSPACE, what));
+                    return Err(self.trip(j as u32 + 1, FaultKind::Workspace, what));
                 }
             }
         }
@@ -222,7 +235,7 @@ impl AnatPlant {
             let last =
                 period_outcome.faults(self.wires.len()).next().map_or("bad replies".to_string(), |f| format!("{f:?}"));
             let what = format!("{bad} consecutive bad periods (last: {last}; got {} of {expected} bytes)", outcome.got);
-            return Err(self.trip(0, plant_fault::BAD_PERIODS, what));
+            return Err(self.trip(0, FaultKind::BadPeriods, what));
         }
         Ok(period_outcome.is_good())
     }
@@ -249,34 +262,51 @@ impl AnatPlant {
 }
 
 impl Plant for AnatPlant {
-    fn read(&mut self, _period: f64, q: &mut [f64], dq: &mut [f64]) {
-        q.copy_from_slice(self.decoder.q());
-        dq.copy_from_slice(self.decoder.dq());
+    fn joints(&self) -> usize {
+        self.wires.len()
     }
-    fn truth(&self, q: &mut [f64], dq: &mut [f64]) {
-        q.copy_from_slice(self.decoder.q());
-        dq.copy_from_slice(self.decoder.dq());
+    fn period(&self) -> f64 {
+        self.period
     }
-    fn apply(&mut self, u: &[f64], period: f64) -> Result<(), PlantFault> {
-        if let Some(f) = &self.fault {
-            return Err(f.clone());
+    fn pacing(&self) -> Pacing {
+        Pacing::Caller
+    }
+    /// The last reply's reading: each period's frame and reply are one
+    /// exchange, made by [`Plant::write`].
+    fn read(&mut self, r: &mut Readings) -> Result<(), PlantFault> {
+        self.guard.read()?;
+        if !self.started {
+            self.start_up()?;
         }
+        r.time = self.k as f64 * self.period;
+        r.q.copy_from_slice(self.decoder.q());
+        r.dq.copy_from_slice(self.decoder.dq());
+        r.current.copy_from_slice(self.decoder.current());
+        for (j, (fresh, bad)) in r.fresh.iter_mut().zip(r.bad.iter_mut()).enumerate() {
+            *fresh = self.stale & (1 << j) == 0;
+            *bad = self.decoder.bad_replies()[j].min(u32::MAX as u64) as u32;
+        }
+        Ok(())
+    }
+    /// The cards report what they measure, nothing more.
+    fn truth(&self, _q: &mut [f64], _dq: &mut [f64]) -> bool {
+        false
+    }
+    fn write(&mut self, u: &[f64]) -> Result<(), PlantFault> {
+        if let Err(f) = self.guard.write(u) {
+            let _ = self.zero_pwm();
+            return Err(f);
+        }
+        self.k += 1;
+        let period = self.period;
         self.exchange(u, period).map(|_| ())
     }
-    fn gravity(&self, q: &[f64], g: &mut [f64]) -> bool {
-        self.model.gravity(q, g);
-        true
-    }
-    fn bad_replies(&self, out: &mut [u32]) {
-        for (o, &total) in out.iter_mut().zip(self.decoder.bad_replies()) {
-            *o = total.min(u32::MAX as u64) as u32;
+    fn stop(&mut self) -> Result<(), PlantFault> {
+        if !self.guard.stop() {
+            return Ok(());
         }
-    }
-    fn fresh(&self, j: usize) -> bool {
-        self.stale & (1 << j) == 0
-    }
-    fn current(&self, out: &mut [f64]) {
-        out.copy_from_slice(self.decoder.current());
+        self.zero_pwm()
+            .map_err(|e| PlantFault::new(0, FaultKind::LinkLost, format!("ANAT on {}: stop: {e}", self.port)))
     }
 }
 

@@ -1,5 +1,5 @@
 //! Torque disturbances on chosen joints (`[[plant.disturbance]]`, issue 19,
-//! docs/plant-realism.md): a [`Plant`] around the integrated model that adds
+//! docs/plant-realism.md): a [`Stage`] around the integrated model that adds
 //! a step, a pulse or band-limited noise to the torque each joint gets, the
 //! d(k) of the dissertation's (4.1) made explicit. The controllers never see
 //! it: the gateway reports (and records as `u`) the torque it commanded.
@@ -7,8 +7,8 @@
 
 use nm_config::{Disturbance, DisturbanceKind};
 
-use super::realism::Gauss;
-use super::{Plant, PlantFault};
+use crate::realism::Gauss;
+use crate::Stage;
 
 /// One entry, in ticks: it acts on the periods `start <= k < end`.
 struct Entry {
@@ -64,7 +64,7 @@ impl Entry {
 
 /// The plant with disturbance torques added to the torque it is given.
 pub struct DisturbedPlant {
-    inner: Box<dyn Plant>,
+    inner: Box<dyn Stage>,
     entries: Vec<Entry>,
     /// Periods applied so far: the next one is period `k`.
     k: u64,
@@ -74,15 +74,15 @@ pub struct DisturbedPlant {
 impl DisturbedPlant {
     /// `inner` with `n` joints, the launch file's entries (checked: joints
     /// 1..=n), the control period (s) and the `[plant]` seed of the noise.
-    pub fn new(inner: Box<dyn Plant>, n: usize, disturbances: &[Disturbance], period: f64, seed: u64) -> Self {
+    pub fn new(inner: Box<dyn Stage>, n: usize, disturbances: &[Disturbance], period: f64, seed: u64) -> Self {
         let entries = disturbances.iter().enumerate().map(|(i, d)| Entry::new(d, period, seed, i)).collect();
         Self { inner, entries, k: 0, out: vec![0.0; n] }
     }
 }
 
-impl Plant for DisturbedPlant {
-    fn read(&mut self, period: f64, q: &mut [f64], dq: &mut [f64]) {
-        self.inner.read(period, q, dq);
+impl Stage for DisturbedPlant {
+    fn measure(&mut self, period: f64, q: &mut [f64], dq: &mut [f64]) {
+        self.inner.measure(period, q, dq);
     }
 
     fn truth(&self, q: &mut [f64], dq: &mut [f64]) {
@@ -90,16 +90,12 @@ impl Plant for DisturbedPlant {
     }
 
     /// `u` plus every entry's torque on its joint during this period.
-    fn apply(&mut self, u: &[f64], period: f64) -> Result<(), PlantFault> {
+    fn step(&mut self, u: &[f64], period: f64) -> Result<(), String> {
         self.out.copy_from_slice(u);
         for e in &mut self.entries {
             self.out[e.joint] += e.torque(self.k);
         }
         self.k += 1;
-        self.inner.apply(&self.out, period)
-    }
-
-    fn gravity(&self, q: &[f64], g: &mut [f64]) -> bool {
-        self.inner.gravity(q, g)
+        self.inner.step(&self.out, period)
     }
 }

@@ -5,7 +5,7 @@ use std::cell::RefCell;
 use std::rc::Rc;
 
 use nm_config::Realism;
-use nm_gateway::core::{Plant, PlantFault, RealisticPlant, RIPPLE_ORDER};
+use nm_plant_sim::{RealisticPlant, Stage, RIPPLE_ORDER};
 
 const T: f64 = 0.001;
 
@@ -15,8 +15,8 @@ struct Recorder {
     q: Vec<f64>,
 }
 
-impl Plant for Recorder {
-    fn read(&mut self, _period: f64, q: &mut [f64], dq: &mut [f64]) {
+impl Stage for Recorder {
+    fn measure(&mut self, _period: f64, q: &mut [f64], dq: &mut [f64]) {
         q.copy_from_slice(&self.q);
         dq.fill(0.0);
     }
@@ -24,12 +24,9 @@ impl Plant for Recorder {
         q.copy_from_slice(&self.q);
         dq.fill(0.0);
     }
-    fn apply(&mut self, u: &[f64], _period: f64) -> Result<(), PlantFault> {
+    fn step(&mut self, u: &[f64], _period: f64) -> Result<(), String> {
         self.applied.borrow_mut().push(u.to_vec());
         Ok(())
-    }
-    fn gravity(&self, _q: &[f64], _g: &mut [f64]) -> bool {
-        false
     }
 }
 
@@ -49,7 +46,7 @@ fn delay_ticks_applies_each_command_exactly_that_many_periods_later() {
     for d in [1u32, 3] {
         let (mut p, applied) = realistic(Realism { delay_ticks: d, ..Realism::default() }, vec![0.0; 2]);
         for k in 0..10 {
-            p.apply(&commands(k), T).unwrap();
+            p.step(&commands(k), T).unwrap();
         }
         let a = applied.borrow();
         for (k, got) in a.iter().enumerate() {
@@ -64,7 +61,7 @@ fn motor_lag_is_a_first_order_lag_of_the_torque() {
     let tau = 0.004;
     let (mut p, applied) = realistic(Realism { motor_lag: tau, ..Realism::default() }, vec![0.0]);
     for _ in 0..20 {
-        p.apply(&[10.0], T).unwrap();
+        p.step(&[10.0], T).unwrap();
     }
     for (k, got) in applied.borrow().iter().enumerate() {
         let want = 10.0 * (1.0 - (-((k + 1) as f64) * T / tau).exp());
@@ -76,7 +73,7 @@ fn motor_lag_is_a_first_order_lag_of_the_torque() {
 fn torque_ripple_scales_the_torque_with_the_joint_position() {
     let q = vec![0.3, -1.1];
     let (mut p, applied) = realistic(Realism { torque_ripple: 0.05, ..Realism::default() }, q.clone());
-    p.apply(&[10.0, 4.0], T).unwrap();
+    p.step(&[10.0, 4.0], T).unwrap();
     let a = applied.borrow();
     for j in 0..2 {
         let want = [10.0, 4.0][j] * (1.0 + 0.05 * (RIPPLE_ORDER * q[j]).sin());
@@ -92,7 +89,7 @@ fn encoder_noise_has_the_rms_it_is_given_and_reaches_the_velocity() {
     let (mut sum, mut sum2, mut dq_sum2) = (0.0, 0.0, 0.0);
     let n = 20_000;
     for _ in 0..n {
-        p.read(T, &mut q, &mut dq);
+        p.measure(T, &mut q, &mut dq);
         let e = q[0] - 0.5;
         sum += e;
         sum2 += e * e;
@@ -114,7 +111,7 @@ fn the_same_seed_gives_the_same_noise_and_another_seed_other_noise() {
         let (mut q, mut dq) = ([0.0], [0.0]);
         (0..100)
             .map(|_| {
-                p.read(T, &mut q, &mut dq);
+                p.measure(T, &mut q, &mut dq);
                 q[0]
             })
             .collect::<Vec<_>>()
@@ -136,10 +133,10 @@ fn friction_scale_and_payload_change_the_model_and_their_defaults_do_not() {
         nm_config::Launch::parse(&text, "two_dof.toml", &load).unwrap()
     };
     let run = |l: &nm_config::Launch| {
-        let mut p = nm_gateway::build_plant(l).unwrap();
+        let mut p = nm_plant_sim::stages(l).unwrap();
         let (mut q, mut dq) = (vec![0.0; 2], vec![0.0; 2]);
         for _ in 0..400 {
-            p.apply(&[20.0, 2.0], 0.0025).unwrap();
+            p.step(&[20.0, 2.0], 0.0025).unwrap();
         }
         p.truth(&mut q, &mut dq);
         (q, dq)

@@ -8,7 +8,7 @@ mod common;
 use common::*;
 use nm_anat::*;
 use nm_anat_device::Pty;
-use nm_gateway::anat::link::{open_serial, Link, Port};
+use nm_plant_anat::link::{open_serial, Link, Port};
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::Arc;
 use std::thread;

@@ -8,7 +8,7 @@ use std::rc::Rc;
 
 use nm_config::{Disturbance, DisturbanceKind, Launch};
 use nm_dynamics::Dynamics;
-use nm_gateway::core::{DisturbedPlant, Plant, PlantFault};
+use nm_plant_sim::{DisturbedPlant, Stage};
 
 /// The 2-DOF launch file with `plant` appended as its `[plant]` section.
 fn two_dof(plant: &str) -> Launch {
@@ -23,14 +23,15 @@ fn two_dof(plant: &str) -> Launch {
 /// The true state after each of `ticks` periods, every joint held by its
 /// gravity torque at its measured position (a held arm, no feedback).
 fn held(launch: &Launch, ticks: usize) -> Vec<Vec<f64>> {
-    let mut p = nm_gateway::build_plant(launch).unwrap();
+    let mut p = nm_plant_sim::stages(launch).unwrap();
+    let model = launch.robot().chain().unwrap();
     let period = launch.run.period;
     let (mut q, mut dq, mut g) = ([0.0; 2], [0.0; 2], [0.0; 2]);
     let mut out = vec![];
     for _ in 0..ticks {
-        p.read(period, &mut q, &mut dq);
-        assert!(p.gravity(&q, &mut g));
-        p.apply(&g, period).unwrap();
+        p.measure(period, &mut q, &mut dq);
+        model.gravity(&q, &mut g);
+        p.step(&g, period).unwrap();
         p.truth(&mut q, &mut dq);
         out.push(q.to_vec());
     }
@@ -61,8 +62,8 @@ fn a_step_on_a_held_joint_moves_it_from_its_time_on_and_not_before() {
 /// A plant that records every torque it is given.
 struct Recorder(Rc<RefCell<Vec<Vec<f64>>>>);
 
-impl Plant for Recorder {
-    fn read(&mut self, _period: f64, q: &mut [f64], dq: &mut [f64]) {
+impl Stage for Recorder {
+    fn measure(&mut self, _period: f64, q: &mut [f64], dq: &mut [f64]) {
         q.fill(0.0);
         dq.fill(0.0);
     }
@@ -70,12 +71,9 @@ impl Plant for Recorder {
         q.fill(0.0);
         dq.fill(0.0);
     }
-    fn apply(&mut self, u: &[f64], _period: f64) -> Result<(), PlantFault> {
+    fn step(&mut self, u: &[f64], _period: f64) -> Result<(), String> {
         self.0.borrow_mut().push(u.to_vec());
         Ok(())
-    }
-    fn gravity(&self, _q: &[f64], _g: &mut [f64]) -> bool {
-        false
     }
 }
 
@@ -84,7 +82,7 @@ fn applied(d: &[Disturbance], u: [f64; 2], period: f64, ticks: usize, seed: u64)
     let log = Rc::new(RefCell::new(vec![]));
     let mut p = DisturbedPlant::new(Box::new(Recorder(log.clone())), 2, d, period, seed);
     for _ in 0..ticks {
-        p.apply(&u, period).unwrap();
+        p.step(&u, period).unwrap();
     }
     let got = log.borrow().clone();
     got
@@ -134,12 +132,12 @@ fn a_locked_joint_sits_on_the_launch_files_reference_and_the_free_one_moves() {
     for lock in [1usize, 2] {
         let launch = two_dof(&format!("lock = [{lock}]\n"));
         let reference = launch.trajectory();
-        let mut p = nm_gateway::build_plant(&launch).unwrap();
+        let mut p = nm_plant_sim::stages(&launch).unwrap();
         let (period, l) = (launch.run.period, lock - 1);
         let (mut q, mut dq) = ([0.0; 2], [0.0; 2]);
         let mut free_moved = 0.0f64;
         for k in 0..800u32 {
-            p.apply(&[30.0, 5.0], period).unwrap();
+            p.step(&[30.0, 5.0], period).unwrap();
             p.truth(&mut q, &mut dq);
             let s = reference.sample(l, f64::from(k + 1) * period).unwrap();
             assert_eq!((q[l], dq[l]), (s.q, s.dq), "locked joint {lock} after period {k}");
