@@ -13,6 +13,7 @@
 
 mod commands;
 pub mod pty;
+pub mod relay;
 
 use std::io::Write;
 use std::path::{Path, PathBuf};
@@ -26,6 +27,7 @@ use nm_dynamics::{ArmSimulator, Encoder, SerialChain};
 
 pub use commands::parse_command;
 pub use pty::Pty;
+pub use relay::{Relay, RelayConfig};
 
 /// Arguments of `neuromesh anat-device`.
 #[derive(Debug, Clone, clap::Args)]
@@ -68,11 +70,12 @@ pub fn run(args: &DeviceArgs) -> anyhow::Result<()> {
     let pace = virt.line_rate;
     let period = launch.run.period;
     eprintln!(
-        "anat device: {} cards on {} ({} baud{}), T = {period} s",
+        "anat device: {} cards on {} ({} baud{}{}), T = {period} s",
         n,
         pty.path.display(),
         serial.baud,
-        if pace { "" } else { ", no line pacing" }
+        if pace { "" } else { ", no line pacing" },
+        if virt.echo { ", echoing each frame" } else { "" }
     );
     let commands = commands::stdin_commands();
     // The device stands for hardware that is always on time: it runs at the
@@ -80,8 +83,7 @@ pub fn run(args: &DeviceArgs) -> anyhow::Result<()> {
     // CPUs (hardware does not take the controllers' CPU time): it keeps the
     // CPUs it was started on (the launcher's, beside the control CPUs).
     nm_runtime::apply_knobs_beside(&launch, "anat device");
-    let reply_pace = if pace { nm_anat::exchange_time(n, serial.baud) } else { 0.0 };
-    let mut server = Server::new(dev, n, reply_pace);
+    let mut server = Server::new(dev, n, Pacing::of(&virt, n, serial.baud));
     while !nm_runtime::stop_requested() {
         server.take_commands(&commands);
         server.serve(&pty)?;
@@ -105,7 +107,7 @@ pub fn spawn_in_thread(
     let virt = launch.plant.virtual_device.clone().unwrap_or_default();
     let dev = virtual_anat(launch, device_faults(&virt, None, launch.run.period)?)?;
     let n = launch.robot().joints();
-    let pace = if virt.line_rate { nm_anat::exchange_time(n, serial.baud) } else { 0.0 };
+    let pace = Pacing::of(&virt, n, serial.baud);
     let pty = Pty::open().context("cannot open a pseudo-terminal")?;
     let path = pty.path.display().to_string();
     let thread = std::thread::spawn(move || {
@@ -162,34 +164,61 @@ fn publish_path(pty: &Pty, path_file: Option<&Path>) -> anyhow::Result<()> {
     Ok(())
 }
 
+/// When the device's bytes go out, after the frame that caused them.
+#[derive(Clone, Copy, Debug)]
+struct Pacing {
+    /// Line time of a frame and its reply, waited before each answer (0: no pacing), s.
+    reply: f64,
+    /// Echo what arrives (`[plant.virtual] echo`), at the line time of the
+    /// bytes echoed (0: at once): on a half-duplex bus the echo is the frame
+    /// itself crossing the line, so it ends as the frame does and adds no time.
+    echo: Option<f64>,
+}
+
+impl Pacing {
+    fn of(virt: &VirtualDeviceSection, n: usize, baud: u32) -> Self {
+        let line = |bytes: f64| if virt.line_rate { bytes } else { 0.0 };
+        Self {
+            reply: line(nm_anat::exchange_time(n, baud)),
+            echo: virt.echo.then(|| line(nm_anat::line_time(1, baud))),
+        }
+    }
+}
+
 /// The device between reads: the model, its framer and the reused buffers.
 struct Server {
     dev: VirtualAnat<SerialChain>,
     framer: Framer,
     /// A frame's length, 1 + n bytes.
     frame_len: usize,
-    /// Line time of a frame and its reply, waited before each answer (0: no pacing), s.
-    reply_pace: f64,
+    /// Line time of a frame and its reply (0: no pacing), and the echo's, s.
+    pace: Pacing,
     buf: [u8; 256],
     reply: Vec<u8>,
     /// The frames one read completed, back to back.
     frames: Vec<u8>,
     /// Frames that drove the plant but were not answered: a newer one was waiting.
     superseded: u64,
+    /// Replies written more than 0.5 ms after they were due (this process
+    /// was not running), and the most any was, s.
+    late_replies: u64,
+    max_late: f64,
 }
 
 impl Server {
-    fn new(dev: VirtualAnat<SerialChain>, n: usize, reply_pace: f64) -> Self {
+    fn new(dev: VirtualAnat<SerialChain>, n: usize, pace: Pacing) -> Self {
         let frame_len = 1 + n;
         Self {
             dev,
             framer: Framer::new(n),
             frame_len,
-            reply_pace,
+            pace,
             buf: [0u8; 256],
             reply: Vec::with_capacity(nm_anat::CARD_BYTES * n + 1),
             frames: Vec::with_capacity(256 + frame_len),
             superseded: 0,
+            late_replies: 0,
+            max_late: 0.0,
         }
     }
 
@@ -215,6 +244,11 @@ impl Server {
             Err(e) => return Err(e).context("anat device: reading the pty"),
         };
         let arrived = Instant::now();
+        if let Some(per_byte) = self.pace.echo {
+            // Every byte on the line comes back, a frame or not, as it crosses it.
+            sleep_until(arrived + Duration::from_secs_f64(per_byte * got as f64));
+            pty.write_all(&self.buf[..got]).context("anat device: writing the echo")?;
+        }
         let frames = &mut self.frames;
         self.framer.push(&self.buf[..got], |f| frames.extend_from_slice(f));
         // Frames that queued up while this process was not running (the
@@ -229,10 +263,11 @@ impl Server {
                 continue;
             }
             if let Some(delay) = reply_delay(action) {
-                let due = arrived + Duration::from_secs_f64(delay + self.reply_pace);
-                if let Some(wait) = due.checked_duration_since(Instant::now()) {
-                    std::thread::sleep(wait);
-                }
+                let due = arrived + Duration::from_secs_f64(delay + self.pace.reply);
+                sleep_until(due);
+                let late = Instant::now().saturating_duration_since(due).as_secs_f64();
+                self.max_late = self.max_late.max(late);
+                self.late_replies += u64::from(late > 0.5e-3);
                 pty.write_all(&self.reply).context("anat device: writing the pty")?;
             }
         }
@@ -248,10 +283,19 @@ impl Server {
             "ignored_bytes": self.framer.discarded(),
             "truncated_frames": self.framer.truncated(),
             "superseded_frames": self.superseded,
+            "late_replies": self.late_replies,
+            "max_reply_lateness_ms": self.max_late * 1e3,
             "step_failures": self.dev.step_failures(),
             "injected": format!("{:?}", self.dev.injected()),
             "last_torque": self.dev.applied_torque(),
         })
+    }
+}
+
+/// Sleep until `due` (at once if it has passed).
+fn sleep_until(due: Instant) {
+    if let Some(wait) = due.checked_duration_since(Instant::now()) {
+        std::thread::sleep(wait);
     }
 }
 

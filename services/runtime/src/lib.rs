@@ -10,12 +10,14 @@
 
 mod process;
 mod pty;
+mod serial;
 
 pub use process::{
     context_switches, in_own_group_with_pdeathsig, send_signal, set_normal_scheduling, unlock_memory, SchedState,
     UsageOf,
 };
 pub use pty::{open_raw_pty, RawPty};
+pub use serial::{low_latency, set_low_latency};
 
 mod futex;
 mod histogram;

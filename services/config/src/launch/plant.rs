@@ -237,9 +237,17 @@ pub struct SerialSection {
     #[serde(default = "default_baud")]
     pub baud: u32,
     /// How long after sending a frame the whole reply must be in, s
-    /// (default: the frame's and the reply's line time + 1.5 ms, at most 0.9 T).
+    /// (default: the frame's and the reply's line time, plus the echo's with
+    /// `echo`, + 1.5 ms, at most 0.9 T). The gateway measures the reply time
+    /// at start-up and raises the default to fit it, within 0.9 T.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub reply_timeout: Option<f64>,
+    /// The adapter echoes what the host sends (half-duplex RS-485: many USB
+    /// adapters do): the host reads back its own 1 + n frame bytes before the
+    /// cards' reply and checks them (default false). The gateway tells at the
+    /// first frame if this does not match the line.
+    #[serde(default)]
+    pub echo: bool,
     /// Consecutive bad periods after which the gateway stops the motors and exits.
     #[serde(default = "default_max_bad_periods")]
     pub max_bad_periods: u32,
@@ -265,6 +273,11 @@ pub struct VirtualDeviceSection {
     /// Answer no sooner than the bytes would take on a real line at `baud` (default true).
     #[serde(default = "default_true")]
     pub line_rate: bool,
+    /// Echo each frame's bytes back before its reply, as a half-duplex
+    /// RS-485 adapter does (default false; the launch file's
+    /// `[plant.serial] echo` must then be true).
+    #[serde(default)]
+    pub echo: bool,
     /// Faults at a rate (`rate`, `kinds`, `seed`, `late_by`).
     #[serde(default)]
     pub faults: nm_anat::FaultConfig,

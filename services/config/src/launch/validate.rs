@@ -361,6 +361,21 @@ impl Launch {
                     format!("must be in (0, T = {} s), got {t}", self.run.period),
                 ));
             }
+            // On a paced line (a real port, or the virtual device at
+            // line rate) no reply can come sooner than its bytes take.
+            let unpaced = p.virtual_device.as_ref().is_some_and(|v| !v.line_rate);
+            let line = nm_anat::exchange_time(n, serial.baud);
+            if !unpaced && t <= line {
+                return Err((
+                    "plant.serial.reply_timeout".into(),
+                    format!(
+                        "{t} s is not longer than the frame's and the replies' time on the line ({:.2} ms for {n} \
+                         cards at {} baud): no reply could ever be in time",
+                        line * 1e3,
+                        serial.baud
+                    ),
+                ));
+            }
         }
         if serial.max_bad_periods == 0 {
             return Err(("plant.serial.max_bad_periods".into(), "must be at least 1".into()));
