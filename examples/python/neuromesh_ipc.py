@@ -2,7 +2,8 @@
 way into a running mesh with iceoryx2's Python package (PyPI ``iceoryx2``,
 the version of the crate: 0.10.0).
 
-The layouts are ``ipc-types/src/payloads.rs``'s, field for field; the type
+The layouts are ``ipc-types/src/payloads.rs``'s (and, for an outside
+plant, ``ipc-types/src/plant.rs``'s), field for field; the type
 names are the ones iceoryx2 checks when a port connects. A test
 (``tests/system_python.rs``) compares sizes, offsets and names with the Rust
 types, so a change there that is not made here fails CI.
@@ -20,6 +21,7 @@ MAX_JOINTS = 8
 MAX_PROCESSES = MAX_JOINTS + 4
 MOTION_PATH_LEN = 512
 TUNE_KEY_LEN = 16
+PLANT_MESSAGE_LEN = 160
 
 # ctl_command
 STATUS, KILL, RESTART, STOP, MOVE, FOLLOW, HOLD = 1, 2, 3, 4, 5, 6, 7
@@ -27,6 +29,14 @@ STATUS, KILL, RESTART, STOP, MOVE, FOLLOW, HOLD = 1, 2, 3, 4, 5, 6, 7
 CONTROLLER, FALLBACK, HANDOVER = 0, 1, 2
 # state_flags
 LAST_TICK = 1 << 0
+# plant::reading_flags (PlantReading.flags)
+READING_STOPPED, READING_FAULT = 1 << 0, 1 << 1
+# plant::torque_flags (PlantTorques.flags)
+TORQUE_STOP = 1 << 0
+# plant::NONE_APPLIED (PlantReading.applied before any torque was applied)
+NONE_APPLIED = 2**64 - 1
+# plant_fault (PlantReading.fault_code)
+FAULT_INTEGRATION, FAULT_NON_FINITE_COMMAND, FAULT_SILENT, FAULT_PROTOCOL, FAULT_OTHER = 1, 7, 8, 9, 10
 
 F64s = ctypes.c_double * MAX_JOINTS
 U32s = ctypes.c_uint32 * MAX_JOINTS
@@ -143,10 +153,55 @@ class CtlResponse(ctypes.Structure):
         return "neuromesh.CtlResponse.v3"
 
 
+class PlantReading(ctypes.Structure):
+    """An outside plant -> gateway, once per plant period (`plant/reading`)."""
+
+    _fields_ = [
+        ("seq", ctypes.c_uint64),
+        ("time", ctypes.c_double),
+        ("applied", ctypes.c_uint64),
+        ("q", F64s),
+        ("dq", F64s),
+        ("current", F64s),
+        ("joints", ctypes.c_uint32),
+        ("flags", ctypes.c_uint32),
+        ("fault_joint", ctypes.c_uint32),
+        ("fault_code", ctypes.c_uint32),
+        ("message", ctypes.c_uint8 * PLANT_MESSAGE_LEN),
+    ]
+
+    @staticmethod
+    def type_name():
+        return "neuromesh.PlantReading.v1"
+
+
+class PlantTorques(ctypes.Structure):
+    """Gateway -> an outside plant, once per tick (`plant/torques`)."""
+
+    _fields_ = [
+        ("seq", ctypes.c_uint64),
+        ("u", F64s),
+        ("joints", ctypes.c_uint32),
+        ("flags", ctypes.c_uint32),
+    ]
+
+    @staticmethod
+    def type_name():
+        return "neuromesh.PlantTorques.v1"
+
+
 def text(buf):
     """The text of a NUL-padded byte buffer."""
     raw = bytes(buf)
     return raw.split(b"\0", 1)[0].decode("utf-8", "replace")
+
+
+def set_text(buf, value):
+    """Fill a NUL-padded byte buffer with `value` (UTF-8, cut on a character
+    boundary to fit, as PlantReading::set_message does)."""
+    raw = value.encode("utf-8")[: len(buf)].decode("utf-8", "ignore").encode("utf-8")
+    ctypes.memset(buf, 0, len(buf))
+    ctypes.memmove(buf, raw, len(raw))
 
 
 def move_request(to, duration):
@@ -167,22 +222,34 @@ def service_name(mesh, path):
     return f"neuromesh/{mesh}/{path}"
 
 
-def open_mesh(mesh, iox2):
+def config_path(mesh):
+    """The mesh's iceoryx2 config file (ipc_types::mesh::config_path)."""
+    return os.path.join(tempfile.gettempdir(), f"neuromesh-{mesh}.iceoryx2.toml")
+
+
+def open_mesh(mesh, iox2, node_name=None, signals=True):
     """A node on mesh `mesh`: its iceoryx2 config (global prefix
     `nm_<mesh>_`) is the file every process of the mesh loads; without it
-    the services of the mesh are invisible."""
-    path = os.path.join(tempfile.gettempdir(), f"neuromesh-{mesh}.iceoryx2.toml")
+    the services of the mesh are invisible. `node_name` names the node;
+    `signals=False` leaves SIGINT/SIGTERM to the script (as the mesh's own
+    processes do) instead of iceoryx2's handler."""
+    path = config_path(mesh)
     if not os.path.exists(path):
         raise SystemExit(f"no mesh named {mesh!r} is running on this machine ({path} is missing)")
     file = iox2.FilePath.new(path)
     iox2.config.setup_global_config_from_file(file)
-    return iox2.NodeBuilder.new().config(iox2.config.from_file(file)).create(iox2.ServiceType.Ipc)
+    builder = iox2.NodeBuilder.new().config(iox2.config.from_file(file))
+    if node_name is not None:
+        builder = builder.name(iox2.NodeName.new(node_name))
+    if not signals:
+        builder = builder.signal_handling_mode(iox2.SignalHandlingMode.Disabled)
+    return builder.create(iox2.ServiceType.Ipc)
 
 
 def layout():
     """Size, alignment, field offsets and type name of every mirrored payload."""
     out = {}
-    for cls in (PlantState, MotionRequest, TuneRequest, CtlRequest, ProcessStatus, CtlResponse):
+    for cls in (PlantState, MotionRequest, TuneRequest, CtlRequest, ProcessStatus, CtlResponse, PlantReading, PlantTorques):
         out[cls.__name__] = {
             "size": ctypes.sizeof(cls),
             "align": ctypes.alignment(cls),
