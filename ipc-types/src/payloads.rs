@@ -26,6 +26,10 @@ pub mod state_flags {
     /// command and counting it in); the gateway found them at its
     /// once-a-period look, not by a wake-up.
     pub const FOUND_BY_TIMED_LOOK: u32 = 1 << 2;
+    /// plant/state: the plant's reading of this tick came more than one of
+    /// its periods after the one before (a plant with its own clock ran
+    /// periods on held torques: it was late, or the gateway was).
+    pub const PLANT_SKIPPED: u32 = 1 << 3;
 }
 
 /// Gateway → controller i, once per tick: what the joint's sensors read.

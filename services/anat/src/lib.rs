@@ -3,7 +3,7 @@
 //! and a virtual ANAT device with fault injection. Pure: bytes in, numbers
 //! out, time an argument — no I/O, no clock, no files. The pseudo-terminal and
 //! the device's process are `nm-anat-device`; the host transport over a serial
-//! port is the gateway's (`nm_gateway::anat::link`).
+//! port is the ANAT plant's (`nm_plant_anat::link`).
 //!
 //! # Frame layout (defaults; every field is per-joint configuration)
 //!

@@ -167,10 +167,8 @@ impl ExternalPlant {
             let what = format!("its readings have {} joints, the launch file {}", reading.joints, self.n);
             return Err(self.fault(0, FaultKind::Protocol, what));
         }
-        if let Some(prev) = self.current {
-            let steps = reading.seq - prev.seq;
-            self.skipped += u64::from(steps > 1);
-        }
+        r.skipped = self.current.map_or(0, |prev| reading.seq.saturating_sub(prev.seq + 1).min(u32::MAX as u64) as u32);
+        self.skipped += u64::from(r.skipped > 0);
         let n = self.n;
         r.time = reading.time;
         r.q.copy_from_slice(&reading.q[..n]);

@@ -53,6 +53,10 @@ pub struct Readings {
     /// Per joint, the readings so far that were bad and not used
     /// (cumulative; a link's short or late replies).
     pub bad: Vec<u32>,
+    /// The plant's periods since the last reading, less one: 0 when it
+    /// came one period on (always, for a caller-paced plant); more when a
+    /// plant with its own clock ran periods on held torques.
+    pub skipped: u32,
 }
 
 impl Readings {
@@ -65,6 +69,7 @@ impl Readings {
             current: vec![f64::NAN; n],
             fresh: vec![true; n],
             bad: vec![0; n],
+            skipped: 0,
         }
     }
 

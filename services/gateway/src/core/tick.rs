@@ -206,8 +206,9 @@ impl Tick {
                 x.transition(k, j, a.transition, self.mixer.fallback_ticks(j));
             }
         }
+        let skipped = if self.readings.skipped > 0 { state_flags::PLANT_SKIPPED } else { 0 };
         (o.tick, o.time, o.flags, o.round_trip_ns, o.publish_late_ns, o.wait_past_deadline_ns) =
-            (k, time, last, 0, 0, 0);
+            (k, time, last | skipped, 0, 0, 0);
         o.bad_replies[..n].copy_from_slice(&self.readings.bad);
         o.current[..n].copy_from_slice(&self.readings.current);
         if let Err(f) = self.plant.write(&self.u[..n]) {
