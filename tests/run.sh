@@ -4,7 +4,8 @@
 #   tests/run.sh [cargo test arguments…]
 #
 # Before anything is built it makes sure of:
-#   * Python with iceoryx2's package at the crate's version (Cargo.lock), in a
+#   * Python with iceoryx2's package at the crate's version (Cargo.lock) and
+#     MuJoCo's (mujoco==4.2.0, the outside plant's tests), in a
 #     virtual environment of its own under the build directory
 #     (${CARGO_TARGET_DIR:-target}/neuromesh-py), for tests/system_python.rs;
 #   * iproute2's `ip` and root, for the two hosts in network namespaces
@@ -75,6 +76,14 @@ if ! opted_out python && ! have_iceoryx2; then
     python3 -m venv "$venv"
     "$venv/bin/pip" install -q --disable-pip-version-check "iceoryx2==$iceoryx2_version"
     have_iceoryx2 || { echo "tests/run.sh: $venv/bin/python still cannot import iceoryx2 $iceoryx2_version" >&2; exit 2; }
+fi
+# MuJoCo, for the outside plant's tests (examples/python/mujoco_plant.py).
+mujoco_version=4.2.0
+have_mujoco() { "$venv/bin/python" -c "import importlib.metadata as m, sys; sys.exit(m.version('mujoco') != '$mujoco_version')" 2> /dev/null; }
+if ! opted_out python && ! have_mujoco; then
+    echo "installing mujoco==$mujoco_version into $venv (pip)"
+    "$venv/bin/pip" install -q --disable-pip-version-check "mujoco==$mujoco_version"
+    have_mujoco || { echo "tests/run.sh: $venv/bin/python still cannot import mujoco $mujoco_version" >&2; exit 2; }
 fi
 if ! opted_out python; then
     NEUROMESH_PYTHON="$(cd "$venv" && pwd)/bin/python"

@@ -1,17 +1,23 @@
-//! The Python example (`examples/python/`) against the Rust payloads and a
+//! The Python examples (`examples/python/`) against the Rust payloads and a
 //! live mesh: its ctypes mirrors have the Rust types' sizes, offsets and
-//! type names, and it watches every tick of a running mesh and moves it.
+//! type names, it watches every tick of a running mesh and moves it, and
+//! MuJoCo as an outside plant (`launch/panda_mujoco.toml`) tracks as the
+//! project's own simulator of the same URDF, in lockstep and in realtime,
+//! and stops the mesh when it is killed.
 //!
 //! Needs Python with iceoryx2's package at the crate's version (PyPI
-//! `iceoryx2==0.10.0`): tests/run.sh makes a virtual environment with it.
+//! `iceoryx2==0.10.0`) and MuJoCo's (`mujoco==4.2.0`): tests/run.sh makes
+//! a virtual environment with both.
 
 mod support;
 
 use std::process::Command;
-use std::time::Duration;
+use std::time::{Duration, Instant};
 
 use ipc_types::iceoryx2::prelude::ZeroCopySend;
-use ipc_types::{CtlRequest, CtlResponse, MotionRequest, PlantState, ProcessStatus, TuneRequest};
+use ipc_types::{
+    CtlRequest, CtlResponse, MotionRequest, PlantReading, PlantState, PlantTorques, ProcessStatus, TuneRequest,
+};
 use support::*;
 
 /// Python with iceoryx2's package at the crate's version: `$NEUROMESH_PYTHON`,
@@ -131,6 +137,12 @@ fn the_python_mirrors_have_the_rust_payloads_sizes_offsets_and_type_names() {
             [name, state, pid, restarts, joint, fallback_ticks, last_fault, gains_state, _reserved, gains]
         ),
         layout!(CtlResponse, type_name::<CtlResponse>(), [ok, count, tick, processes, message]),
+        layout!(
+            PlantReading,
+            type_name::<PlantReading>(),
+            [seq, time, applied, q, dq, current, joints, flags, fault_joint, fault_code, message]
+        ),
+        layout!(PlantTorques, type_name::<PlantTorques>(), [seq, u, joints, flags]),
     ];
     let Some(mut py) = python("the_python_mirrors_have_the_rust_payloads_sizes_offsets_and_type_names") else {
         return;
@@ -187,6 +199,147 @@ fn the_python_example_sees_every_tick_of_a_live_mesh_and_moves_it() {
     }
     assert!(e.success, "stdout:\n{}\nstderr:\n{}", e.stdout, e.stderr);
     assert_eq!(json(&e.out, "motion.json").as_array().unwrap().len(), 1);
+    assert_eq!(ipc_types::mesh::count_mesh_files(&mesh), 0, "the run left shared-memory files");
+    let _ = std::fs::remove_dir_all(&e.out);
+}
+
+/// `PATH=<python's bin>:$PATH` for a launcher whose outside plant runs
+/// `python3` (launch/panda_mujoco.toml): the Python of [`python`], which
+/// must also import MuJoCo. None when opted out.
+fn mujoco_path(test: &str) -> Option<String> {
+    let mut py = python(test)?;
+    let o = py.args(["-c", "import sys, mujoco; print(sys.executable)"]).output().unwrap();
+    if !o.status.success() {
+        cannot_run("python", test, "its Python cannot import mujoco (PyPI mujoco==4.2.0; tests/run.sh installs it)");
+    }
+    let exe = std::path::PathBuf::from(String::from_utf8_lossy(&o.stdout).trim());
+    let bin = exe.parent().expect("python's directory").display().to_string();
+    Some(format!("PATH={bin}:{}", std::env::var("PATH").unwrap_or_default()))
+}
+
+/// Per joint: MSE, saturated fraction and mean |du| (fraction of the limit) of a run.
+fn figures(out: &std::path::Path) -> Vec<(f64, f64, f64)> {
+    let r = json(out, "results.json");
+    r.as_array()
+        .unwrap()
+        .iter()
+        .map(|j| {
+            let f = |k: &str| j[k].as_f64().unwrap_or(f64::NAN);
+            (f("mse"), f("saturated_fraction"), f("mean_abs_du"))
+        })
+        .collect()
+}
+
+/// The effort rule after the first second: at most 1 % of ticks on the
+/// bound, mean |du| at most 5 % of the limit, on every joint.
+fn assert_effort_rule(what: &str, f: &[(f64, f64, f64)]) {
+    for (j, &(_, sat, du)) in f.iter().enumerate() {
+        assert!(
+            sat <= 0.01 && du <= 0.05,
+            "{what}: joint {}: {:.2} % saturated, mean |du| {:.2} %",
+            j + 1,
+            100.0 * sat,
+            100.0 * du
+        );
+    }
+}
+
+#[test]
+fn the_panda_on_mujoco_tracks_as_on_the_projects_own_simulator_in_lockstep_and_in_realtime() {
+    let test = "the_panda_on_mujoco_tracks_as_on_the_projects_own_simulator_in_lockstep_and_in_realtime";
+    let Some(path) = mujoco_path(test) else {
+        return;
+    };
+    let minutes = Duration::from_secs(300);
+    let ours = MeshRun::start("launch/panda_dnbc.toml", "panda-own", &[], minutes).wait();
+    assert!(ours.success, "stdout:\n{}\nstderr:\n{}", ours.stdout, ours.stderr);
+    let own = figures(&ours.out);
+    let mujoco = |tag: &str, extra: &[&str]| {
+        let mesh = unique_mesh(tag);
+        let e = MeshRun::start_prefixed(&["env", &path], "launch/panda_mujoco.toml", &mesh, extra, minutes).wait();
+        assert!(e.success, "{tag}: stdout:\n{}\nstderr:\n{}", e.stdout, e.stderr);
+        let names = process_names(&e);
+        for j in 1..=7 {
+            assert!(names.contains(&format!("joint {j}")), "{tag}: one controller process per joint: {names:?}");
+        }
+        assert_eq!(ipc_types::mesh::count_mesh_files(&mesh), 0, "{tag}: the run left shared-memory files");
+        e
+    };
+    // Lockstep: the two simulators of one URDF (MuJoCo reporting positions
+    // only, as the project's encoders) give the same tracking: measured
+    // within 4 % on every joint.
+    let lock = mujoco("panda-mujoco", &[]);
+    let theirs = figures(&lock.out);
+    assert_effort_rule("MuJoCo, lockstep", &theirs);
+    for (j, (a, b)) in own.iter().zip(&theirs).enumerate() {
+        let ratio = b.0 / a.0;
+        eprintln!("joint {}: MSE {:.4e} on MuJoCo, {:.4e} on our simulator ({ratio:.3}x)", j + 1, b.0, a.0);
+        assert!((1.0 / 3.0..=3.0).contains(&ratio), "lockstep, joint {}: MuJoCo's MSE is {ratio:.2}x ours", j + 1);
+    }
+    // Realtime: the plant's own clock paces the mesh at 1 kHz; what it and
+    // the controllers missed is reported, and the tracking stays near.
+    let _slot = realtime_slot();
+    let rt = mujoco("panda-mujoco-rt", &["--clock", "realtime"]);
+    let run = json(&rt.out, "run.json");
+    assert_eq!(run["ticks_received"].as_u64(), Some(20_000), "{run}");
+    let (skipped, misses) = (run["plant_periods_skipped"].as_u64(), run["miss_causes"]["ticks_with_misses"].as_u64());
+    eprintln!("realtime: {skipped:?} plant periods skipped, {misses:?} ticks with a controller's miss");
+    assert!(skipped.is_some() && misses.is_some(), "run.json reports both: {run}");
+    let fast = figures(&rt.out);
+    assert_effort_rule("MuJoCo, realtime", &fast);
+    for (j, (a, b)) in own.iter().zip(&fast).enumerate() {
+        let ratio = b.0 / a.0;
+        eprintln!("joint {}: realtime MSE {:.4e} on MuJoCo ({ratio:.2}x our lockstep)", j + 1, b.0);
+        // Measured 1.0-2.4x on joints 2-7 and 2-9x on joint 1 (whose MSE is
+        // the smallest, 8e-10) over five runs with 6-48 periods skipped.
+        assert!(ratio <= 20.0, "realtime, joint {}: MuJoCo's MSE is {ratio:.1}x our lockstep", j + 1);
+    }
+    for d in [&ours.out, &lock.out, &rt.out] {
+        let _ = std::fs::remove_dir_all(d);
+    }
+}
+
+#[test]
+fn a_killed_outside_plant_stops_the_mesh_with_a_message_and_leaves_nothing() {
+    let test = "a_killed_outside_plant_stops_the_mesh_with_a_message_and_leaves_nothing";
+    let Some(path) = mujoco_path(test) else {
+        return;
+    };
+    let _slot = realtime_slot();
+    let mesh = unique_mesh("mujoco-kill");
+    let extra = ["--clock", "realtime", "--duration", "0"];
+    let mut run =
+        MeshRun::start_prefixed(&["env", &path], "launch/panda_mujoco.toml", &mesh, &extra, Duration::from_secs(120));
+    let plant: u32 = run.wait_line("outside plant: pid")["outside plant: pid ".len()..]
+        .split(' ')
+        .next()
+        .and_then(|p| p.parse().ok())
+        .expect("the plant's pid");
+    let gateway = run.processes().into_iter().find(|(n, _)| n == "gateway").expect("a gateway").1;
+    run.wait_line("running:");
+    std::thread::sleep(Duration::from_secs(2));
+    signal(plant, libc::SIGKILL);
+    let killed = Instant::now();
+    while alive(gateway) && killed.elapsed() < Duration::from_secs(30) {
+        std::thread::sleep(Duration::from_millis(1));
+    }
+    let stopped = killed.elapsed();
+    eprintln!("the gateway stopped {:.1} ms after the plant was killed", stopped.as_secs_f64() * 1e3);
+    let e = run.wait();
+    assert!(!e.success, "a run whose plant died must fail:\n{}", e.stdout);
+    for said in ["the outside plant", "no reading for", "it died or hung", "killed by signal 9"] {
+        assert!(e.stderr.contains(said), "the message says {said:?}:\n{}", e.stderr);
+    }
+    // Every tick before the fault is recorded: the gateway failed at the
+    // read of tick K, and ticks 0..K are in the results.
+    let failed_at: u64 = e
+        .stderr
+        .split("tick ")
+        .filter_map(|s| s.split(':').next().and_then(|k| k.parse().ok()))
+        .next()
+        .expect("the gateway's message names the tick it stopped at");
+    let ticks = json(&e.out, "run.json")["ticks_received"].as_u64().unwrap();
+    assert_eq!(ticks, failed_at, "ticks recorded, and the tick the gateway stopped at");
     assert_eq!(ipc_types::mesh::count_mesh_files(&mesh), 0, "the run left shared-memory files");
     let _ = std::fs::remove_dir_all(&e.out);
 }

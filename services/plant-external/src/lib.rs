@@ -167,7 +167,13 @@ impl ExternalPlant {
             let what = format!("its readings have {} joints, the launch file {}", reading.joints, self.n);
             return Err(self.fault(0, FaultKind::Protocol, what));
         }
-        r.skipped = self.current.map_or(0, |prev| reading.seq.saturating_sub(prev.seq + 1).min(u32::MAX as u64) as u32);
+        r.skipped = self.current.map_or(0, |prev| {
+            let between = reading.seq.saturating_sub(prev.seq + 1);
+            // The torques answering the last reading came too late for its
+            // period: the plant held the ones before.
+            let held = u64::from(reading.applied != prev.seq);
+            (between + held).min(u32::MAX as u64) as u32
+        });
         self.skipped += u64::from(r.skipped > 0);
         let n = self.n;
         r.time = reading.time;

@@ -53,9 +53,11 @@ pub struct Readings {
     /// Per joint, the readings so far that were bad and not used
     /// (cumulative; a link's short or late replies).
     pub bad: Vec<u32>,
-    /// The plant's periods since the last reading, less one: 0 when it
-    /// came one period on (always, for a caller-paced plant); more when a
-    /// plant with its own clock ran periods on held torques.
+    /// Periods since the last reading that did not run on the torques
+    /// written for them: 0 when the reading came one period on and the
+    /// last write was applied (always, for a caller-paced plant); more when
+    /// a plant with its own clock ran periods on held torques (it, or the
+    /// mesh, was late). A controller must not learn across them.
     pub skipped: u32,
 }
 

@@ -41,8 +41,10 @@ pub struct Tick {
     mixer: CommandMixer,
     model: SerialChain,
     readings: Readings,
-    /// The last tick's positions, for a plant that measures no velocity.
+    /// The last tick's positions and the plant's time of them, for a plant
+    /// that measures no velocity.
     q_last: [f64; MAX_JOINTS],
+    t_last: f64,
     n: usize,
     period: f64,
     ticks: u64,
@@ -108,6 +110,7 @@ impl Tick {
             model,
             readings: Readings::new(n),
             q_last: [f64::NAN; MAX_JOINTS],
+            t_last: f64::NAN,
             n,
             period: launch.run.period,
             ticks: launch.ticks(),
@@ -157,20 +160,31 @@ impl Tick {
         }
         let r = &self.readings;
         self.q[..n].copy_from_slice(&r.q);
+        // A plant without a velocity sensor: the position's backward
+        // difference over the plant's time since the last reading (more
+        // than T when a plant with its own clock skipped periods).
+        let dt = match r.time - self.t_last {
+            dt if dt > 0.0 => dt,
+            _ => self.period,
+        };
         for j in 0..n {
-            // A plant without a velocity sensor: the position's backward difference.
             self.dq[j] = match r.dq[j] {
                 dq if dq.is_finite() => dq,
-                _ if self.q_last[j].is_finite() => (r.q[j] - self.q_last[j]) / self.period,
+                _ if self.q_last[j].is_finite() => (r.q[j] - self.q_last[j]) / dt,
                 _ => 0.0,
             };
         }
         self.q_last[..n].copy_from_slice(&r.q);
+        self.t_last = r.time;
+        // A reading more than one period after the last: what a controller
+        // predicted one period ahead cannot be checked against it, so it is
+        // flagged as a controller must not learn from (STALE).
+        let skipped = if r.skipped > 0 { state_flags::STALE } else { 0 };
         if let Some(spike) = self.spike.as_ref().filter(|s| s.j < n && s.ticks.contains(&k)) {
             self.q[spike.j] += 1000.0;
         }
         for j in 0..n {
-            let flags = if self.readings.fresh[j] { last } else { last | state_flags::STALE };
+            let flags = if self.readings.fresh[j] { last | skipped } else { last | state_flags::STALE };
             let u_applied = if k == 0 { f64::NAN } else { self.u[j] };
             let (q, dq, period, joint) = (self.q[j], self.dq[j], self.period, j as u32 + 1);
             self.states[j] = JointState { tick: k, time, q, dq, u_applied, period, joint, flags };
