@@ -237,3 +237,170 @@ fn a_tripped_limit_switch_stops_the_motors_and_names_the_joint() {
     let last: Vec<f64> = device["last_torque"].as_array().unwrap().iter().map(|v| v.as_f64().unwrap()).collect();
     assert_eq!(last, vec![0.0; 5], "{device}");
 }
+
+// ---- The line's echo and latency (docs/anat-protocol.md, "Start-up") ----
+
+const HOST_ECHO: (&str, &str) = ("max_bad_periods = 5 ", "echo = true\nmax_bad_periods = 5 ");
+const DEVICE_ECHO: (&str, &str) = ("line_rate = true ", "echo = true\nline_rate = true ");
+
+/// Bad periods per joint, from timeseries.csv's `bad1…bad5`.
+fn bad_in_timeseries(out: &std::path::Path) -> Vec<usize> {
+    let s = series(out, 5);
+    s.bad.iter().map(|b| b.iter().filter(|&&x| x != 0).count()).collect()
+}
+
+/// A run that must stop at start-up: its stderr, after the common checks
+/// (non-zero exit, no tick run, no panic, no shared-memory files left).
+fn stopped_at_start_up(launch: &str, tag: &str) -> String {
+    let run = MeshRun::start(launch, tag, &[], Duration::from_secs(60));
+    let mesh = run.mesh.clone();
+    let ended = run.wait();
+    println!("{tag}: stderr\n{}", ended.stderr);
+    assert!(!ended.success, "the run must fail at start-up");
+    assert!(!ended.stderr.contains("panicked"), "{}", ended.stderr);
+    assert!(!ended.stderr.contains("consecutive bad periods"), "the old stop, not the start-up's: {}", ended.stderr);
+    assert!(ended.stderr.contains("tick 0: ANAT on"), "not the first reading's fault: {}", ended.stderr);
+    assert_eq!(ipc_types::mesh::count_mesh_files(&mesh), 0, "the run left shared-memory files");
+    ended.stderr
+}
+
+#[test]
+fn the_serial_file_with_the_echo_on_both_sides_runs_clean_and_tracks() {
+    let _slot = realtime_slot();
+    let echo = launch_edit(SERIAL, "echo", &[HOST_ECHO, DEVICE_ECHO], "");
+    let (results, ended) = complete(echo.to_str().unwrap(), "echo", &[]);
+    assert!(ended.stderr.contains("echoing each frame"), "the device did not echo: {}", ended.stderr);
+    assert!(!ended.stderr.contains("echo is not the frame sent"), "{}", ended.stderr);
+    let (bad, in_csv) = (bad_replies(&results), bad_in_timeseries(&ended.out));
+    let device = json(&ended.out, "device.json");
+    println!(
+        "echo on both sides: bad replies {bad:?} (timeseries {in_csv:?}); MSE {:?}; device {device}",
+        mse(&results)
+    );
+    for l in ended.stderr.lines().filter(|l| l.starts_with("gateway:")) {
+        println!("  {l}");
+    }
+    assert_eq!(bad.iter().map(|&b| b as usize).collect::<Vec<_>>(), in_csv, "results.json and timeseries.csv disagree");
+    // Bad periods the echo caused: none (each would say so, above). Those
+    // of this machine's scheduler (a reply the device wrote late: counted
+    // in device.json) are the clean run's, 5-25 a run here.
+    let late = device["late_replies"].as_u64().unwrap();
+    assert!(bad.iter().all(|&b| b <= late + 25), "bad replies {bad:?}, the device late {late} times");
+    check_complete_run(&ended.out, "anat_serial", Against::Realtime, &["dnbc"; 5], 4000);
+    check_currents(&ended.out);
+}
+
+#[test]
+fn an_echo_in_the_device_only_stops_the_run_at_the_first_frame_naming_the_key() {
+    let _slot = realtime_slot();
+    let device_only = launch_edit(SERIAL, "echo-dev", &[DEVICE_ECHO], "");
+    let e = stopped_at_start_up(device_only.to_str().unwrap(), "echo-dev");
+    assert!(e.contains("the line echoes: the reply to the first start-up frame began with the frame just sent"), "{e}");
+    assert!(e.contains("31 bytes, 6 (1 + n) more than the cards' 25"), "{e}");
+    assert!(e.contains("set [plant.serial] echo = true"), "{e}");
+    let host_only = launch_edit(SERIAL, "echo-host", &[HOST_ECHO], "");
+    let e = stopped_at_start_up(host_only.to_str().unwrap(), "echo-host");
+    assert!(e.contains("[plant.serial] echo = true, but the line does not echo"), "{e}");
+    assert!(e.contains("set [plant.serial] echo = false"), "{e}");
+}
+
+/// The virtual device started by the test, as the launcher starts it for
+/// `port = "virtual"`, for a run over a relay (which the launcher does not
+/// start); stopped on drop.
+struct DeviceProcess {
+    child: std::process::Child,
+    tty: String,
+}
+
+impl DeviceProcess {
+    fn start(launch: &std::path::Path) -> Self {
+        let path_file = launch.with_file_name("device.tty");
+        let child = std::process::Command::new(&*NEUROMESH)
+            .args(["anat-device", "--launch"])
+            .arg(launch)
+            .arg("--path-file")
+            .arg(&path_file)
+            .stdin(std::process::Stdio::null())
+            .stdout(std::process::Stdio::null())
+            .spawn()
+            .expect("start neuromesh anat-device");
+        let t0 = std::time::Instant::now();
+        let tty = loop {
+            if let Ok(t) = std::fs::read_to_string(&path_file) {
+                break t;
+            }
+            assert!(t0.elapsed() < Duration::from_secs(10), "the device opened no tty within 10 s");
+            std::thread::sleep(Duration::from_millis(10));
+        };
+        Self { child, tty }
+    }
+}
+
+impl Drop for DeviceProcess {
+    fn drop(&mut self) {
+        signal(self.child.id(), libc::SIGTERM);
+        let _ = self.child.wait();
+    }
+}
+
+/// A mesh over a relay that delays every byte from the device by
+/// `to_host`: launch/anat_serial.toml with the relay's tty for a port, 5 s.
+fn over_a_relay(to_host: Duration, tag: &str) -> Ended {
+    let device = DeviceProcess::start(&launch_edit(SERIAL, &format!("{tag}-dev"), &[], ""));
+    let cfg = nm_anat_device::RelayConfig { to_host, ..Default::default() };
+    let relay = nm_anat_device::Relay::start(&device.tty, cfg).expect("start the relay");
+    let port = format!("port = {:?}", relay.path.display().to_string());
+    let virtual_section = "[plant.virtual]\nline_rate = true       # answer at the pace of a real 115200 baud line\nfaults = { rate = 0.0, seed = 1 }";
+    let host = launch_edit(SERIAL, tag, &[("port = \"virtual\"", &port), (virtual_section, "")], "");
+    let run = MeshRun::start(host.to_str().unwrap(), tag, &["--duration", "5"], Duration::from_secs(60));
+    let mesh = run.mesh.clone();
+    let ended = run.wait();
+    println!("{tag} (relay + {to_host:?}): exit ok {}; stderr\n{}", ended.success, ended.stderr);
+    assert!(!ended.stderr.contains("panicked"), "{}", ended.stderr);
+    assert_eq!(ipc_types::mesh::count_mesh_files(&mesh), 0, "the run left shared-memory files");
+    ended
+}
+
+/// The measured reply time of the start-up message, ms.
+fn measured_ms(stderr: &str) -> f64 {
+    stderr
+        .split("replies took up to ")
+        .nth(1)
+        .and_then(|s| s.split(" ms").next())
+        .and_then(|s| s.parse().ok())
+        .unwrap_or_else(|| panic!("no measured reply time in {stderr}"))
+}
+
+#[test]
+fn a_slow_line_is_measured_at_start_up_and_never_left_to_the_bad_period_stop() {
+    let _slot = realtime_slot();
+    // 2 ms more per reply: 4.7 ms and more after the frame, past 0.9 T.
+    let ended = over_a_relay(Duration::from_millis(2), "slow");
+    assert!(!ended.success, "replies 4.7 ms after the frame cannot fit T = 5 ms");
+    let e = &ended.stderr;
+    assert!(e.contains("tick 0: ANAT on") && e.contains("the replies are too slow for the period"), "{e}");
+    let took = measured_ms(e);
+    assert!((4.6..8.0).contains(&took), "measured {took} ms for 2.7 ms of line and 2 ms of relay");
+    assert!(e.contains("the reply timeout is 4.19 ms") && e.contains("T = 5.0 ms"), "{e}");
+    assert!(e.contains("echo 1 | sudo tee /sys/bus/usb-serial/devices/ttyUSBx/latency_timer"), "{e}");
+    assert!(e.contains("ASYNC_LOW_LATENCY") && e.contains("the port's low-latency flag could not be set"), "{e}");
+    assert!(!e.contains("consecutive bad periods"), "{e}");
+    // About 1 ms more: it fits with its margin, in a raised timeout, or
+    // it stops at start-up with the figures; the run never ends on bad periods.
+    for us in [300, 1000] {
+        let ended = over_a_relay(Duration::from_micros(us), &format!("relay{us}"));
+        let e = &ended.stderr;
+        assert!(!e.contains("consecutive bad periods"), "relay + {us} us: {e}");
+        if ended.success {
+            let run = json(&ended.out, "run.json");
+            assert_eq!(run["ticks_received"].as_u64(), Some(1000), "{run}");
+            let bad = bad_replies(&json(&ended.out, "results.json"));
+            println!("relay + {us} us: ran; bad replies {bad:?}");
+            assert!(bad.iter().all(|&b| b <= 25), "relay + {us} us: bad replies {bad:?}");
+            assert!(e.contains("start-up replies in") || e.contains("raised to"), "{e}");
+        } else {
+            assert!(e.contains("tick 0: ANAT on") && e.contains("the replies are too slow for the period"), "{e}");
+            println!("relay + {us} us: stopped at start-up, measured {} ms", measured_ms(e));
+        }
+    }
+}

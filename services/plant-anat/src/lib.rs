@@ -7,11 +7,15 @@
 //! frame), latch the fault and return it — the gateway reports it to the
 //! mesh and exits. Dropping the plant (any exit) sends a last zero frame.
 
+#![forbid(unsafe_code)]
+
+pub mod latency;
 pub mod link;
+mod startup;
 
-use std::time::Duration;
+use std::time::{Duration, Instant};
 
-use link::{open_serial, Link};
+use link::{open_serial, Link, TransactOutcome};
 use nm_anat::{JointWire, LinkFault, ReplyDecoder};
 use nm_config::Launch;
 use nm_plant::{FaultKind, Guard, Pacing, Plant, PlantFault, Readings};
@@ -25,9 +29,24 @@ pub struct AnatPlant {
     wires: Vec<JointWire>,
     names: Vec<String>,
     frame: Vec<u8>,
-    reply: Vec<u8>,
+    /// What comes back each period: the echo of the frame (with `echo`),
+    /// then the cards' `5 n` reply bytes.
+    rx: Vec<u8>,
     zero_frame: Vec<u8>,
+    /// The line echoes the frame (`[plant.serial] echo`): its 1 + n bytes
+    /// are read back, and checked, before the cards' reply.
+    echo: bool,
+    /// Bytes of echo before the reply: 1 + n with `echo`, else 0.
+    echo_len: usize,
     reply_timeout: f64,
+    /// The reply timeout is the default: the start-up measurement may raise it.
+    default_timeout: bool,
+    /// The frame's and the replies' time on the line, s.
+    line_time: f64,
+    /// The longest reply time the start-up frames measured, s.
+    measured: Option<f64>,
+    /// A USB adapter's latency timer (sysfs), if the port has one.
+    timer: Option<latency::LatencyTimer>,
     quiet_gap: f64,
     /// A complete reply sooner than this after the frame was sent cannot be
     /// its answer (the line is slower): it is a late answer to an earlier
@@ -50,9 +69,13 @@ pub struct AnatPlant {
 }
 
 /// The reply deadline when the launch file gives none: the frame's and the
-/// reply's time on the line plus 1.5 ms for the cards and the OS, at most 0.9 T.
-pub fn default_reply_timeout(n: usize, baud: u32, period: f64) -> f64 {
-    (nm_anat::exchange_time(n, baud) + 1.5e-3).min(0.9 * period)
+/// reply's time on the line, plus the echo's if the line echoes, plus 1.5 ms
+/// for the cards and the OS, at most 0.9 T. (On a half-duplex bus the echo
+/// is the frame itself crossing the line and adds no line time; counting it
+/// is margin for adapters that pass it on later, at the same 0.9 T cap.)
+pub fn default_reply_timeout(n: usize, baud: u32, period: f64, echo: bool) -> f64 {
+    let echo_time = if echo { nm_anat::line_time(1 + n, baud) } else { 0.0 };
+    (nm_anat::exchange_time(n, baud) + echo_time + 1.5e-3).min(0.9 * period)
 }
 
 /// The least time a complete reply can take on the line: 80 % of the
@@ -91,6 +114,7 @@ impl AnatPlant {
         let tty = open_serial(port, serial.baud, Duration::from_millis(10))?;
         let mut zero_frame = vec![0u8; 1 + n];
         nm_anat::encode_command(&wires, &vec![0.0; n], &mut zero_frame).map_err(|e| anyhow::anyhow!("{e}"))?;
+        let echo_len = if serial.echo { 1 + n } else { 0 };
         Ok(Self {
             port: port.to_string(),
             link: Link::new(tty),
@@ -98,9 +122,17 @@ impl AnatPlant {
             names: robot.link.iter().map(|l| l.name.clone()).collect(),
             wires,
             frame: vec![0u8; 1 + n],
-            reply: vec![0u8; nm_anat::CARD_BYTES * n],
+            rx: vec![0u8; echo_len + nm_anat::CARD_BYTES * n],
             zero_frame,
-            reply_timeout: serial.reply_timeout.unwrap_or_else(|| default_reply_timeout(n, serial.baud, period)),
+            echo: serial.echo,
+            echo_len,
+            reply_timeout: serial
+                .reply_timeout
+                .unwrap_or_else(|| default_reply_timeout(n, serial.baud, period, serial.echo)),
+            default_timeout: serial.reply_timeout.is_none(),
+            line_time: nm_anat::exchange_time(n, serial.baud),
+            measured: None,
+            timer: startup::timer_of(port),
             quiet_gap: Link::<TTYPort>::default_quiet_gap(serial.baud),
             min_reply_time: min_reply_time(launch, n, serial.baud),
             max_bad: serial.max_bad_periods as u64,
@@ -113,26 +145,13 @@ impl AnatPlant {
         })
     }
 
-    /// The start-up frames: motors off, read where the arm is.
-    fn start_up(&mut self) -> Result<(), PlantFault> {
-        let zero = vec![0.0; self.wires.len()];
-        for _ in 0..10 {
-            if self.exchange(&zero, self.period)? {
-                self.started = true;
-                return Ok(());
-            }
-        }
-        let what = "no good reply to 10 start-up frames (is the robot powered and on this port?)".to_string();
-        Err(self.trip(0, FaultKind::LinkLost, what))
-    }
-
     fn joint_name(&self, joint: usize) -> String {
         format!("joint {joint} ({})", self.names.get(joint - 1).map_or("?", |s| s.as_str()))
     }
 
     /// Send the zero-PWM frame: Ok, or what state the motors were left in.
     fn zero_pwm(&mut self) -> Result<(), String> {
-        match self.link.transact(&self.zero_frame, &mut self.reply, self.reply_timeout, 0.0) {
+        match self.link.transact(&self.zero_frame, &mut self.rx, self.reply_timeout, 0.0) {
             Ok(_) => Ok(()),
             Err(e) => Err(format!(
                 "zero PWM could not be sent ({e}): the cards hold their last PWM unless their own watchdog stops them"
@@ -164,26 +183,57 @@ impl AnatPlant {
             // land and drop them, so this period's reply starts aligned.
             self.drain_until_quiet();
         }
-        let sent = std::time::Instant::now();
-        let outcome = match self.link.transact(&self.frame, &mut self.reply, self.reply_timeout, self.quiet_gap) {
+        let sent = Instant::now();
+        let outcome = match self.link.transact(&self.frame, &mut self.rx, self.reply_timeout, self.quiet_gap) {
             Ok(o) => o,
-            Err(e) => {
-                let since = self.decoder.consecutive_bad_periods() + 1;
-                return Err(self.trip(
-                    0,
-                    FaultKind::LinkLost,
-                    format!("device lost: {e} ({since} periods after the last good reply)"),
-                ));
+            Err(e) => return Err(self.lost(e)),
+        };
+        let complete = outcome.complete(self.rx.len());
+        let rx = if !complete {
+            Rx::Unusable(None)
+        } else if sent.elapsed().as_secs_f64() - self.quiet_gap < self.min_reply_time {
+            Rx::Unusable(Some("a reply sooner than the line allows: a late answer to an earlier frame".to_string()))
+        } else if let Some(why) = self.echo_mismatch() {
+            Rx::Unusable(Some(why))
+        } else {
+            Rx::Reply
+        };
+        self.judge(rx, outcome, period)
+    }
+
+    /// The device gone: the fault, the motors stopped if they still can be.
+    fn lost(&mut self, e: std::io::Error) -> PlantFault {
+        let since = self.decoder.consecutive_bad_periods() + 1;
+        let what = format!("device lost: {e} ({since} periods after the last good reply)");
+        self.trip(0, FaultKind::LinkLost, what)
+    }
+
+    /// With `echo`: why the bytes read back are not the frame just sent, if they are not.
+    fn echo_mismatch(&self) -> Option<String> {
+        let back = &self.rx[..self.echo_len];
+        (back != &self.frame[..self.echo_len]).then(|| {
+            format!(
+                "the echo is not the frame sent (sent {}, read back {}): a collision on the bus?",
+                hex(&self.frame),
+                hex(back)
+            )
+        })
+    }
+
+    /// What a period's bytes gave: decode the reply (or count the period
+    /// bad), act on the faults, say why a period was bad, stop after too
+    /// many bad periods in a row (once started); Ok(whether it was good).
+    fn judge(&mut self, rx: Rx, outcome: TransactOutcome, period: f64) -> Result<bool, PlantFault> {
+        let n = self.wires.len();
+        let expected = self.rx.len();
+        let (period_outcome, why) = match rx {
+            Rx::Reply => (self.decoder.decode(&self.rx[self.echo_len..], period), None),
+            Rx::Unusable(why) => {
+                let got = outcome.got.saturating_sub(self.echo_len) + usize::from(outcome.extra);
+                (self.decoder.record_wrong_length(got, period), why)
             }
         };
-        let expected = self.reply.len();
-        let early = outcome.complete(expected) && sent.elapsed().as_secs_f64() - self.quiet_gap < self.min_reply_time;
-        let period_outcome = if outcome.complete(expected) && !early {
-            self.decoder.decode(&self.reply, period)
-        } else {
-            self.decoder.record_wrong_length(outcome.got + usize::from(outcome.extra), period)
-        };
-        for f in period_outcome.faults(self.wires.len()) {
+        for f in period_outcome.faults(n) {
             match f {
                 LinkFault::LimitSwitch { joint, upper } => {
                     let which = if upper { "upper" } else { "lower" };
@@ -214,31 +264,53 @@ impl AnatPlant {
         }
         self.resync = !period_outcome.is_good();
         self.stale = period_outcome.bad_cards;
+        let why = why.unwrap_or_else(|| period_outcome.faults(n).next().map_or("?".to_string(), |f| format!("{f:?}")));
+        let bytes = format!(
+            "{} of {expected} bytes{}{}",
+            outcome.got,
+            if outcome.extra { " and more" } else { "" },
+            if self.echo { format!(", the echo's {} included", self.echo_len) } else { String::new() }
+        );
         if !period_outcome.is_good() {
             let total = self.decoder.bad_periods();
             if total <= 5 || total.is_multiple_of(100) {
-                let why = period_outcome.faults(self.wires.len()).next().map_or("?".to_string(), |f| format!("{f:?}"));
-                let why = if early {
-                    "a reply sooner than the line allows: a late answer to an earlier frame".to_string()
-                } else {
-                    why
-                };
-                eprintln!(
-                    "gateway: ANAT bad period #{total}: {why} ({} of {expected} bytes{})",
-                    outcome.got,
-                    if outcome.extra { " and more" } else { "" }
-                );
+                eprintln!("gateway: ANAT bad period #{total}: {why} ({bytes})");
             }
         }
         let bad = self.decoder.consecutive_bad_periods();
-        if bad >= self.max_bad {
-            let last =
-                period_outcome.faults(self.wires.len()).next().map_or("bad replies".to_string(), |f| format!("{f:?}"));
-            let what = format!("{bad} consecutive bad periods (last: {last}; got {} of {expected} bytes)", outcome.got);
+        if self.started && bad >= self.max_bad {
+            let late = if outcome.got < expected { self.late_hint() } else { String::new() };
+            let what = format!("{bad} consecutive bad periods (last: {why}; got {bytes}){late}");
             return Err(self.trip(0, FaultKind::BadPeriods, what));
         }
         Ok(period_outcome.is_good())
     }
+
+    /// For a stop on replies that were not in time: the figures, and where to look.
+    fn late_hint(&self) -> String {
+        let measured = self.measured.map_or("not measured".to_string(), |m| format!("{:.2} ms", m * 1e3));
+        format!(
+            ": the replies were not in within the reply timeout of {:.2} ms (T = {:.1} ms; the line takes {:.2} ms; \
+             the start-up frames' replies took up to {measured}); if the adapter's latency varies, {}",
+            self.reply_timeout * 1e3,
+            self.period * 1e3,
+            self.line_time * 1e3,
+            latency::how_to_fix(&self.port)
+        )
+    }
+}
+
+/// What one transaction brought back, before the cards' bytes are looked at.
+enum Rx {
+    /// The echo as sent (if any), then exactly the cards' `5 n` bytes, in time.
+    Reply,
+    /// Not to be decoded; why, if it is not just the wrong length.
+    Unusable(Option<String>),
+}
+
+/// Bytes as hex, space-separated.
+fn hex(b: &[u8]) -> String {
+    b.iter().map(|x| format!("{x:02X}")).collect::<Vec<_>>().join(" ")
 }
 
 impl AnatPlant {
@@ -313,6 +385,6 @@ impl Plant for AnatPlant {
 impl Drop for AnatPlant {
     /// Whatever ends the gateway, the motors are left at zero PWM.
     fn drop(&mut self) {
-        let _ = self.link.transact(&self.zero_frame, &mut self.reply, self.reply_timeout, 0.0);
+        let _ = self.link.transact(&self.zero_frame, &mut self.rx, self.reply_timeout, 0.0);
     }
 }

@@ -36,20 +36,23 @@ impl Port for TTYPort {
         Write::write_all(self, b)
     }
 
+    /// At or past the deadline it still takes what is already in, once: a
+    /// reply that came in time to a process that was not running at its
+    /// deadline (a busy machine) is in time.
     fn read_until(&mut self, buf: &mut [u8], deadline: Instant) -> io::Result<usize> {
         let mut got = 0;
         while got < buf.len() {
-            let now = Instant::now();
-            if now >= deadline {
-                break;
-            }
-            self.set_timeout(deadline - now).map_err(io::Error::from)?;
+            let left = deadline.saturating_duration_since(Instant::now());
+            self.set_timeout(left).map_err(io::Error::from)?;
             match self.read(&mut buf[got..]) {
                 Ok(0) => return Err(io::Error::new(io::ErrorKind::UnexpectedEof, "serial port hung up (read 0)")),
                 Ok(k) => got += k,
                 Err(e) if e.kind() == io::ErrorKind::TimedOut => break,
                 Err(e) if e.kind() == io::ErrorKind::Interrupted => {}
                 Err(e) => return Err(e),
+            }
+            if left.is_zero() {
+                break;
             }
         }
         Ok(got)
@@ -75,6 +78,15 @@ impl TransactOutcome {
     pub fn complete(&self, expected: usize) -> bool {
         self.got == expected && !self.extra
     }
+}
+
+/// Result of one [`Link::probe`].
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct ProbeOutcome {
+    /// Bytes received (up to the buffer's length).
+    pub got: usize,
+    /// Seconds from the write to the arrival of the `want`-th byte (None: fewer came by the timeout).
+    pub reply_time: Option<f64>,
 }
 
 /// The host end of the link over port `P`.
@@ -124,5 +136,42 @@ impl<P: Port> Link<P> {
             extra = self.port.read_until(&mut scratch, Instant::now() + secs(quiet_gap)).map_err(ctx("quiet gap"))? > 0;
         }
         Ok(TransactOutcome { got, extra })
+    }
+
+    /// A measured transaction, for the start-up frames: discards stale
+    /// input, writes `cmd`, reads until `want` bytes are in or `timeout` (s)
+    /// has passed, timing the `want`-th byte, then goes on reading, into the
+    /// rest of `buf`, as long as more bytes come within `quiet_gap` (s) of
+    /// each other — so a reply longer than expected (an echo the host does
+    /// not expect, a stray byte) is seen whole. Errors as [`Link::transact`].
+    pub fn probe(
+        &mut self,
+        cmd: &[u8],
+        buf: &mut [u8],
+        want: usize,
+        timeout: f64,
+        quiet_gap: f64,
+    ) -> io::Result<ProbeOutcome> {
+        let secs = |s: f64| Duration::from_secs_f64(if s > 0.0 { s.min(1e6) } else { 0.0 });
+        let ctx = |what: &'static str| move |e: io::Error| io::Error::new(e.kind(), format!("ANAT link: {what}: {e}"));
+        let want = want.min(buf.len());
+        self.port.discard_input().map_err(ctx("discard input"))?;
+        self.port.write_all(cmd).map_err(ctx("write frame"))?;
+        let sent = Instant::now();
+        let mut got = self.port.read_until(&mut buf[..want], sent + secs(timeout)).map_err(ctx("read reply"))?;
+        let reply_time = (got == want).then(|| sent.elapsed().as_secs_f64());
+        if got == want {
+            while got < buf.len() {
+                let k = self
+                    .port
+                    .read_until(&mut buf[got..], Instant::now() + secs(quiet_gap))
+                    .map_err(ctx("quiet gap"))?;
+                if k == 0 {
+                    break;
+                }
+                got += k;
+            }
+        }
+        Ok(ProbeOutcome { got, reply_time })
     }
 }

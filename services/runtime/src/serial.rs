@@ -7,7 +7,7 @@
 //! change on a port they have open (`ASYNC_USR_MASK`).
 
 use std::io;
-use std::os::fd::{AsRawFd, BorrowedFd};
+use std::os::fd::RawFd;
 
 /// `ASYNC_LOW_LATENCY` (`1 << ASYNCB_LOW_LATENCY`, include/uapi/linux/tty_flags.h).
 const ASYNC_LOW_LATENCY: libc::c_int = 1 << 13;
@@ -45,8 +45,11 @@ fn ioctl_err(what: &str) -> io::Error {
 }
 
 /// Whether the serial port `fd` has `ASYNC_LOW_LATENCY` set. Err: the tty
-/// has no serial settings (ENOTTY: a pseudo-terminal, a CDC-ACM modem).
-pub fn low_latency(fd: BorrowedFd<'_>) -> io::Result<bool> {
+/// has no serial settings (ENOTTY: a pseudo-terminal, a CDC-ACM modem), or
+/// `fd` is not open (EBADF). The descriptor is raw (as
+/// [`crate::wait_readable_until`]'s) because the serialport crate's ports
+/// expose no other: a wrong one is an error, never unsound.
+pub fn low_latency(fd: RawFd) -> io::Result<bool> {
     Ok(get_serial(fd)?.flags & ASYNC_LOW_LATENCY != 0)
 }
 
@@ -54,7 +57,7 @@ pub fn low_latency(fd: BorrowedFd<'_>) -> io::Result<bool> {
 /// set it, Ok(false) if it was set already. Err: the tty has no serial
 /// settings (ENOTTY) or the driver refused (EPERM, EINVAL); the message
 /// names the ioctl.
-pub fn set_low_latency(fd: BorrowedFd<'_>) -> io::Result<bool> {
+pub fn set_low_latency(fd: RawFd) -> io::Result<bool> {
     let mut s = get_serial(fd)?;
     if s.flags & ASYNC_LOW_LATENCY != 0 {
         return Ok(false);
@@ -62,21 +65,22 @@ pub fn set_low_latency(fd: BorrowedFd<'_>) -> io::Result<bool> {
     s.flags |= ASYNC_LOW_LATENCY;
     // SAFETY: TIOCSSERIAL reads one struct serial_struct from the pointer;
     // `s` is one, laid out as the kernel's (repr(C), size checked above),
-    // filled by TIOCGSERIAL on the same descriptor, borrowed open for the call.
-    if unsafe { libc::ioctl(fd.as_raw_fd(), libc::TIOCSSERIAL, &s as *const SerialStruct) } != 0 {
+    // filled by TIOCGSERIAL on the same descriptor (a descriptor that is not
+    // open, or not a serial port, only makes the call fail).
+    if unsafe { libc::ioctl(fd, libc::TIOCSSERIAL, &s as *const SerialStruct) } != 0 {
         return Err(ioctl_err("TIOCSSERIAL (set ASYNC_LOW_LATENCY)"));
     }
     Ok(true)
 }
 
-fn get_serial(fd: BorrowedFd<'_>) -> io::Result<SerialStruct> {
+fn get_serial(fd: RawFd) -> io::Result<SerialStruct> {
     // SAFETY: SerialStruct is plain data (integers and a pointer the kernel
     // only fills in): all-zero is a valid value.
     let mut s: SerialStruct = unsafe { std::mem::zeroed() };
     // SAFETY: TIOCGSERIAL writes one struct serial_struct through the
-    // pointer, which points at our own, of the kernel's layout and size; the
-    // descriptor is borrowed open for the call.
-    if unsafe { libc::ioctl(fd.as_raw_fd(), libc::TIOCGSERIAL, &mut s as *mut SerialStruct) } != 0 {
+    // pointer, which points at our own, of the kernel's layout and size; a
+    // descriptor that is not open or not a serial port only makes it fail.
+    if unsafe { libc::ioctl(fd, libc::TIOCGSERIAL, &mut s as *mut SerialStruct) } != 0 {
         return Err(ioctl_err("TIOCGSERIAL"));
     }
     Ok(s)
@@ -85,13 +89,14 @@ fn get_serial(fd: BorrowedFd<'_>) -> io::Result<SerialStruct> {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use std::os::fd::AsFd;
+    use std::os::fd::AsRawFd;
 
     #[test]
     fn a_pseudo_terminal_has_no_serial_settings() {
         let pty = crate::open_raw_pty().expect("open pty");
-        let e = set_low_latency(pty.slave.as_fd()).unwrap_err();
+        let e = set_low_latency(pty.slave.as_raw_fd()).unwrap_err();
         assert!(e.to_string().starts_with("TIOCGSERIAL") && e.to_string().contains("os error 25"), "ENOTTY: {e}");
-        assert!(low_latency(pty.slave.as_fd()).is_err());
+        assert!(low_latency(pty.slave.as_raw_fd()).is_err());
+        assert!(set_low_latency(-1).is_err(), "EBADF");
     }
 }

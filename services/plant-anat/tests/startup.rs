@@ -1,0 +1,205 @@
+//! The start-up frames check the line (docs/anat-protocol.md, "Start-up"):
+//! an echo the launch file does not expect, or expects and does not come,
+//! stops the plant at its first reading with a message naming the key; the
+//! echo on both sides runs with no bad period; a line slower than the period
+//! allows (a relay delaying every byte) is measured and reported with the
+//! fix, or fitted into a raised reply timeout — never left to the safety
+//! stop on bad periods.
+
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::Arc;
+use std::thread::JoinHandle;
+use std::time::Duration;
+
+use nm_anat_device::{Relay, RelayConfig};
+use nm_config::Launch;
+use nm_plant::{Plant, Readings};
+use nm_plant_anat::AnatPlant;
+
+/// launch/anat_serial.toml with each `(from, to)` of `edits` made.
+fn anat_serial(edits: &[(&str, &str)]) -> Launch {
+    let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../../launch/anat_serial.toml");
+    let mut text = std::fs::read_to_string(&path).unwrap();
+    for (from, to) in edits {
+        assert!(text.contains(from), "no {from:?} in anat_serial.toml");
+        text = text.replace(from, to);
+    }
+    let dir = path.parent().unwrap().to_path_buf();
+    let load = move |rel: &str| -> Result<(String, String), nm_config::RobotReadError> {
+        Ok((std::fs::read_to_string(dir.join(rel)).unwrap(), rel.to_string()))
+    };
+    Launch::parse(&text, "anat_serial.toml", &load).unwrap()
+}
+
+/// One device and plant at a time: their timing is what is tested, and
+/// the machine has two CPUs.
+static ONE_AT_A_TIME: std::sync::Mutex<()> = std::sync::Mutex::new(());
+
+fn one_at_a_time() -> std::sync::MutexGuard<'static, ()> {
+    ONE_AT_A_TIME.lock().unwrap_or_else(|p| p.into_inner())
+}
+
+/// Bad replies a joint may have in a few hundred periods on a busy machine
+/// (seen: up to 3 in 400 straight to the device, 9 in 200 through the
+/// relay's threads): a device thread, not real-time here, that answered
+/// late. An echo read back wrong would make every period bad.
+const SCHEDULER_BAD: u32 = 20;
+
+const HOST_ECHO: (&str, &str) = ("max_bad_periods = 5 ", "echo = true\nmax_bad_periods = 5 ");
+const DEVICE_ECHO: (&str, &str) = ("line_rate = true ", "echo = true\nline_rate = true ");
+
+/// The virtual device of `launch` in a thread; stopped on drop.
+struct Device {
+    tty: String,
+    stop: Arc<AtomicBool>,
+    thread: Option<JoinHandle<()>>,
+}
+
+impl Device {
+    fn start(launch: &Launch) -> Self {
+        let stop = Arc::new(AtomicBool::new(false));
+        let (tty, thread) = nm_anat_device::spawn_in_thread(launch, stop.clone()).unwrap();
+        Self { tty, stop, thread: Some(thread) }
+    }
+}
+
+impl Drop for Device {
+    fn drop(&mut self) {
+        self.stop.store(true, Ordering::Relaxed);
+        if let Some(t) = self.thread.take() {
+            t.join().unwrap();
+        }
+    }
+}
+
+/// The plant's first reading (its start-up frames) on `tty`: its error's message, if any.
+fn first_read(host: &Launch, tty: &str) -> (AnatPlant, Result<(), String>) {
+    let mut plant = AnatPlant::open(host, Some(tty)).unwrap();
+    let mut r = Readings::new(plant.joints());
+    let res = plant.read(&mut r).map_err(|f| f.message);
+    (plant, res)
+}
+
+/// `periods` periods of gravity-holding torque at the plant's pace: bad replies per joint.
+fn run_periods(host: &Launch, plant: &mut AnatPlant, periods: usize) -> Vec<u32> {
+    use nm_dynamics::Dynamics;
+    let n = plant.joints();
+    let mut g = vec![0.0; n];
+    host.robot().chain().unwrap().gravity(&host.q0(), &mut g);
+    let mut r = Readings::new(n);
+    for k in 0..periods {
+        let t0 = std::time::Instant::now();
+        plant.write(&g).unwrap_or_else(|f| panic!("period {k}: {}", f.message));
+        plant.read(&mut r).unwrap();
+        if let Some(rest) = Duration::from_millis(5).checked_sub(t0.elapsed()) {
+            std::thread::sleep(rest);
+        }
+    }
+    r.bad.clone()
+}
+
+#[test]
+fn the_echo_on_both_sides_runs_with_no_bad_period() {
+    let _one = one_at_a_time();
+    let launch = anat_serial(&[HOST_ECHO, DEVICE_ECHO]);
+    let device = Device::start(&launch);
+    let (mut plant, first) = first_read(&launch, &device.tty);
+    first.unwrap();
+    let bad = run_periods(&launch, &mut plant, 400);
+    println!("bad replies per joint over 400 periods, the echo on both sides: {bad:?}");
+    assert!(bad.iter().all(|&b| b <= SCHEDULER_BAD), "bad replies per joint over 400 periods: {bad:?}");
+}
+
+#[test]
+fn an_echo_the_launch_file_does_not_expect_stops_the_first_reading_naming_the_key() {
+    let _one = one_at_a_time();
+    let device = Device::start(&anat_serial(&[DEVICE_ECHO]));
+    let (_plant, first) = first_read(&anat_serial(&[]), &device.tty);
+    let e = first.expect_err("an echo not configured must stop the start-up");
+    println!("{e}");
+    assert!(e.contains("the line echoes"), "{e}");
+    assert!(e.contains("began with the frame just sent (3D 80 80 80 80 80)"), "{e}");
+    assert!(e.contains("was 31 bytes, 6 (1 + n) more than the cards' 25"), "{e}");
+    assert!(e.contains("set [plant.serial] echo = true"), "{e}");
+    assert!(e.contains("motors stopped"), "{e}");
+}
+
+#[test]
+fn an_echo_the_line_does_not_give_stops_the_first_reading_naming_the_key() {
+    let _one = one_at_a_time();
+    let device = Device::start(&anat_serial(&[]));
+    let (_plant, first) = first_read(&anat_serial(&[HOST_ECHO]), &device.tty);
+    let e = first.expect_err("an echo configured but absent must stop the start-up");
+    println!("{e}");
+    assert!(e.contains("[plant.serial] echo = true, but the line does not echo"), "{e}");
+    assert!(e.contains("was 25 bytes, the cards' alone"), "{e}");
+    assert!(e.contains("set [plant.serial] echo = false"), "{e}");
+}
+
+/// The adapter's echo, made by a relay (the device does not echo): the
+/// same detection, and a run when the launch file says so.
+#[test]
+fn an_adapters_echo_through_a_relay_is_detected_and_read_back() {
+    let _one = one_at_a_time();
+    let device = Device::start(&anat_serial(&[]));
+    let cfg = RelayConfig { echo: true, ..Default::default() };
+    let relay = Relay::start(&device.tty, cfg).unwrap();
+    let path = relay.path.display().to_string();
+    let (plant, first) = first_read(&anat_serial(&[]), &path);
+    let e = first.expect_err("the relay's echo, not configured");
+    assert!(e.contains("the line echoes") && e.contains("set [plant.serial] echo = true"), "{e}");
+    drop(plant);
+    let host = anat_serial(&[HOST_ECHO]);
+    let (mut plant, first) = first_read(&host, &path);
+    first.unwrap();
+    let bad = run_periods(&host, &mut plant, 200);
+    assert!(bad.iter().all(|&b| b <= SCHEDULER_BAD), "bad replies with the relay's echo read back: {bad:?}");
+}
+
+/// A relay delaying every byte from the device by `to_host`: the plant
+/// after its first reading, that reading's outcome, and what it runs on.
+fn over_a_slow_line(to_host: Duration) -> (AnatPlant, Result<(), String>, Launch, Relay, Device) {
+    let launch = anat_serial(&[]);
+    let device = Device::start(&launch);
+    let relay = Relay::start(&device.tty, RelayConfig { to_host, ..Default::default() }).unwrap();
+    let (plant, first) = first_read(&launch, &relay.path.display().to_string());
+    (plant, first, launch, relay, device)
+}
+
+#[test]
+fn a_line_too_slow_for_the_period_stops_at_start_up_with_the_figures_and_the_fix() {
+    let _one = one_at_a_time();
+    // 2.7 ms of line time + 2 ms: past 0.9 T = 4.5 ms.
+    let (_plant, first, ..) = over_a_slow_line(Duration::from_millis(2));
+    let e = first.expect_err("replies 4.7 ms after the frame cannot fit T = 5 ms");
+    println!("{e}");
+    assert!(e.contains("the replies are too slow for the period"), "{e}");
+    let took: f64 = e
+        .split("replies took up to ")
+        .nth(1)
+        .and_then(|s| s.split(" ms").next())
+        .and_then(|s| s.parse().ok())
+        .unwrap_or_else(|| panic!("no measured reply time in {e}"));
+    assert!((4.6..6.0).contains(&took), "measured {took} ms for 2.7 ms of line and 2 ms of relay");
+    assert!(e.contains("the reply timeout is 4.19 ms") && e.contains("T = 5.0 ms"), "{e}");
+    assert!(e.contains("latency_timer") && e.contains("echo 1 | sudo tee"), "{e}");
+    assert!(e.contains("ASYNC_LOW_LATENCY") && e.contains("low_latency"), "{e}");
+    assert!(e.contains("the port's low-latency flag could not be set"), "what the gateway tried: {e}");
+    assert!(!e.contains("consecutive bad periods"), "{e}");
+}
+
+#[test]
+fn a_line_a_little_slow_gets_a_raised_reply_timeout_or_the_latency_message() {
+    let _one = one_at_a_time();
+    let (mut plant, first, launch, _relay, _device) = over_a_slow_line(Duration::from_micros(1000));
+    match first {
+        Ok(()) => {
+            let bad: u32 = run_periods(&launch, &mut plant, 400).iter().sum();
+            assert!(bad <= 5 * 4, "{bad} bad replies over 400 periods after the timeout was fitted");
+        }
+        Err(e) => {
+            println!("{e}");
+            assert!(e.contains("the replies are too slow for the period") && e.contains("latency_timer"), "{e}");
+        }
+    }
+}
