@@ -343,3 +343,82 @@ fn a_killed_outside_plant_stops_the_mesh_with_a_message_and_leaves_nothing() {
     assert_eq!(ipc_types::mesh::count_mesh_files(&mesh), 0, "the run left shared-memory files");
     let _ = std::fs::remove_dir_all(&e.out);
 }
+
+/// The plant conformance suite (nm-plant) on the MuJoCo outside plant, in
+/// lockstep: each plant the suite makes is the gateway's side
+/// (`ExternalPlant`, in this process) and a `mujoco_plant.py` process;
+/// broken, that process is killed.
+struct MuJoCo {
+    launch: nm_config::Launch,
+    mesh: ipc_types::Mesh,
+    python: String,
+    plant: Option<std::process::Child>,
+}
+
+impl MuJoCo {
+    /// The last plant process: stopped by its gateway side's drop, else killed after 5 s.
+    fn end_plant(&mut self) {
+        if let Some(mut c) = self.plant.take() {
+            let until = Instant::now() + Duration::from_secs(5);
+            while c.try_wait().unwrap().is_none() && Instant::now() < until {
+                std::thread::sleep(Duration::from_millis(10));
+            }
+            let _ = c.kill();
+            let _ = c.wait();
+        }
+    }
+}
+
+impl Drop for MuJoCo {
+    fn drop(&mut self) {
+        self.end_plant();
+        ipc_types::mesh::remove_mesh_files(self.mesh.name());
+    }
+}
+
+impl nm_plant::conformance::Subject for MuJoCo {
+    type P = nm_plant_external::ExternalPlant;
+    fn make(&mut self) -> Self::P {
+        self.end_plant();
+        let plant = nm_plant_external::ExternalPlant::open(&self.launch, &self.mesh).unwrap();
+        let csv = |v: Vec<String>| v.join(",");
+        let joints = csv(self.launch.robot().link.iter().map(|l| l.name.clone()).collect());
+        let q0 = csv(self.launch.q0().iter().map(|q| q.to_string()).collect());
+        let child = Command::new(&self.python)
+            .current_dir(repo().join("launch"))
+            .args(["../examples/python/mujoco_plant.py", "--urdf", "robots/panda.urdf", "--velocity", "none"])
+            .args(["--mesh", self.mesh.name(), "--period", "0.001", "--clock", "lockstep"])
+            .args(["--joints", &joints, "--q0", &q0])
+            .stdin(std::process::Stdio::null())
+            .spawn()
+            .expect("start mujoco_plant.py");
+        self.plant = Some(child);
+        plant
+    }
+    fn break_it(&mut self, _plant: &mut Self::P) {
+        if let Some(c) = self.plant.as_mut() {
+            let _ = c.kill();
+        }
+    }
+    /// The robot file's gravity at the start: the arm stays near it.
+    fn hold(&self, n: usize) -> Vec<f64> {
+        use nm_dynamics::Dynamics;
+        let mut g = vec![0.0; n];
+        self.launch.robot().chain().unwrap().gravity(&self.launch.q0(), &mut g);
+        g
+    }
+}
+
+#[test]
+fn the_mujoco_plant_passes_the_plant_conformance_suite() {
+    let test = "the_mujoco_plant_passes_the_plant_conformance_suite";
+    let Some(path) = mujoco_path(test) else {
+        return;
+    };
+    let python = format!("{}/python3", path["PATH=".len()..].split(':').next().unwrap());
+    let mut launch = nm_runtime::load_launch(&repo().join("launch/panda_mujoco.toml")).unwrap();
+    launch.run.watchdog = 1.0;
+    // The only mesh this test process joins (iceoryx2's config is process-wide).
+    let mesh = ipc_types::Mesh::join(&unique_mesh("mujoco-conf"), "gateway").unwrap();
+    nm_plant::conformance::check(&mut MuJoCo { launch, mesh, python, plant: None });
+}
