@@ -268,6 +268,8 @@ impl Recorder {
                     restarts: restarts.get(j).copied().unwrap_or(0),
                     saturated_fraction: f.saturated_fraction,
                     mean_abs_du: f.mean_abs_du,
+                    worst_window_du: f.worst_window_du,
+                    worst_window_at: f.worst_window_at,
                     rms_torque: f.rms_torque,
                     ticks: f.ticks,
                     q_min,

@@ -47,9 +47,11 @@ fn pid_bandwidths(period: f64) -> Vec<f64> {
     (0..40).map(|i| 5.0 * 2f64.sqrt().powi(i)).take_while(|wn| wn * period <= 0.75).collect()
 }
 
-/// The SPEC §8 effort rule on every joint (after the first second).
+/// The SPEC §8 effort rule on every joint (after the first second), and
+/// the windowed rule: the worst 0.5 s at most 10 % mean |du| (a run too
+/// short for a whole window has none to fail).
 fn within_effort_rule(joints: &[JointResult]) -> bool {
-    joints.iter().all(|j| j.saturated_fraction <= 0.01 && j.mean_abs_du <= 0.05)
+    joints.iter().all(|j| j.saturated_fraction <= 0.01 && j.mean_abs_du <= 0.05 && !(j.worst_window_du > 0.10))
 }
 
 /// Geometric mean of the joints' MSE: what the PID sweep minimizes.
@@ -242,7 +244,7 @@ fn print_table(c: &Comparison) {
     for j in 1..=n {
         head += &format!(" {:>10}", format!("MSE j{j}"));
     }
-    head += "  worst sat  worst |du|  effort rule";
+    head += "  worst sat  worst |du|  worst 0.5 s  effort rule";
     println!("{head}");
     for r in &c.rows {
         let mut line = format!("{:<14} {:<6}", r.condition, r.scheme);
@@ -251,10 +253,12 @@ fn print_table(c: &Comparison) {
         }
         let sat = r.joints.iter().map(|j| j.saturated_fraction).fold(0.0, f64::max);
         let du = r.joints.iter().map(|j| j.mean_abs_du).fold(0.0, f64::max);
+        let window = r.joints.iter().map(|j| j.worst_window_du).fold(0.0, f64::max);
         line += &format!(
-            "  {:>8.2}%  {:>9.2}%  {}",
+            "  {:>8.2}%  {:>9.2}%  {:>10.2}%  {}",
             100.0 * sat,
             100.0 * du,
+            100.0 * window,
             if r.within_effort_rule { "yes" } else { "NO" }
         );
         if let Some(wn) = r.bandwidth {
@@ -262,7 +266,10 @@ fn print_table(c: &Comparison) {
         }
         println!("{line}");
     }
-    println!("(MSE in rad², m² for a prismatic joint; effort after the first second: ≤ 1 % of ticks saturated and mean |du| ≤ 5 % of the limit)");
+    println!(
+        "(MSE in rad², m² for a prismatic joint; effort after the first second: ≤ 1 % of ticks saturated, mean |du| ≤ 5 % \
+         of the limit, and in the worst 0.5 s mean |du| ≤ 10 %)"
+    );
 }
 
 pub fn compare(args: &CompareArgs) -> anyhow::Result<()> {

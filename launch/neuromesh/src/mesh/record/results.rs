@@ -42,6 +42,10 @@ pub struct JointResult {
     pub restarts: u32,
     pub saturated_fraction: f64,
     pub mean_abs_du: f64,
+    /// The windowed effort rule: the worst 0.5 s after the first second,
+    /// its mean |du| over the limit, and when it starts (s).
+    pub worst_window_du: f64,
+    pub worst_window_at: f64,
     pub rms_torque: f64,
     pub ticks: u64,
     /// Range of the joint's true position over the run, and whether it stayed
@@ -172,14 +176,14 @@ pub fn write_results(out: &Path, joints: &[JointResult], run: &RunResult) -> any
 pub fn table(joints: &[JointResult], run: &RunResult) -> String {
     let serial = run.plant == "anat";
     let mut s = String::from(
-        "joint  scheme  MSE          published     ratio    max|tau| / limit    saturated  mean|du|  misses  in limits",
+        "joint  scheme  MSE          published     ratio    max|tau| / limit    saturated  mean|du|  worst 0.5 s  misses  in limits",
     );
     s += if serial { "  bad replies\n" } else { "\n" };
     for j in joints {
         let published = j.published_mse.map_or("-".to_string(), |p| format!("{p:.4e}"));
         let ratio = j.published_mse.map_or("-".to_string(), |p| format!("{:.1e}", j.mse / p));
         s += &format!(
-            "{:>5}  {:<6}  {:<11.4e}  {:<12}  {:>6}  {:>8.2} / {:<8.1}  {:>8.2}%  {:>7.2}%  {:>6}  {}",
+            "{:>5}  {:<6}  {:<11.4e}  {:<12}  {:>6}  {:>8.2} / {:<8.1}  {:>8.2}%  {:>7.2}%  {:>10.2}%  {:>6}  {}",
             j.joint,
             j.scheme,
             j.mse,
@@ -189,12 +193,14 @@ pub fn table(joints: &[JointResult], run: &RunResult) -> String {
             j.torque_limit,
             100.0 * j.saturated_fraction,
             100.0 * j.mean_abs_du,
+            100.0 * j.worst_window_du,
             j.deadline_misses,
             if j.within_position_limits { "yes" } else { "NO " }
         );
         s += &if serial { format!("  {:>17}\n", j.bad_replies) } else { "\n".to_string() };
     }
-    s += "(MSE in rad², m² for a prismatic joint; ratio = ours / published; effort figures after the first second)\n";
+    s += "(MSE in rad², m² for a prismatic joint; ratio = ours / published; effort figures after the first second;\n \
+          worst 0.5 s: the mean|du| of the run's worst half second)\n";
     s += &format!(
         "{} of {} ticks, {} clock, {:.0} ticks/s",
         run.ticks_received, run.ticks_expected, run.clock, run.ticks_per_second
