@@ -347,7 +347,8 @@ impl Drop for DeviceProcess {
 /// `to_host`: launch/anat_serial.toml with the relay's tty for a port, 5 s.
 fn over_a_relay(to_host: Duration, tag: &str) -> Ended {
     let device = DeviceProcess::start(&launch_edit(SERIAL, &format!("{tag}-dev"), &[], ""));
-    let cfg = nm_anat_device::RelayConfig { to_host, ..Default::default() };
+    // The mesh's real-time priority (launch/anat_serial.toml: the default, 20), as the device's.
+    let cfg = nm_anat_device::RelayConfig { to_host, rt_priority: 20, ..Default::default() };
     let relay = nm_anat_device::Relay::start(&device.tty, cfg).expect("start the relay");
     let port = format!("port = {:?}", relay.path.display().to_string());
     let virtual_section = "[plant.virtual]\nline_rate = true       # answer at the pace of a real 115200 baud line\nfaults = { rate = 0.0, seed = 1 }";

@@ -30,6 +30,10 @@ pub struct RelayConfig {
     pub to_host: Duration,
     /// Send the host's bytes back to it as well, as a half-duplex adapter does.
     pub echo: bool,
+    /// Run the relay's threads under SCHED_FIFO at this priority (0: as
+    /// the caller): an adapter is hardware, and a relay at normal priority
+    /// beside a real-time mesh and a build is late by milliseconds.
+    pub rt_priority: i32,
 }
 
 /// A running relay; dropping it stops it and closes its tty.
@@ -61,20 +65,32 @@ impl Relay {
         {
             let (pty, stop, tx, echo) = (pty.clone(), stop.clone(), to_dev_tx, to_host_tx.clone());
             let echo = cfg.echo.then_some((echo, cfg.to_host));
-            threads.push(std::thread::spawn(move || read_side(&pty.master, cfg.to_device, &tx, echo, &stop)));
+            threads.push(std::thread::spawn(move || {
+                realtime(cfg.rt_priority);
+                read_side(&pty.master, cfg.to_device, &tx, echo, &stop)
+            }));
         }
         // Device → host.
         {
             let (device, stop, tx) = (device.clone(), stop.clone(), to_host_tx);
-            threads.push(std::thread::spawn(move || read_side(&device, cfg.to_host, &tx, None, &stop)));
+            threads.push(std::thread::spawn(move || {
+                realtime(cfg.rt_priority);
+                read_side(&device, cfg.to_host, &tx, None, &stop)
+            }));
         }
         {
             let (device, stop) = (device.clone(), stop.clone());
-            threads.push(std::thread::spawn(move || write_side(&device, &to_dev_rx, &stop)));
+            threads.push(std::thread::spawn(move || {
+                realtime(cfg.rt_priority);
+                write_side(&device, &to_dev_rx, &stop)
+            }));
         }
         {
             let (pty, stop) = (pty.clone(), stop.clone());
-            threads.push(std::thread::spawn(move || write_side(&pty.master, &to_host_rx, &stop)));
+            threads.push(std::thread::spawn(move || {
+                realtime(cfg.rt_priority);
+                write_side(&pty.master, &to_host_rx, &stop)
+            }));
         }
         Ok(Self { path: pty.path.clone(), stop, threads })
     }
@@ -90,6 +106,16 @@ impl Drop for Relay {
         self.stop.store(true, Ordering::Relaxed);
         for t in self.threads.drain(..) {
             let _ = t.join();
+        }
+    }
+}
+
+/// The calling thread under SCHED_FIFO at `priority`, if > 0 and permitted
+/// (sched_setscheduler acts on the calling thread).
+fn realtime(priority: i32) {
+    if priority > 0 {
+        if let Err(e) = nm_runtime::set_realtime_priority(priority) {
+            eprintln!("relay: running at normal priority ({e})");
         }
     }
 }

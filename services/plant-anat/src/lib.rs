@@ -145,6 +145,17 @@ impl AnatPlant {
         })
     }
 
+    /// The reply timeout in force, s: the launch file's, or the default
+    /// (raised by the start-up measurement if the line needed it).
+    pub fn reply_timeout(&self) -> f64 {
+        self.reply_timeout
+    }
+
+    /// The longest reply time the start-up frames measured, s (None before them).
+    pub fn measured_reply_time(&self) -> Option<f64> {
+        self.measured
+    }
+
     fn joint_name(&self, joint: usize) -> String {
         format!("joint {joint} ({})", self.names.get(joint - 1).map_or("?", |s| s.as_str()))
     }

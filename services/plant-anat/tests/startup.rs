@@ -87,11 +87,12 @@ fn run_periods(host: &Launch, plant: &mut AnatPlant, periods: usize) -> Vec<u32>
     let mut g = vec![0.0; n];
     host.robot().chain().unwrap().gravity(&host.q0(), &mut g);
     let mut r = Readings::new(n);
+    let period = Duration::from_secs_f64(plant.period());
     for k in 0..periods {
         let t0 = std::time::Instant::now();
         plant.write(&g).unwrap_or_else(|f| panic!("period {k}: {}", f.message));
         plant.read(&mut r).unwrap();
-        if let Some(rest) = Duration::from_millis(5).checked_sub(t0.elapsed()) {
+        if let Some(rest) = period.checked_sub(t0.elapsed()) {
             std::thread::sleep(rest);
         }
     }
@@ -159,7 +160,15 @@ fn an_adapters_echo_through_a_relay_is_detected_and_read_back() {
 /// A relay delaying every byte from the device by `to_host`: the plant
 /// after its first reading, that reading's outcome, and what it runs on.
 fn over_a_slow_line(to_host: Duration) -> (AnatPlant, Result<(), String>, Launch, Relay, Device) {
-    let launch = anat_serial(&[]);
+    over_a_slow_line_with(to_host, &[])
+}
+
+/// [`over_a_slow_line`] with the launch file edited.
+fn over_a_slow_line_with(
+    to_host: Duration,
+    edits: &[(&str, &str)],
+) -> (AnatPlant, Result<(), String>, Launch, Relay, Device) {
+    let launch = anat_serial(edits);
     let device = Device::start(&launch);
     let relay = Relay::start(&device.tty, RelayConfig { to_host, ..Default::default() }).unwrap();
     let (plant, first) = first_read(&launch, &relay.path.display().to_string());
@@ -202,4 +211,25 @@ fn a_line_a_little_slow_gets_a_raised_reply_timeout_or_the_latency_message() {
             assert!(e.contains("the replies are too slow for the period") && e.contains("latency_timer"), "{e}");
         }
     }
+}
+
+#[test]
+fn a_default_reply_timeout_is_raised_to_fit_a_slower_line_when_the_period_has_room() {
+    let _one = one_at_a_time();
+    // T = 10 ms: 0.9 T = 9 ms leaves room for replies 4.7 ms after the frame.
+    let slow_period = [("period = 0.005 ", "period = 0.01 ")];
+    let (mut plant, first, launch, _relay, _device) = over_a_slow_line_with(Duration::from_millis(2), &slow_period);
+    first.unwrap();
+    let (measured, timeout) = (plant.measured_reply_time().unwrap(), plant.reply_timeout());
+    println!("measured {:.2} ms, reply timeout raised to {:.2} ms", measured * 1e3, timeout * 1e3);
+    assert!(measured > 4.6e-3, "2.7 ms of line and 2 ms of relay measured as {measured} s");
+    assert!((timeout - (measured + 0.5e-3)).abs() < 1e-9, "the timeout is the measured time + 0.5 ms: {timeout}");
+    let bad = run_periods(&launch, &mut plant, 200);
+    assert!(bad.iter().all(|&b| b <= SCHEDULER_BAD), "bad replies with the raised timeout: {bad:?}");
+    drop(plant);
+    // A reply timeout the launch file gives is the user's: not raised.
+    let own = [slow_period[0], ("max_bad_periods = 5 ", "reply_timeout = 0.0042\nmax_bad_periods = 5 ")];
+    let (_plant, first, ..) = over_a_slow_line_with(Duration::from_millis(2), &own);
+    let e = first.expect_err("a reply timeout of the launch file's that the line does not meet");
+    assert!(e.contains("the replies are too slow for the period") && e.contains("4.20 ms ([plant.serial])"), "{e}");
 }
