@@ -47,7 +47,7 @@ pub struct Recorder {
     /// Per joint: the largest trace of P and weight norm reported (NaN: none).
     ekf_max: Vec<(f64, f64)>,
     /// Per joint: the bound u0, and (ticks under the controller, those with |u| < u0).
-    reaching: Vec<(f64, u64, u64)>,
+    below_bound: Vec<(f64, u64, u64)>,
     /// The controllers' statuses: counts, and runs as they begin and end.
     pub statuses: super::status::Statuses,
 }
@@ -107,7 +107,7 @@ impl Recorder {
             currents,
             ident: vec![(0.0, 0); n],
             ekf_max: vec![(f64::NAN, f64::NAN); n],
-            reaching: (0..n).map(|j| (launch.u0(j), 0, 0)).collect(),
+            below_bound: (0..n).map(|j| (launch.u0(j), 0, 0)).collect(),
             statuses: super::status::Statuses::new(n),
         })
     }
@@ -179,7 +179,7 @@ impl Recorder {
             let m = &mut self.ekf_max[j];
             *m = (m.0.max(s.trace_p[j]), m.1.max(s.weight_norm[j]));
             if s.mode[j] == joint_mode::CONTROLLER {
-                let r = &mut self.reaching[j];
+                let r = &mut self.below_bound[j];
                 *r = (r.0, r.1 + 1, r.2 + u64::from(s.u[j].abs() < r.0 * (1.0 - 1e-9)));
             }
         }
@@ -256,8 +256,9 @@ impl Recorder {
                     ident_mse: (self.ident[j].1 > 0).then(|| self.ident[j].0 / self.ident[j].1 as f64),
                     max_trace_p: Some(self.ekf_max[j].0).filter(|v| v.is_finite()),
                     max_weight_norm: Some(self.ekf_max[j].1).filter(|v| v.is_finite()),
-                    reaching_held: (launch.joint[j].scheme == nm_config::Scheme::Dnbc && self.reaching[j].1 > 0)
-                        .then(|| self.reaching[j].2 as f64 / self.reaching[j].1 as f64),
+                    below_bound_fraction: (launch.joint[j].scheme == nm_config::Scheme::Dnbc
+                        && self.below_bound[j].1 > 0)
+                        .then(|| self.below_bound[j].2 as f64 / self.below_bound[j].1 as f64),
                     max_abs_torque: f.max_abs_torque,
                     torque_limit: robot.link[j].effort_limit,
                     deadline_misses: self.misses[j],

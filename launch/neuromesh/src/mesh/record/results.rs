@@ -23,10 +23,13 @@ pub struct JointResult {
     pub max_trace_p: Option<f64>,
     pub max_weight_norm: Option<f64>,
     /// DNBC: the fraction of the ticks under the controller on which the
-    /// sliding mode's reaching condition held (the equivalent control inside
-    /// the bound, |u| < u0; on the others the law applies u0 in its
-    /// direction), the whole run, start-up included (null for other schemes).
-    pub reaching_held: Option<f64>,
+    /// law's equivalent control was inside its bound, |u| < u0 (the first
+    /// branch of the dissertation's (3.31); on the others it applies u0 in
+    /// its direction), the whole run, start-up included (null for other
+    /// schemes). Not the sliding mode's reaching condition, which is about
+    /// the surface (|S(k+1)| < |S(k)| outside the quasi-sliding band); it
+    /// was called `reaching_held` before 2026-12-20, wrongly.
+    pub below_bound_fraction: Option<f64>,
     pub max_abs_torque: f64,
     pub torque_limit: f64,
     pub deadline_misses: u32,
