@@ -471,3 +471,30 @@ fn hosts_place_joints_and_every_name_and_endpoint_is_checked() {
     let no_hosts = text[..text.find("[hosts.a]").unwrap()].to_string();
     assert!(parse(&no_hosts, "r.toml").unwrap_err().message.contains("no [hosts] table"));
 }
+
+const MUJOCO: &str = include_str!("../../../../launch/panda_mujoco.toml");
+
+#[test]
+fn the_outside_plant_launch_file_parses_and_its_section_is_checked() {
+    let l = parse(MUJOCO, "panda_mujoco.toml").unwrap();
+    assert_eq!(l.plant.backend, Backend::External);
+    let e = l.plant.external.as_ref().unwrap();
+    assert_eq!(e.command[0], "python3");
+    assert_eq!((e.timeout, e.startup_timeout), (None, 30.0));
+    assert_eq!(l, parse(&l.to_toml(), "resolved").unwrap());
+    // The section without the backend, a timeout under two periods, an empty program.
+    let e = err_of(&MUJOCO.replace("backend = \"external\"", "backend = \"sim\""));
+    assert!(e.key == "plant.external" && e.to_string().contains("backend = \"external\""), "{e}");
+    let e = err_of(&MUJOCO.replace("[plant.external]\n", "[plant.external]\ntimeout = 0.0015\n"));
+    assert!(e.key == "plant.external.timeout" && e.to_string().contains("two periods"), "{e}");
+    let e = err_of(&MUJOCO.replace("    \"python3\",", "    \" \","));
+    assert_eq!(e.key, "plant.external.command", "{e}");
+}
+
+#[test]
+fn the_serial_link_takes_its_echo_and_refuses_a_reply_timeout_shorter_than_the_line() {
+    let l = parse(&SERIAL.replace("max_bad_periods = 5", "max_bad_periods = 5\necho = true"), "x").unwrap();
+    assert!(l.plant.serial.as_ref().unwrap().echo);
+    let e = err_of(&SERIAL.replace("max_bad_periods = 5", "max_bad_periods = 5\nreply_timeout = 0.001"));
+    assert_eq!(e.key, "plant.serial.reply_timeout", "{e}");
+}
