@@ -177,31 +177,101 @@ fn compare_runs_every_scheme_under_every_condition_and_writes_its_table() {
         .unwrap();
     let stdout = String::from_utf8_lossy(&o.stdout);
     assert!(o.status.success(), "compare failed: {}\n{stdout}", String::from_utf8_lossy(&o.stderr));
-    assert!(stdout.contains("condition") && stdout.contains("effort rule"), "{stdout}");
+    assert!(
+        stdout.contains("condition") && stdout.contains("effort rule") && stdout.contains("worst 0.5 s"),
+        "{stdout}"
+    );
     let c = json(&out, "compare.json");
+    assert!(stdout.contains(&format!("compare: {} runs", c["runs"])), "the run count is printed: {stdout}");
     let rows = c["rows"].as_array().unwrap();
     let row = |scheme: &str, cond: &str| {
         rows.iter()
             .find(|r| r["scheme"] == scheme && r["condition"] == cond)
             .unwrap_or_else(|| panic!("no {scheme} / {cond} row"))
     };
-    let conditions = ["nominal", "delay", "delay_known", "motor_lag", "encoder_noise", "payload", "inertia_x2"];
-    assert_eq!(rows.len(), 3 * conditions.len());
+    let conditions = [
+        "nominal",
+        "delay",
+        "delay_known",
+        "motor_lag",
+        "encoder_noise",
+        "friction",
+        "ripple",
+        "payload",
+        "inertia_x2",
+        "real_arm",
+    ];
+    let names: Vec<&str> = c["conditions"].as_array().unwrap().iter().map(|c| c["name"].as_str().unwrap()).collect();
+    assert_eq!(names, conditions);
+    // The schemes come from the launch files beside two_dof.toml; PID twice: tuned once, re-tuned.
+    let schemes = ["dnbc", "dnbs", "pid", "pid_retuned"];
+    assert_eq!(rows.len(), schemes.len() * conditions.len());
+    let number = |v: &serde_json::Value, key: &str| v[key].as_f64().unwrap_or_else(|| panic!("no {key}: {v}"));
     for cond in conditions {
-        for scheme in ["dnbc", "dnbs", "pid"] {
-            assert_eq!(row(scheme, cond)["joints"].as_array().unwrap().len(), 2, "{scheme} / {cond}");
+        for scheme in schemes {
+            let r = row(scheme, cond);
+            let joints = r["joints"].as_array().unwrap();
+            assert_eq!(joints.len(), 2, "{scheme} / {cond}");
+            // Every row's effort figures: per joint, and the worst joint's with the verdict.
+            for (key, joint_key) in [
+                ("worst_saturated", "saturated_fraction"),
+                ("worst_mean_abs_du", "mean_abs_du"),
+                ("worst_window_du", "worst_window_du"),
+            ] {
+                let worst = joints.iter().map(|j| number(j, joint_key)).fold(0.0, f64::max);
+                assert_eq!(number(r, key), worst, "{scheme} / {cond}: {key}");
+            }
+            let inside = number(r, "worst_saturated") <= 0.01
+                && number(r, "worst_mean_abs_du") <= 0.05
+                && number(r, "worst_window_du") <= 0.10;
+            assert_eq!(r["within_effort_rule"].as_bool(), Some(inside), "{scheme} / {cond}");
+            assert!(out.join(r["run"].as_str().unwrap()).join("results.json").exists(), "{scheme} / {cond}: its run");
         }
-        assert!(row("pid", cond)["bandwidth"].as_f64().unwrap() > 0.0, "the sweep chose no bandwidth");
+        // Tuned once: the nominal sweep's bandwidths, held under every condition.
+        let wn = |r: &serde_json::Value| -> Vec<f64> {
+            r["bandwidth"].as_array().unwrap().iter().map(|w| w.as_f64().unwrap()).collect()
+        };
+        assert_eq!(wn(row("pid", cond)), wn(row("pid", "nominal")), "{cond}: the PID tuned once keeps its gains");
+        assert!(wn(row("pid_retuned", cond)).iter().all(|&w| w > 0.0), "{cond}: the sweep chose no bandwidth");
+        assert!(row("pid_retuned", cond)["sweep_runs"].as_u64().unwrap() > 1, "{cond}");
+        // The re-tuning starts from the bench tuning: never worse where that was inside the rule.
+        let log_mse = |r: &serde_json::Value| -> f64 {
+            r["joints"].as_array().unwrap().iter().map(|j| number(j, "mse").ln()).sum::<f64>()
+        };
+        if row("pid", cond)["within_effort_rule"] == true {
+            assert_eq!(row("pid_retuned", cond)["within_effort_rule"], true, "{cond}");
+            assert!(log_mse(row("pid_retuned", cond)) <= log_mse(row("pid", cond)), "{cond}");
+        }
     }
+    assert_eq!(row("pid", "nominal")["joints"], row("pid_retuned", "nominal")["joints"]);
     assert_eq!(
         row("dnbs", "nominal")["gains_from"],
         "launch/two_dof_dnbs.toml",
         "DNBS's gains come from the file beside"
     );
     // The conditions act: one period of delay costs DNBC far more than nothing.
-    let mse = |r: &serde_json::Value| r["joints"][1]["mse"].as_f64().unwrap();
-    assert!(mse(row("dnbc", "delay")) > 10.0 * mse(row("dnbc", "nominal")));
+    let mse = |r: &serde_json::Value, j: usize| r["joints"][j]["mse"].as_f64().unwrap();
+    assert!(mse(row("dnbc", "delay"), 1) > 10.0 * mse(row("dnbc", "nominal"), 1));
+    assert!(mse(row("dnbc", "real_arm"), 1) > mse(row("dnbc", "nominal"), 1));
+    // The PID's nominal sweep finds bandwidths at least as good as the shipped two_dof_pid.toml's.
+    let shipped = std::env::temp_dir().join(unique_mesh("compare-pid"));
+    let o = std::process::Command::new(&*NEUROMESH)
+        .current_dir(repo())
+        .args(["sim", "launch/two_dof_pid.toml", "--duration", "2", "--out"])
+        .arg(&shipped)
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "sim failed: {}", String::from_utf8_lossy(&o.stderr));
+    let file = json(&shipped, "results.json");
+    for j in 0..2 {
+        let (swept, file) = (mse(row("pid", "nominal"), j), file[j]["mse"].as_f64().unwrap());
+        assert!(swept <= 1.2 * file, "joint {}: the sweep's PID {swept:e}, two_dof_pid.toml {file:e}", j + 1);
+    }
     assert!(std::fs::metadata(out.join("compare.png")).unwrap().len() > 10_000, "no figure");
+    let md = std::fs::read_to_string(out.join("compare.md")).unwrap();
+    assert!(md.contains("| real_arm | pid_retuned (ωn "), "{md}");
     assert!(out.join("runs/dnbc-delay/timeseries.csv").exists(), "the runs themselves are kept");
+    assert!(!out.join("runs/pid-nominal-sweep").exists(), "the sweep's other runs are removed");
+    let _ = std::fs::remove_dir_all(&shipped);
     let _ = std::fs::remove_dir_all(&out);
 }

@@ -54,7 +54,7 @@ pub struct CompareArgs {
 /// Work for the threads after the nominal PID sweep.
 enum Job {
     /// One run of a scheme as shipped under a condition.
-    Single { launch: Launch, dir: PathBuf },
+    Single { launch: Box<Launch>, dir: PathBuf },
     /// The PID under a condition: tuned once (the nominal sweep's
     /// bandwidths), then re-tuned by a sweep started from there.
     Pid { cond: &'static str },
@@ -136,7 +136,7 @@ pub fn compare(args: &CompareArgs) -> anyhow::Result<()> {
                 Some(i) => i,
                 None => {
                     keys.push((s.scheme.clone(), l.clone()));
-                    jobs.push(Job::Single { launch: l, dir: runs_dir.join(format!("{}-{cond}", s.scheme)) });
+                    jobs.push(Job::Single { launch: Box::new(l), dir: runs_dir.join(format!("{}-{cond}", s.scheme)) });
                     jobs.len() - 1
                 }
             };

@@ -37,7 +37,11 @@ pub(super) fn grid(period: f64) -> Vec<f64> {
 /// the windowed rule: the worst 0.5 s at most 10 % mean |du| (a run too
 /// short for a whole window has none to fail).
 pub(super) fn within_effort_rule(joints: &[JointResult]) -> bool {
-    joints.iter().all(|j| j.saturated_fraction <= 0.01 && j.mean_abs_du <= 0.05 && !(j.worst_window_du > 0.10))
+    joints.iter().all(|j| {
+        j.saturated_fraction <= 0.01
+            && j.mean_abs_du <= 0.05
+            && (j.worst_window_du.is_nan() || j.worst_window_du <= 0.10)
+    })
 }
 
 /// Geometric mean of the joints' MSE, as a log: what the sweep minimizes.
