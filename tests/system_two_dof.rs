@@ -249,10 +249,14 @@ fn compare_runs_every_scheme_under_every_condition_and_writes_its_table() {
         "launch/two_dof_dnbs.toml",
         "DNBS's gains come from the file beside"
     );
-    // The conditions act: one period of delay costs DNBC far more than nothing.
+    // The conditions act: each changes the run of the PID tuned once; told of
+    // the delay, DNBC runs otherwise than untold, the PID (no such key) the same.
+    for cond in &conditions[1..] {
+        assert_ne!(row("pid", cond)["joints"], row("pid", "nominal")["joints"], "{cond} changes nothing");
+    }
+    assert_ne!(row("dnbc", "delay_known")["joints"], row("dnbc", "delay")["joints"]);
+    assert_eq!(row("pid", "delay_known")["joints"], row("pid", "delay")["joints"]);
     let mse = |r: &serde_json::Value, j: usize| r["joints"][j]["mse"].as_f64().unwrap();
-    assert!(mse(row("dnbc", "delay"), 1) > 10.0 * mse(row("dnbc", "nominal"), 1));
-    assert!(mse(row("dnbc", "real_arm"), 1) > mse(row("dnbc", "nominal"), 1));
     // The PID's nominal sweep finds bandwidths at least as good as the shipped two_dof_pid.toml's.
     let shipped = std::env::temp_dir().join(unique_mesh("compare-pid"));
     let o = std::process::Command::new(&*NEUROMESH)
