@@ -35,7 +35,7 @@
 
 use nm_neural::{logistic, EkfTrainer, HighOrderTerms};
 
-pub use crate::settings::{ConfigError as DnbcConfigError, EkfSettings, GainLearning};
+pub use crate::settings::{ConfigError as DnbcConfigError, EkfSettings, GainLearning, Law};
 use crate::tune::{neural_gain, set_neural_gain, Gain, TuneError};
 use crate::velocity::{InnovationMean, VelocityModel};
 use crate::{bound, plausible, JointController, Measurement, Output, Reference, Status};
@@ -69,6 +69,8 @@ pub struct DnbcConfig {
     /// Periods between computing a command and its acting on the plant that
     /// the controller compensates (0 or 1; docs/dnbc.md "Delay").
     pub delay_ticks: u32,
+    /// Which state the law measures its errors from (docs/dnbc.md "Untold").
+    pub law: Law,
 }
 
 const Z1_LEN: usize = 3;
@@ -139,7 +141,7 @@ impl Dnbc {
         cfg.validate()?;
         let terms1 =
             HighOrderTerms::new(1, vec![vec![], vec![(0, 1)], vec![(0, 2)]]).expect("static z1 terms are valid");
-        let vel = VelocityModel::new(cfg.inertia, cfg.beta_q, cfg.beta_dq, &cfg.ekf2, cfg.gain)
+        let vel = VelocityModel::new(cfg.inertia, cfg.beta_q, cfg.beta_dq, &cfg.ekf2, cfg.gain, cfg.law == Law::Measured)
             .map_err(|e| DnbcConfigError::Ekf("ekf2", e))?;
         Ok(Self {
             ekf1: ekf(Z1_LEN, &cfg.ekf1, "ekf1")?,
@@ -210,7 +212,7 @@ impl Dnbc {
 
 /// What the block-control law computes at a state: the bounded control, the
 /// sliding surface, and the identifier's regressors and predictions there.
-struct Law {
+struct Computed {
     u: f64,
     surface: f64,
     z1: [f64; Z1_LEN],
@@ -224,16 +226,18 @@ impl Dnbc {
     /// estimates chi = (chi1, chi2) and the reference window r: block 1 now,
     /// and one step ahead at the identifier's prediction of x1; block 2
     /// drives the sliding surface S_D = chi2 - x2d.
-    fn law(&self, x: (f64, f64), chi: (f64, f64), r: [f64; 3], period: f64) -> Law {
+    fn law(&self, x: (f64, f64), chi: (f64, f64), r: [f64; 3], period: f64) -> Computed {
         let [x1d0, x1d1, x1d2] = r;
         let (drift1, z1) = self.drift1(x.0);
-        let x2d = self.pseudo_control(drift1, chi.0, x1d0, x1d1, period);
+        // Law::Measured: the errors from the measured state (docs/dnbc.md "Untold").
+        let e = if self.cfg.law == Law::Measured { x } else { chi };
+        let x2d = self.pseudo_control(drift1, e.0, x1d0, x1d1, period);
         let chi1_next = x.0 + period * x.1 + self.ekf1.predict(&z1);
         let x2d_next = self.pseudo_control(self.drift1(chi1_next).0, chi1_next, x1d1, x1d2, period);
-        let surface = chi.1 - x2d;
+        let surface = e.1 - x2d;
         let (drift2, z2) = self.vel.drift(x.0, x.1);
         let u_eq = (x2d_next + self.cfg.k2 * surface - drift2) / self.vel.input_gain(period);
-        Law { u: bound(u_eq, self.cfg.u0), surface, z1, chi1_next, drift2, z2 }
+        Computed { u: bound(u_eq, self.cfg.u0), surface, z1, chi1_next, drift2, z2 }
     }
 
     /// delay_ticks = 1: the command computed now acts during the next
@@ -257,7 +261,7 @@ impl Dnbc {
         self.bias.update(Some(x2 - chi2).filter(|_| compared));
         let chi2_next = self.vel.commit(z2, drift2, self.u_prev, period) + self.bias.value();
         let ahead = r.one_period_later().0;
-        let Law { u, surface, .. } = self.law((chi1_next, chi2_next), (chi1_next, chi2_next), ahead, period);
+        let Computed { u, surface, .. } = self.law((chi1_next, chi2_next), (chi1_next, chi2_next), ahead, period);
         self.chi1 = Some(chi1_next);
         self.z1_prev = z1;
         self.u_prev = u;
@@ -276,7 +280,7 @@ impl JointController for Dnbc {
             return self.step_delayed(m, r, period);
         }
         let (chi1, chi2, e1) = self.learn(&m, m.applied, period);
-        let Law { u, surface, z1, chi1_next, drift2, z2 } = self.law((m.q, m.dq), (chi1, chi2), r.0, period);
+        let Computed { u, surface, z1, chi1_next, drift2, z2 } = self.law((m.q, m.dq), (chi1, chi2), r.0, period);
         self.vel.commit(z2, drift2, u, period);
         self.chi1 = Some(chi1_next);
         self.z1_prev = z1;
@@ -304,6 +308,7 @@ impl JointController for Dnbc {
     fn restore(&mut self, s: &crate::LearnedState) -> Result<(), crate::RestoreError> {
         crate::restore_nets(s, "dnbc", &mut [&mut self.ekf1, self.vel.ekf_mut()], 1)?;
         self.u_prev = crate::bound(s.memory[0], self.cfg.u0);
+        self.vel.set_last_torque(self.u_prev);
         self.resync();
         Ok(())
     }

@@ -172,7 +172,7 @@ impl Dnbs {
             u_prev: 0.0,
             vel: if cfg.gain.is_some() || cfg.delay_ticks > 0 {
                 Some(
-                    VelocityModel::new(cfg.inertia, VELOCITY_BETA_Q, cfg.beta_dq, &VELOCITY_EKF, cfg.gain)
+                    VelocityModel::new(cfg.inertia, VELOCITY_BETA_Q, cfg.beta_dq, &VELOCITY_EKF, cfg.gain, false)
                         .map_err(|e| ConfigError::Ekf("gain", e))?,
                 )
             } else {

@@ -17,6 +17,7 @@ pub mod tune;
 pub mod velocity;
 
 pub use dnbc::{Dnbc, DnbcConfig};
+pub use settings::Law;
 pub use dnbs::{Dnbs, DnbsConfig};
 pub use pid::{Pid, PidConfig};
 pub use tune::{Gain, TuneError};

@@ -31,6 +31,24 @@ impl EkfSettings {
     }
 }
 
+/// Which state DNBC's block-control law measures its errors from
+/// (docs/dnbc.md "Untold: delay, lag and noise").
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum Law {
+    /// The dissertation's (SPEC §4): `e_z1 = chi1 - x1d`, `e_z2 = chi2 - x2d`,
+    /// the identifier's one-step predictions; the velocity block's input is
+    /// the torque of the period.
+    #[default]
+    Identifier,
+    /// `e_z1 = x1 - x1d`, `e_z2 = x2 - x2d`, the measured state (the
+    /// identifier still supplies the drift and the input gain), and the
+    /// velocity block learns with the mean of the last two torques, the
+    /// input the encoder's velocity (a mean over the period) responds to.
+    /// k1 and k2 are then the loop's own poles, whatever the identifier's
+    /// timing, so a slower k2 buys latency margin.
+    Measured,
+}
+
 /// On-line learning of the input gain: `w2' = (T/m) g`, with `g` a weight
 /// of the velocity block's EKF (start 1, prior variance `p0`, random walk
 /// `q`), projected onto `[min, max]` after every update.

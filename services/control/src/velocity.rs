@@ -80,6 +80,12 @@ pub struct VelocityModel {
     z_prev: [f64; LEN],
     /// chi2(k+1) predicted at k, and the u it assumed.
     pending: Option<(f64, f64)>,
+    /// The velocity responds to the mean of the last two torques committed
+    /// (the encoder's velocity is the mean over the period: half of the
+    /// torque acting now reaches the next reading, half of it the one after).
+    mean_input: bool,
+    /// The torque committed before the pending one (with `mean_input`).
+    u_before: f64,
 }
 
 impl VelocityModel {
@@ -91,6 +97,7 @@ impl VelocityModel {
         beta_dq: f64,
         ekf: &EkfSettings,
         gain: Option<GainLearning>,
+        mean_input: bool,
     ) -> Result<Self, EkfConfigError> {
         let bias = vec![];
         let terms = HighOrderTerms::new(2, vec![bias, vec![(0, 1)], vec![(0, 2)], vec![(1, 1)], vec![(0, 1), (1, 1)]])
@@ -104,6 +111,8 @@ impl VelocityModel {
             gain,
             z_prev: [0.0; LEN],
             pending: None,
+            mean_input,
+            u_before: 0.0,
         })
     }
 
@@ -137,9 +146,11 @@ impl VelocityModel {
     pub fn learn(&mut self, x2: f64, applied: f64, period: f64) -> Option<f64> {
         let (mut chi2, u) = self.pending.take()?;
         if applied.is_finite() && applied != u {
-            chi2 += self.input_gain(period) * (applied - u);
+            // With the mean input, the applied torque is half of the input.
+            let share = if self.mean_input { 0.5 } else { 1.0 };
+            chi2 += share * self.input_gain(period) * (applied - u);
             if self.gain.is_some() {
-                self.z_prev[Z2_LEN] = period / self.inertia * applied;
+                self.z_prev[Z2_LEN] += share * period / self.inertia * (applied - u);
             }
         }
         self.ekf.update(&self.z_prev, x2 - chi2);
@@ -160,14 +171,23 @@ impl VelocityModel {
 
     /// Predict chi2(k+1) = drift + w2' u for the control `u` applied now;
     /// returns the prediction.
+    /// With the mean input, the prediction takes the mean of `u` and the
+    /// torque committed before it.
     pub fn commit(&mut self, mut z: [f64; LEN], drift: f64, u: f64, period: f64) -> f64 {
-        let chi2 = drift + self.input_gain(period) * u;
+        let input = if self.mean_input { (u + self.u_before) / 2.0 } else { u };
+        let chi2 = drift + self.input_gain(period) * input;
         if self.gain.is_some() {
-            z[Z2_LEN] = period / self.inertia * u;
+            z[Z2_LEN] = period / self.inertia * input;
         }
         self.z_prev = z;
         self.pending = Some((chi2, u));
+        self.u_before = u;
         chi2
+    }
+
+    /// The torque committed last (a restored snapshot's), for the mean input.
+    pub fn set_last_torque(&mut self, u: f64) {
+        self.u_before = u;
     }
 
     /// Drop the pending prediction (samples were lost or rejected).
@@ -196,7 +216,7 @@ mod tests {
     /// A joint x2(k+1) = x2 + (T / m_true) u + T a (constant drift a), driven
     /// by a deterministic excitation; the model is told `m_told`. Returns g.
     fn learned_ratio(m_told: f64, m_true: f64, gain: Option<GainLearning>) -> f64 {
-        let mut v = VelocityModel::new(m_told, 1.0, 5.0, &EKF, gain).unwrap();
+        let mut v = VelocityModel::new(m_told, 1.0, 5.0, &EKF, gain, false).unwrap();
         let (mut x1, mut x2) = (0.0, 0.0);
         for k in 0..8000 {
             v.learn(x2, f64::NAN, T);

@@ -89,6 +89,34 @@ pub struct DnbcSection {
     /// Periods of actuation delay the controller compensates (0 or 1; docs/dnbc.md).
     #[serde(default)]
     pub delay_ticks: u32,
+    /// `law = "identifier"` (default, SPEC §4) or `"measured"`: which state
+    /// the block-control law measures its errors from (docs/dnbc.md "Untold").
+    #[serde(default, skip_serializing_if = "LawSection::is_default")]
+    pub law: LawSection,
+}
+
+/// `[joint.dnbc] law`.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum LawSection {
+    #[default]
+    Identifier,
+    Measured,
+}
+
+impl LawSection {
+    fn is_default(&self) -> bool {
+        *self == Self::Identifier
+    }
+}
+
+impl From<LawSection> for nm_control::Law {
+    fn from(l: LawSection) -> Self {
+        match l {
+            LawSection::Identifier => Self::Identifier,
+            LawSection::Measured => Self::Measured,
+        }
+    }
 }
 
 /// `[joint.dnbc] gain = { learn, p0, q, min, max }`: the input gain
@@ -318,6 +346,7 @@ impl Launch {
             chi1_0: self.trajectory().position(j, 0.0).unwrap_or(0.0),
             gain: d.gain.learning(),
             delay_ticks: d.delay_ticks,
+            law: d.law.into(),
         })
     }
 }

@@ -17,8 +17,8 @@ pub const INERTIA: [f64; 2] = [2.5, 0.1];
 /// The DNBC gains of launch/two_dof.toml (keep the two in step).
 pub fn dnbc_config(joint: usize) -> DnbcConfig {
     DnbcConfig {
-        k1: 0.95,
-        k2: 0.5,
+        k1: 0.9,
+        k2: 0.8,
         u0: LIMITS[joint],
         inertia: INERTIA[joint],
         beta_q: 1.0,
@@ -30,6 +30,7 @@ pub fn dnbc_config(joint: usize) -> DnbcConfig {
         chi1_0: 0.0,
         gain: Some(Default::default()),
         delay_ticks: 0,
+        law: nm_control::Law::Measured,
     }
 }
 
@@ -133,6 +134,101 @@ pub fn run_delayed_on(
         let acting = if delayed { std::mem::replace(&mut in_flight, u) } else { u };
         if !sim.step(&acting, PERIOD) {
             // The arm left any sane state (a diverging controller): report infinite error.
+            return met.iter().map(|m| Figures { mse: f64::INFINITY, ..m.figures() }).collect();
+        }
+    }
+    met.iter().map(JointMetrics::figures).collect()
+}
+
+/// What a real arm adds to the plant (docs/plant-realism.md), in-process:
+/// the controllers are told nothing of it.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Conditions {
+    /// Each command acts one period late.
+    pub delay: bool,
+    /// First-order lag of the applied torque (s; 0: none), once per period.
+    pub motor_lag: f64,
+    /// White noise on every position reading, RMS in counts of the joint's encoder.
+    pub encoder_noise: f64,
+    /// The plant's viscous and Coulomb friction times this.
+    pub friction_scale: f64,
+    /// Applied torque times `1 + ripple sin(36 q)`.
+    pub ripple: f64,
+}
+
+impl Conditions {
+    pub const NOMINAL: Self = Self { delay: false, motor_lag: 0.0, encoder_noise: 0.0, friction_scale: 1.0, ripple: 0.0 };
+    /// The five of `neuromesh compare`'s real_arm at once (motor lag T).
+    pub const REAL_ARM: Self =
+        Self { delay: true, motor_lag: PERIOD, encoder_noise: 2.0, friction_scale: 2.0, ripple: 0.02 };
+    /// Each condition alone, named, then real_arm.
+    pub fn each() -> [(&'static str, Self); 6] {
+        let n = Self::NOMINAL;
+        [
+            ("delay", Self { delay: true, ..n }),
+            ("motor_lag", Self { motor_lag: PERIOD, ..n }),
+            ("encoder_noise", Self { encoder_noise: 2.0, ..n }),
+            ("friction_x2", Self { friction_scale: 2.0, ..n }),
+            ("ripple", Self { ripple: 0.02, ..n }),
+            ("real_arm", Self::REAL_ARM),
+        ]
+    }
+}
+
+/// A deterministic normal stream (SplitMix64, Box-Muller).
+struct Gauss(u64);
+impl Gauss {
+    fn uniform(&mut self) -> f64 {
+        self.0 = self.0.wrapping_add(0x9E37_79B9_7F4A_7C15);
+        let mut z = self.0;
+        z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
+        z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
+        (((z ^ (z >> 31)) >> 11) as f64 + 1.0) / (1u64 << 53) as f64
+    }
+    fn next(&mut self) -> f64 {
+        let (a, b) = (self.uniform(), self.uniform());
+        (-2.0 * a.ln()).sqrt() * (std::f64::consts::TAU * b).cos()
+    }
+}
+
+/// [`run`] on the 2-DOF arm under `c` (the plant's drives, sensors and
+/// friction as the simulated plant's realism keys make them).
+pub fn run_under(mut ctl: Vec<Box<dyn JointController>>, duration: f64, c: &Conditions) -> Vec<Figures> {
+    let mut p = TwoDofParams::dissertation();
+    for j in 0..2 {
+        p.fv[j] *= c.friction_scale;
+        p.fc[j] *= c.friction_scale;
+    }
+    let mut sim = ArmSimulator::new(TwoDofArm::new(p), &[0.0; 2], &[0.0; 2], &TWO_DOF_ENCODERS, 10);
+    let tr = Trajectory::two_dof();
+    let mut met: Vec<_> = (0..2).map(|j| JointMetrics::new(LIMITS[j], 1.0)).collect();
+    let (mut qm, mut dqm) = ([0.0; 2], [0.0; 2]);
+    let (mut in_flight, mut lagged, mut noise) = ([0.0; 2], [0.0; 2], [0.0; 2]);
+    let mut gauss = Gauss(1);
+    let lag = if c.motor_lag > 0.0 { 1.0 - (-PERIOD / c.motor_lag).exp() } else { 1.0 };
+    for k in 0..(duration / PERIOD).round() as u64 {
+        let t = k as f64 * PERIOD;
+        sim.measure(PERIOD, &mut qm, &mut dqm);
+        if c.encoder_noise > 0.0 {
+            for j in 0..2 {
+                let n = c.encoder_noise * TWO_DOF_ENCODERS[j].resolution() * gauss.next();
+                qm[j] += n;
+                dqm[j] += (n - noise[j]) / PERIOD;
+                noise[j] = n;
+            }
+        }
+        let mut u = [0.0; 2];
+        for j in 0..2 {
+            let r = Reference(tr.window(j, k, PERIOD).unwrap());
+            u[j] = ctl[j].step(Measurement::new(qm[j], dqm[j]), r, PERIOD).u;
+            met[j].add(t, sim.q()[j] - r.0[0], u[j]);
+        }
+        let mut acting = if c.delay { std::mem::replace(&mut in_flight, u) } else { u };
+        for j in 0..2 {
+            lagged[j] += lag * (acting[j] - lagged[j]);
+            acting[j] = lagged[j] * (1.0 + c.ripple * (36.0 * sim.q()[j]).sin());
+        }
+        if !sim.step(&acting, PERIOD) {
             return met.iter().map(|m| Figures { mse: f64::INFINITY, ..m.figures() }).collect();
         }
     }
