@@ -25,9 +25,7 @@ use nm_config::Launch;
 use conditions::CONDITIONS;
 use pid::{Pid, Point, Swept};
 use report::{Comparison, Row, SchemeSource};
-use runner::{cores, par_map, Runner};
-
-use crate::mesh::record::JointResult;
+use runner::{cores, par_map, Outcome, Runner};
 
 /// Arguments of `neuromesh compare`.
 #[derive(Debug, Clone, clap::Args)]
@@ -61,7 +59,7 @@ enum Job {
 }
 
 enum Done {
-    Single(Vec<JointResult>),
+    Single(Outcome),
     Pid(Point, Swept),
 }
 
@@ -112,11 +110,8 @@ pub fn compare(args: &CompareArgs) -> anyhow::Result<()> {
         threads,
     )?;
     let tuned = nominal.best.idx.clone();
-    eprintln!(
-        "neuromesh compare: PID tuned on the nominal plant: wn {:?} rad/s ({} runs)",
-        pid.wn(&tuned),
-        nominal.runs
-    );
+    let wn: Vec<String> = pid.wn(&tuned).iter().map(|w| format!("{w:.0}")).collect();
+    eprintln!("neuromesh compare: PID tuned on the nominal plant: wn {} rad/s ({} runs)", wn.join("/"), nominal.runs);
 
     // Every other run, planned first so that a condition which leaves a
     // row's launch file as another condition had it (PID under delay_known
@@ -159,10 +154,10 @@ pub fn compare(args: &CompareArgs) -> anyhow::Result<()> {
     let mut order: Vec<usize> = (0..jobs.len()).collect();
     order.sort_by_key(|&i| !matches!(jobs[i], Job::Pid { .. }));
     let done = par_map(threads, &order, |&i| match &jobs[i] {
-        Job::Single { launch, dir } => Ok(Done::Single(runner.run(launch, dir)?)),
+        Job::Single { launch, dir } => Ok(Done::Single(runner.run(launch, dir))),
         Job::Pid { cond } => {
             let once_dir = runs_dir.join(format!("pid-{cond}"));
-            let once = Point::kept(tuned.clone(), runner.run(&pid.at(&tuned, cond)?, &once_dir)?, once_dir);
+            let once = Point::kept(tuned.clone(), runner.run(&pid.at(&tuned, cond)?, &once_dir), once_dir);
             let swept = pid::sweep(
                 &runner,
                 &pid,
@@ -183,7 +178,7 @@ pub fn compare(args: &CompareArgs) -> anyhow::Result<()> {
     let result = |i: usize| results[i].as_ref().expect("every job ran");
 
     let pid_row = |scheme: &str, cond: &str, p: &Point, gains_from: String, runs: Option<usize>| {
-        let mut r = Row::new(scheme, cond, gains_from, rel(&out, &p.dir), p.joints.clone());
+        let mut r = Row::new(scheme, cond, gains_from, rel(&out, &p.dir), &p.out);
         r.bandwidth = Some(pid.wn(&p.idx));
         r.sweep_runs = runs;
         r
@@ -192,9 +187,9 @@ pub fn compare(args: &CompareArgs) -> anyhow::Result<()> {
     let mut rows = vec![];
     for cond in CONDITIONS.iter().map(|c| c.name) {
         for p in planned.iter().filter(|p| p.cond == cond) {
-            let Done::Single(joints) = result(p.job) else { unreachable!("a scheme's run is a single run") };
+            let Done::Single(outcome) = result(p.job) else { unreachable!("a scheme's run is a single run") };
             let Job::Single { dir, .. } = &jobs[p.job] else { unreachable!() };
-            rows.push(Row::new(&p.scheme, cond, p.gains_from.clone(), rel(&out, dir), joints.clone()));
+            rows.push(Row::new(&p.scheme, cond, p.gains_from.clone(), rel(&out, dir), outcome));
         }
         let (once, swept) = match pid_jobs.iter().find(|(c, _)| *c == cond) {
             None => (&nominal.best, &nominal),
@@ -241,7 +236,8 @@ pub fn compare(args: &CompareArgs) -> anyhow::Result<()> {
                     swept on the nominal plant and held, pid_retuned: swept under each condition from there"
             .to_string(),
         pid_grid: pid.grid.clone(),
-        runs: runner.runs(),
+        runs: runner.runs().0,
+        runs_stopped: runner.runs().1,
         seconds: started.elapsed().as_secs_f64(),
         rows,
     };
@@ -255,8 +251,9 @@ pub fn compare(args: &CompareArgs) -> anyhow::Result<()> {
     super::plot::load_font(args.font.as_deref())?;
     report::draw(&png, &c)?;
     println!(
-        "compare: {} runs ({} threads) in {:.0} s; {}, {} and {}",
+        "compare: {} runs ({} stopped before their end, {} threads) in {:.0} s; {}, {} and {}",
         c.runs,
+        c.runs_stopped,
         threads,
         c.seconds,
         json.display(),

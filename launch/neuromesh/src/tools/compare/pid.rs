@@ -16,8 +16,7 @@ use anyhow::Context;
 use nm_config::{Launch, PidSection, Scheme};
 
 use super::conditions;
-use super::runner::{par_map, Runner};
-use crate::mesh::record::JointResult;
+use super::runner::{mean_log_mse, par_map, Outcome, Runner};
 
 /// The grid's anchor, rad/s: the shipped launch/two_dof_pid.toml's bandwidth.
 const ANCHOR: f64 = 200.0;
@@ -31,22 +30,6 @@ const MAX_PASSES: usize = 4;
 /// The bandwidths a joint may get, rad/s, ascending: 200·√2^i, i ≥ −11, wn T ≤ 0.75.
 pub(super) fn grid(period: f64) -> Vec<f64> {
     (LOWEST..40).map(|i| ANCHOR * 2f64.sqrt().powi(i)).take_while(|wn| wn * period <= MAX_WN_T).collect()
-}
-
-/// The SPEC §8 effort rule on every joint (after the first second), and
-/// the windowed rule: the worst 0.5 s at most 10 % mean |du| (a run too
-/// short for a whole window has none to fail).
-pub(super) fn within_effort_rule(joints: &[JointResult]) -> bool {
-    joints.iter().all(|j| {
-        j.saturated_fraction <= 0.01
-            && j.mean_abs_du <= 0.05
-            && (j.worst_window_du.is_nan() || j.worst_window_du <= 0.10)
-    })
-}
-
-/// Geometric mean of the joints' MSE, as a log: what the sweep minimizes.
-pub(super) fn mean_log_mse(joints: &[JointResult]) -> f64 {
-    joints.iter().map(|j| j.mse.max(1e-300).ln()).sum::<f64>() / joints.len() as f64
 }
 
 /// The compared launch file with every joint on PID, and the grid.
@@ -109,21 +92,20 @@ impl Pid {
 #[derive(Debug, Clone)]
 pub(super) struct Point {
     pub idx: Vec<usize>,
-    pub joints: Vec<JointResult>,
+    pub out: Outcome,
     pub dir: PathBuf,
-    pub inside: bool,
     /// Made by the sweep in its own directory (removed unless chosen).
     owned: bool,
 }
 
 impl Point {
     /// A run made outside a sweep (its directory is kept).
-    pub(super) fn kept(idx: Vec<usize>, joints: Vec<JointResult>, dir: PathBuf) -> Self {
-        Self { inside: within_effort_rule(&joints), idx, joints, dir, owned: false }
+    pub(super) fn kept(idx: Vec<usize>, out: Outcome, dir: PathBuf) -> Self {
+        Self { idx, out, dir, owned: false }
     }
 
     fn score(&self) -> f64 {
-        mean_log_mse(&self.joints)
+        mean_log_mse(&self.out.joints)
     }
 }
 
@@ -165,14 +147,14 @@ impl Search<'_> {
             })
             .collect();
         par_map(self.threads, &todo, |(i, dir)| {
-            let joints = self.runner.run(&self.pid.at(i, self.cond)?, dir)?;
-            Ok(Point { inside: within_effort_rule(&joints), idx: i.clone(), joints, dir: dir.clone(), owned: true })
+            let out = self.runner.run(&self.pid.at(i, self.cond)?, dir);
+            Ok(Point { idx: i.clone(), out, dir: dir.clone(), owned: true })
         })
     }
 
     /// Keep `p` if it is inside the rule and better than the best so far.
     fn offer(&mut self, p: Point) -> bool {
-        let better = p.inside && self.best.as_ref().is_none_or(|b| p.score() < b.score());
+        let better = p.out.inside() && self.best.as_ref().is_none_or(|b| p.score() < b.score());
         let dropped = if better { self.best.replace(p) } else { Some(p) };
         let fallback = self.fallback.as_ref().map(|f| &f.dir);
         if let Some(d) = dropped.filter(|d| d.owned && Some(&d.dir) != fallback) {

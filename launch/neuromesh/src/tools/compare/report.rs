@@ -7,7 +7,7 @@ use std::fmt::Write as _;
 use std::path::Path;
 
 use super::conditions::{Condition, CONDITIONS};
-use super::pid::{mean_log_mse, within_effort_rule};
+use super::runner::{mean_log_mse, Outcome};
 use crate::mesh::record::JointResult;
 
 /// One row: a scheme under a condition.
@@ -25,14 +25,17 @@ pub(super) struct Row {
     pub sweep_runs: Option<usize>,
     /// The run's own files (results.json, timeseries.csv…), relative to the output directory.
     pub run: String,
-    /// The effort rule on every joint, the windowed rule included.
+    /// Why the run stopped before its end (then no figures), if it did.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub stopped: Option<String>,
+    /// The effort rule on every joint, the windowed rule included (false if it stopped).
     pub within_effort_rule: bool,
     /// The effort figures, the worst joint's (after the first second): the
     /// share of ticks saturated, the mean |du| and the worst 0.5 s's mean
-    /// |du|, over the limit.
-    pub worst_saturated: f64,
-    pub worst_mean_abs_du: f64,
-    pub worst_window_du: f64,
+    /// |du|, over the limit (none if it stopped).
+    pub worst_saturated: Option<f64>,
+    pub worst_mean_abs_du: Option<f64>,
+    pub worst_window_du: Option<f64>,
     /// The largest over the joints of this row's MSE over the same scheme's nominal MSE.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub worst_vs_nominal: Option<f64>,
@@ -40,14 +43,10 @@ pub(super) struct Row {
 }
 
 impl Row {
-    pub(super) fn new(
-        scheme: &str,
-        condition: &str,
-        gains_from: String,
-        run: String,
-        joints: Vec<JointResult>,
-    ) -> Self {
-        let worst = |f: fn(&JointResult) -> f64| joints.iter().map(f).fold(0.0, f64::max);
+    pub(super) fn new(scheme: &str, condition: &str, gains_from: String, run: String, out: &Outcome) -> Self {
+        let joints = out.joints.clone();
+        let ran = out.stopped.is_none();
+        let worst = |f: fn(&JointResult) -> f64| ran.then(|| joints.iter().map(f).fold(0.0, f64::max));
         Self {
             scheme: scheme.into(),
             condition: condition.into(),
@@ -55,7 +54,8 @@ impl Row {
             bandwidth: None,
             sweep_runs: None,
             run,
-            within_effort_rule: within_effort_rule(&joints),
+            stopped: out.stopped.clone(),
+            within_effort_rule: out.inside(),
             worst_saturated: worst(|j| j.saturated_fraction),
             worst_mean_abs_du: worst(|j| j.mean_abs_du),
             worst_window_du: worst(|j| j.worst_window_du),
@@ -72,8 +72,8 @@ pub(super) fn against_nominal(rows: &mut [Row]) {
         .filter(|r| r.condition == "nominal")
         .map(|r| (r.scheme.clone(), r.joints.iter().map(|j| j.mse).collect()))
         .collect();
-    for r in rows {
-        if let Some((_, mse)) = nominal.iter().find(|(s, _)| *s == r.scheme) {
+    for r in rows.iter_mut().filter(|r| r.stopped.is_none()) {
+        if let Some((_, mse)) = nominal.iter().find(|(s, m)| *s == r.scheme && !m.is_empty()) {
             r.worst_vs_nominal = Some(r.joints.iter().zip(mse).map(|(j, m)| j.mse / m).fold(0.0, f64::max));
         }
     }
@@ -94,6 +94,8 @@ pub(super) struct Comparison {
     pub pid_grid: Vec<f64>,
     /// Runs made in all (the PID sweeps' included), and how long it took, s.
     pub runs: usize,
+    /// Of them, runs that stopped before their end (PID sweeps' included).
+    pub runs_stopped: usize,
     pub seconds: f64,
     pub rows: Vec<Row>,
 }
@@ -108,6 +110,10 @@ pub(super) struct SchemeSource {
 
 fn wn_text(r: &Row) -> String {
     r.bandwidth.as_ref().map_or(String::new(), |w| w.iter().map(|x| format!("{x:.0}")).collect::<Vec<_>>().join("/"))
+}
+
+fn pct(x: Option<f64>) -> String {
+    x.map_or("-".into(), |x| format!("{:.2}%", 100.0 * x))
 }
 
 fn ratio_text(r: &Row) -> String {
@@ -125,15 +131,19 @@ pub(super) fn print_table(c: &Comparison) {
     println!("{head}");
     for r in &c.rows {
         let mut line = format!("{:<14} {:<12}", r.condition, r.scheme);
+        if let Some(why) = &r.stopped {
+            println!("{line} stopped: {why}");
+            continue;
+        }
         for j in &r.joints {
             line += &format!(" {:>10.3e}", j.mse);
         }
         line += &format!(
-            "  {:>9}  {:>8.2}%  {:>9.2}%  {:>10.2}%  {:<11}  {}",
+            "  {:>9}  {:>9}  {:>10}  {:>11}  {:<11}  {}",
             ratio_text(r),
-            100.0 * r.worst_saturated,
-            100.0 * r.worst_mean_abs_du,
-            100.0 * r.worst_window_du,
+            pct(r.worst_saturated),
+            pct(r.worst_mean_abs_du),
+            pct(r.worst_window_du),
             if r.within_effort_rule { "yes" } else { "NO" },
             wn_text(r)
         );
@@ -160,16 +170,21 @@ pub(super) fn markdown(c: &Comparison) -> String {
         let wn = wn_text(r);
         let scheme = if wn.is_empty() { r.scheme.clone() } else { format!("{} (ωn {wn})", r.scheme) };
         let _ = write!(s, "| {} | {scheme} |", r.condition);
+        if let Some(why) = &r.stopped {
+            let _ = writeln!(s, " stopped: {} |{}", why.replace('|', "/"), " |".repeat(n + 2));
+            continue;
+        }
         for j in &r.joints {
             let _ = write!(s, " {:.2e} |", j.mse);
         }
+        let pct = |x: Option<f64>| x.map_or("-".into(), |x| format!("{:.1} %", 100.0 * x));
         let _ = writeln!(
             s,
-            " {} | {:.1} % / {:.1} % / {:.1} % | {} |",
+            " {} | {} / {} / {} | {} |",
             ratio_text(r),
-            100.0 * r.worst_saturated,
-            100.0 * r.worst_mean_abs_du,
-            100.0 * r.worst_window_du,
+            pct(r.worst_saturated),
+            pct(r.worst_mean_abs_du),
+            pct(r.worst_window_du),
             if r.within_effort_rule { "yes" } else { "**no**" }
         );
     }
@@ -194,15 +209,27 @@ pub(super) fn draw(path: &Path, c: &Comparison) -> anyhow::Result<()> {
         RGBColor(148, 103, 189),
         RGBColor(140, 86, 75),
     ];
-    let values: Vec<f64> = c.rows.iter().map(|r| mean_log_mse(&r.joints) / std::f64::consts::LN_10).collect();
-    let (lo, hi) = values.iter().fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), v| (a.min(*v), b.max(*v)));
-    let (lo, hi) = ((lo - 0.5).floor(), (hi + 0.5).ceil());
+    // A run that stopped: a hollow bar to the top.
+    let values: Vec<f64> = c
+        .rows
+        .iter()
+        .map(|r| if r.stopped.is_some() { f64::NAN } else { mean_log_mse(&r.joints) / std::f64::consts::LN_10 })
+        .collect();
+    let (lo, hi) = values
+        .iter()
+        .filter(|v| v.is_finite())
+        .fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), v| (a.min(*v), b.max(*v)));
+    let (lo, hi) = if lo.is_finite() { ((lo - 0.5).floor(), (hi + 0.5).ceil()) } else { (-10.0, 0.0) };
+    let values: Vec<f64> = values.into_iter().map(|v| if v.is_finite() { v } else { hi }).collect();
     let root = BitMapBackend::new(path, (1500, 650)).into_drawing_area();
     root.fill(&WHITE)?;
     let groups = CONDITIONS.len();
     let mut chart = ChartBuilder::on(&root)
         .caption(
-            format!("{}: geometric-mean MSE over the joints (hollow: outside the effort rule)", c.robot),
+            format!(
+                "{}: geometric-mean MSE over the joints (hollow: outside the effort rule; to the top: stopped)",
+                c.robot
+            ),
             ("sans-serif", 20),
         )
         .margin(10)
@@ -237,6 +264,7 @@ pub(super) fn draw(path: &Path, c: &Comparison) -> anyhow::Result<()> {
     }
     chart
         .configure_series_labels()
+        .position(SeriesLabelPosition::UpperLeft)
         .border_style(BLACK)
         .background_style(WHITE)
         .label_font(("sans-serif", 14))
