@@ -26,7 +26,7 @@ PLANT_MESSAGE_LEN = 160
 # ctl_command
 STATUS, KILL, RESTART, STOP, MOVE, FOLLOW, HOLD = 1, 2, 3, 4, 5, 6, 7
 # joint_mode
-CONTROLLER, FALLBACK, HANDOVER = 0, 1, 2
+CONTROLLER, FALLBACK, HANDOVER, LIMIT = 0, 1, 2, 3
 # state_flags
 LAST_TICK = 1 << 0
 # plant::reading_flags (PlantReading.flags)

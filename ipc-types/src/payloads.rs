@@ -30,6 +30,10 @@ pub mod state_flags {
     /// its periods after the one before (a plant with its own clock ran
     /// periods on held torques: it was late, or the gateway was).
     pub const PLANT_SKIPPED: u32 = 1 << 3;
+    /// joint/i/state: the gateway's limit law has this joint (it crossed a
+    /// position or velocity limit, `[supervise] on_limit`): the controller's
+    /// command is not applied, and it must not learn from this tick.
+    pub const LIMIT: u32 = 1 << 4;
 }
 
 /// Gateway → controller i, once per tick: what the joint's sensors read.
@@ -153,6 +157,8 @@ pub mod joint_mode {
     pub const FALLBACK: u8 = 1;
     /// The applied torque is slewing from the fallback's to the controller's.
     pub const HANDOVER: u8 = 2;
+    /// The gateway's limit law (a position or velocity limit was crossed).
+    pub const LIMIT: u8 = 3;
 }
 
 /// Gateway → launcher and observers, once per tick: the whole plant.
@@ -311,6 +317,30 @@ pub mod event_kind {
     /// or such a run of ticks ended (tick: its last; detail: its length in
     /// ticks). Published by the launcher, from plant/state.
     pub const CONTROLLER_STATUS: u32 = 13;
+    /// A joint crossed one of the gateway's limits and its limit law took it
+    /// (joint; value: by how much it was past the limit, rad, m or rad/s;
+    /// detail: a [`super::limit`] code). Published by the gateway.
+    pub const LIMIT_CROSSED: u32 = 14;
+}
+
+/// Codes of [`event_kind::LIMIT_CROSSED`] events: which limit.
+pub mod limit {
+    /// The position limit below (the robot file's lower limit plus the margin).
+    pub const POSITION_LOW: u32 = 1;
+    /// The position limit above (the upper limit minus the margin).
+    pub const POSITION_HIGH: u32 = 2;
+    /// The velocity limit (the robot file's, either way).
+    pub const VELOCITY: u32 = 3;
+
+    /// What a code means, for logs.
+    pub fn describe(code: u32) -> &'static str {
+        match code {
+            POSITION_LOW => "lower position limit",
+            POSITION_HIGH => "upper position limit",
+            VELOCITY => "velocity limit",
+            _ => "unknown limit",
+        }
+    }
 }
 
 /// The gains `ctl set` may change, by code (the code is the index + 1):

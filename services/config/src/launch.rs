@@ -29,7 +29,7 @@ pub use plant::{
 };
 pub use reference::{parse_csv, ReferenceSection, ShapeSection, Trajectory};
 pub use run::{ClockMode, Placement, RunSection, Wakeup};
-pub use supervise::{Restart, RestartPolicy, SuperviseSection};
+pub use supervise::{LimitPolicy, Restart, RestartPolicy, SuperviseSection};
 pub use viewer::ViewerSection;
 
 /// A whole launch file.

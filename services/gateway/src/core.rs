@@ -32,6 +32,9 @@ enum Mode {
     Fallback { q_hold: f64, u_bias: f64, valid: u32 },
     /// The applied torque slews from the fallback's to the controller's.
     Handover,
+    /// A limit was crossed: the limit law has the joint for the rest of the
+    /// run, whatever its controller sends (see [`CommandMixer::trip`]).
+    Limit { q_hold: f64, dir: f64, braking: bool, brake: f64, kp: f64, kd: f64 },
 }
 
 /// What changed for a joint this tick.
@@ -67,6 +70,8 @@ pub struct Applied {
 pub struct CommandMixer {
     drives: Vec<JointDrive>,
     mode: Vec<Mode>,
+    /// Per joint, where the limit law may hold it (the gateway's limits).
+    range: Vec<(f64, f64)>,
     last: Vec<f64>,
     misses: Vec<u32>,
     fallback_ticks: Vec<u64>,
@@ -81,6 +86,7 @@ impl CommandMixer {
         Self {
             drives: drives.to_vec(),
             mode: vec![Mode::Controller; n],
+            range: vec![(f64::NEG_INFINITY, f64::INFINITY); n],
             last: vec![0.0; n],
             misses: vec![0; n],
             fallback_ticks: vec![0; n],
@@ -92,7 +98,31 @@ impl CommandMixer {
 
     /// Whether joint `j` needs the model's gravity torque this tick.
     pub fn needs_gravity(&self, j: usize) -> bool {
-        self.drives[j].fallback == Fallback::Gravity && self.mode[j] != Mode::Controller
+        matches!(self.mode[j], Mode::Limit { .. })
+            || (self.drives[j].fallback == Fallback::Gravity && self.mode[j] != Mode::Controller)
+    }
+
+    /// Joint `j` crossed a limit, going the way of `dir` (+1 up its range,
+    /// -1 down), its inertia between `inertia.0` (1/(M^-1)_jj: the rest of
+    /// the arm free) and `inertia.1` (M_jj: the rest held) at period
+    /// `period`: from this tick its limit law has it for good — the model's
+    /// gravity torque and a damping that stops the joint within a few
+    /// periods (kd T / M_jj = 0.3, at most the joint's whole torque), then,
+    /// from where it stopped (inside `range`), a critically damped PD on the
+    /// smaller inertia, which cannot overshoot (kd T / M = 0.3; both at
+    /// least the joint's brake gains).
+    pub fn trip(&mut self, j: usize, dir: f64, range: (f64, f64), inertia: (f64, f64), period: f64) {
+        let d = self.drives[j];
+        let brake = d.kd.max(0.3 * inertia.1 / period);
+        let kd = d.kd.max(0.3 * inertia.0 / period);
+        let kp = d.kp.max(kd * kd / (4.0 * inertia.0));
+        self.mode[j] = Mode::Limit { q_hold: f64::NAN, dir: dir.signum(), braking: true, brake, kp, kd };
+        self.range[j] = range;
+    }
+
+    /// Whether joint `j` is on its limit law.
+    pub fn tripped(&self, j: usize) -> bool {
+        matches!(self.mode[j], Mode::Limit { .. })
     }
 
     /// The torque joint `j` gets this tick from its `command` (None: missed
@@ -102,8 +132,20 @@ impl CommandMixer {
         let d = self.drives[j];
         let command = command.filter(|u| u.is_finite()).map(|u| u.clamp(-d.limit, d.limit));
         let last = self.last[j];
-        use ipc_types::joint_mode::{CONTROLLER, FALLBACK, HANDOVER};
+        use ipc_types::joint_mode::{CONTROLLER, FALLBACK, HANDOVER, LIMIT};
         let (mode, transition, u, code) = match (self.mode[j], command) {
+            // At once, no slew: the joint is heading out of its range.
+            (Mode::Limit { q_hold, dir, braking, brake, kp, kd }, _) => {
+                let g = if gravity.is_finite() { gravity } else { 0.0 };
+                let (lo, hi) = self.range[j];
+                let braking = braking && dq * dir > 0.0;
+                // Held where it first stopped.
+                let q_hold = if !braking && q_hold.is_nan() { q.clamp(lo, hi) } else { q_hold };
+                let pd = if braking { -brake * dq } else { -kp * (q - q_hold) - kd * dq };
+                let u = (g + pd).clamp(-d.limit, d.limit);
+                let m = Mode::Limit { q_hold, dir, braking, brake, kp, kd };
+                (m, Transition::None, if u.is_finite() { u } else { 0.0 }, LIMIT)
+            }
             (Mode::Controller, Some(c)) | (Mode::Grace { .. }, Some(c)) => {
                 let t = if matches!(self.mode[j], Mode::Grace { .. }) {
                     Transition::ControlRestored

@@ -143,6 +143,12 @@ impl Ports {
         let _ = self.events.send_copy(e);
     }
 
+    /// A joint crossed a limit: on mesh/events (value: by how much; detail: which).
+    pub fn limit(&self, tick: u64, j: usize, which: u32, excess: f64) {
+        let e = MeshEvent { detail: which, ..MeshEvent::new(tick, event_kind::LIMIT_CROSSED, j as u32 + 1, excess) };
+        let _ = self.events.send_copy(e);
+    }
+
     /// Tell the mesh the plant stopped (the launcher names it when the gateway exits).
     pub fn plant_fault(&self, tick: u64, f: &nm_plant::PlantFault) {
         let e = MeshEvent::new(tick, event_kind::PLANT_FAULT, f.joint, f.kind.code() as f64);

@@ -269,6 +269,10 @@ impl core::Exchange for Gateway<'_> {
         self.ports.report(k, j, t, fallback_ticks);
     }
 
+    fn limit(&mut self, k: u64, j: usize, which: u32, excess: f64) {
+        self.ports.limit(k, j, which, excess);
+    }
+
     fn plant_fault(&mut self, k: u64, fault: &nm_plant::PlantFault) {
         self.ports.plant_fault(k, fault);
     }

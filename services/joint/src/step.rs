@@ -125,7 +125,9 @@ impl Stepper {
         }
         // A held reading, or the first fresh one after it (the pending
         // prediction was made from the held one): control, but learn nothing.
-        let stale = state.flags & state_flags::STALE != 0;
+        // The gateway's limit law has the joint: what it does is not the
+        // controller's, so it is no more to learn from than a held reading.
+        let stale = state.flags & (state_flags::STALE | state_flags::LIMIT) != 0;
         if stale || self.last_stale {
             self.controller.resync();
         }

@@ -54,13 +54,70 @@ impl Default for Restart {
 /// `[supervise]`: restart policies (a joint's own `restart` overrides `joints`).
 /// The gateway is never restarted: it owns the plant and the clock, and its
 /// death ends the run.
-#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct SuperviseSection {
     #[serde(default)]
     pub joints: Restart,
     #[serde(default)]
     pub reference: Restart,
+    /// The gateway's position limits lie this far inside the robot file's
+    /// (rad, or m for a prismatic joint): the room its limit law has to
+    /// stop a joint before the file's limit (docs/supervision.md, "Limits").
+    #[serde(default = "default_limit_margin")]
+    pub limit_margin: f64,
+    /// The gateway's velocity limit, as a multiple of the robot file's.
+    #[serde(default = "default_velocity_trip")]
+    pub velocity_trip: f64,
+    /// The velocity limit is enforced from this plant time on, s: the
+    /// shipped PA10 and ANAT files exceed their files' velocity limits (by
+    /// up to 2.2x on the ANAT's modules) while their learning controllers
+    /// close the start-up offset (docs/supervision.md, "Limits"). The
+    /// position limits hold from the first tick.
+    #[serde(default = "default_velocity_from")]
+    pub velocity_from: f64,
+    /// What a joint's crossing a limit does to the run.
+    #[serde(default)]
+    pub on_limit: LimitPolicy,
+}
+
+impl Default for SuperviseSection {
+    fn default() -> Self {
+        Self {
+            joints: Restart::default(),
+            reference: Restart::default(),
+            limit_margin: default_limit_margin(),
+            velocity_trip: default_velocity_trip(),
+            velocity_from: default_velocity_from(),
+            on_limit: LimitPolicy::default(),
+        }
+    }
+}
+
+fn default_limit_margin() -> f64 {
+    0.05
+}
+
+fn default_velocity_trip() -> f64 {
+    1.0
+}
+
+fn default_velocity_from() -> f64 {
+    1.0
+}
+
+/// What the gateway does when a joint crosses one of its limits. Either
+/// way the joint's limit law takes it at once (the robot file's gravity and
+/// its brake PD, toward the limit it crossed), the event says which limit
+/// and by how much, and its controller is told (it learns nothing from it).
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum LimitPolicy {
+    /// The run stops: the plant is stopped at the end of the tick.
+    #[default]
+    Stop,
+    /// The joint stays on its limit law for the rest of the run; the others go on.
+    Hold,
 }
 
 impl Launch {

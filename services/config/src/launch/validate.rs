@@ -71,6 +71,35 @@ impl Launch {
                 }
             }
         }
+        let m = self.supervise.limit_margin;
+        if !(m >= 0.0 && m.is_finite()) {
+            return Err(fail(None, "supervise.limit_margin", format!("must be finite and >= 0, got {m}")));
+        }
+        let v = self.supervise.velocity_trip;
+        if !(v >= 1.0 && v.is_finite()) {
+            return Err(fail(
+                None,
+                "supervise.velocity_trip",
+                format!("must be finite and >= 1 (a multiple of the robot file's velocity limit), got {v}"),
+            ));
+        }
+        let from = self.supervise.velocity_from;
+        if !(from >= 0.0 && from.is_finite()) {
+            return Err(fail(None, "supervise.velocity_from", format!("must be a time >= 0 s, got {from}")));
+        }
+        if let Some((j, l)) = self.robot().link.iter().enumerate().find(|(_, l)| {
+            let [lo, hi] = l.position_limits;
+            lo.is_finite() && hi.is_finite() && hi - lo <= 2.0 * m
+        }) {
+            let msg = format!(
+                "{m} leaves nothing of joint {}'s range [{}, {}] ({}): the gateway's limits would cross",
+                j + 1,
+                l.position_limits[0],
+                l.position_limits[1],
+                l.name
+            );
+            return Err(fail(None, "supervise.limit_margin", msg));
+        }
         let n = self.robot().joints();
         if self.joint.len() != n {
             let msg = format!("robot {} has {n} joints, the file lists {}", self.robot().name, self.joint.len());

@@ -25,6 +25,8 @@ pub trait Exchange {
     fn collect(&mut self, k: u64, got: &mut [Option<JointCommand>]) -> anyhow::Result<()>;
     /// Joint j's fallback changed this tick (only called for a change).
     fn transition(&mut self, _k: u64, _j: usize, _t: Transition, _fallback_ticks: u64) {}
+    /// Joint j crossed a limit at tick k (an [`ipc_types::limit`] code) by `excess`.
+    fn limit(&mut self, _k: u64, _j: usize, _which: u32, _excess: f64) {}
     /// The plant stopped at tick `k` (its motors are already stopped).
     fn plant_fault(&mut self, _k: u64, _fault: &PlantFault) {}
     /// Tick `k` is done: the plant state it produced. The exchange may fill
@@ -52,11 +54,66 @@ pub struct Tick {
     dq: [f64; MAX_JOINTS],
     u: [f64; MAX_JOINTS],
     gravity: [f64; MAX_JOINTS],
+    mass: [f64; MAX_JOINTS * MAX_JOINTS],
     states: [JointState; MAX_JOINTS],
     got: [Option<JointCommand>; MAX_JOINTS],
     out: PlantState,
     /// Test hook ([`EncoderSpike`]).
     spike: Option<EncoderSpike>,
+    limits: Limits,
+}
+
+/// The gateway's limits on the measured state (docs/supervision.md,
+/// "Limits"): per joint the robot file's position range less the margin,
+/// and its velocity limit; what a crossing does to the run.
+#[derive(Debug, Clone)]
+struct Limits {
+    position: Vec<(f64, f64)>,
+    velocity: Vec<f64>,
+    effort: Vec<f64>,
+    names: Vec<String>,
+    policy: nm_config::LimitPolicy,
+    /// The velocity limits hold from this tick on.
+    velocity_from: u64,
+    /// A crossing under `Stop`: the run ends after this tick, with this message.
+    stop: Option<String>,
+}
+
+impl Limits {
+    fn of(launch: &nm_config::Launch) -> Self {
+        let m = launch.supervise.limit_margin;
+        let links = &launch.robot().link;
+        Self {
+            position: links.iter().map(|l| (l.position_limits[0] + m, l.position_limits[1] - m)).collect(),
+            velocity: links.iter().map(|l| l.velocity_limit * launch.supervise.velocity_trip).collect(),
+            effort: links.iter().map(|l| l.effort_limit).collect(),
+            names: links.iter().map(|l| l.name.clone()).collect(),
+            policy: launch.supervise.on_limit,
+            velocity_from: (launch.supervise.velocity_from / launch.run.period - 1e-9).ceil().max(0.0) as u64,
+            stop: None,
+        }
+    }
+
+    /// The limit joint j is past, if any, with by how much: its velocity
+    /// limit, or a position limit that the joint will cross before it can
+    /// stop — where it gets to braking with `decel` (rad/s², its whole torque
+    /// less gravity over its inertia), the stop distance ahead of `q`.
+    fn crossed(&self, k: u64, j: usize, q: f64, dq: f64, decel: f64) -> Option<(u32, f64)> {
+        use ipc_types::limit::{POSITION_HIGH, POSITION_LOW, VELOCITY};
+        let (lo, hi) = self.position[j];
+        let v = if k >= self.velocity_from { self.velocity[j] } else { 0.0 };
+        let ahead = if decel > 0.0 { dq * dq.abs() / (2.0 * decel) } else { dq.signum() * f64::INFINITY };
+        let stop_at = if dq == 0.0 { q } else { q + ahead };
+        if v > 0.0 && dq.abs() > v {
+            Some((VELOCITY, dq.abs() - v))
+        } else if stop_at > hi {
+            Some((POSITION_HIGH, (q - hi).max(0.0)))
+        } else if stop_at < lo {
+            Some((POSITION_LOW, (lo - q).max(0.0)))
+        } else {
+            None
+        }
+    }
 }
 
 /// Test hook (docs/supervision.md, "Testing hooks"):
@@ -118,10 +175,12 @@ impl Tick {
             dq: [0.0; MAX_JOINTS],
             u: [0.0; MAX_JOINTS],
             gravity: [f64::NAN; MAX_JOINTS],
+            mass: [0.0; MAX_JOINTS * MAX_JOINTS],
             states: [none; MAX_JOINTS],
             got: [None; MAX_JOINTS],
             out: PlantState::empty(n),
             spike: EncoderSpike::from_env(),
+            limits: Limits::of(launch),
         })
     }
 
@@ -183,8 +242,12 @@ impl Tick {
         if let Some(spike) = self.spike.as_ref().filter(|s| s.j < n && s.ticks.contains(&k)) {
             self.q[spike.j] += 1000.0;
         }
+        self.check_limits(k, x);
         for j in 0..n {
-            let flags = if self.readings.fresh[j] { last | skipped } else { last | state_flags::STALE };
+            let mut flags = if self.readings.fresh[j] { last | skipped } else { last | state_flags::STALE };
+            if self.mixer.tripped(j) {
+                flags |= state_flags::LIMIT;
+            }
             let u_applied = if k == 0 { f64::NAN } else { self.u[j] };
             let (q, dq, period, joint) = (self.q[j], self.dq[j], self.period, j as u32 + 1);
             self.states[j] = JointState { tick: k, time, q, dq, u_applied, period, joint, flags };
@@ -198,9 +261,6 @@ impl Tick {
         if !self.plant.truth(&mut o.q[..n], &mut o.dq[..n]) {
             o.q[..n].copy_from_slice(&self.q[..n]);
             o.dq[..n].copy_from_slice(&self.dq[..n]);
-        }
-        if (0..n).any(|j| self.mixer.needs_gravity(j)) {
-            self.model.gravity(&self.q[..n], &mut self.gravity[..n]);
         }
         for j in 0..n {
             let c = self.got[j];
@@ -228,6 +288,95 @@ impl Tick {
         if let Err(f) = self.plant.write(&self.u[..n]) {
             return Err(Self::failed(k, &f, x));
         }
-        x.publish(&mut self.out)
+        x.publish(&mut self.out)?;
+        match self.limits.stop.take() {
+            Some(why) => anyhow::bail!("tick {k}: {why}"),
+            None => Ok(()),
+        }
+    }
+
+    /// Put every joint past one of its limits on its limit law (once: it
+    /// stays there), tell `x`, and under `on_limit = "stop"` end the run
+    /// after this tick.
+    fn check_limits(&mut self, k: u64, x: &mut impl Exchange) {
+        let n = self.n;
+        // The robot file's inertia and gravity here: how fast each joint can stop.
+        self.model.mass_matrix(&self.q[..n], &mut self.mass[..n * n]);
+        self.model.gravity(&self.q[..n], &mut self.gravity[..n]);
+        for j in 0..n {
+            if self.mixer.tripped(j) {
+                continue;
+            }
+            let decel = (self.limits.effort[j] - self.gravity[j].abs()) / self.mass[j * n + j];
+            let Some((which, excess)) = self.limits.crossed(k, j, self.q[j], self.dq[j], decel) else { continue };
+            // The joint's inertia lies between 1 / (M^-1)_jj (the rest of the
+            // arm free) and M_jj (the rest held): the law brakes on the
+            // larger and holds on the smaller (docs/supervision.md, "Limits").
+            let inertia = (1.0 / inverse_diagonal(&self.mass[..n * n], n, j), self.mass[j * n + j]);
+            let dir = self.dq[j].signum();
+            self.mixer.trip(j, dir, self.limits.position[j], inertia, self.period);
+            x.limit(k, j, which, excess);
+            if self.limits.policy == nm_config::LimitPolicy::Stop && self.limits.stop.is_none() {
+                let unit = if which == ipc_types::limit::VELOCITY { "rad/s" } else { "rad" };
+                self.limits.stop = Some(format!(
+                    "joint {} ({}) crossed its {} by {excess:.4} {unit} (q = {:.4}, dq = {:.4}); its limit law holds \
+                     it, and the run stops ([supervise] on_limit = \"stop\"; \"hold\" keeps the others going)",
+                    j + 1,
+                    self.limits.names[j],
+                    ipc_types::limit::describe(which),
+                    self.q[j],
+                    self.dq[j],
+                ));
+            }
+        }
+    }
+}
+
+/// (M^-1)_jj of the n x n matrix `m` (row-major, positive definite): the
+/// j-th entry of the solution of M x = e_j, by Gaussian elimination with
+/// partial pivoting on a copy. NaN if M is singular.
+fn inverse_diagonal(m: &[f64], n: usize, j: usize) -> f64 {
+    let mut a = [0.0; MAX_JOINTS * MAX_JOINTS];
+    a[..n * n].copy_from_slice(&m[..n * n]);
+    let mut b = [0.0; MAX_JOINTS];
+    b[j] = 1.0;
+    for c in 0..n {
+        let p = (c..n).max_by(|&x, &y| a[x * n + c].abs().total_cmp(&a[y * n + c].abs())).unwrap_or(c);
+        if a[p * n + c] == 0.0 {
+            return f64::NAN;
+        }
+        if p != c {
+            for k in 0..n {
+                a.swap(p * n + k, c * n + k);
+            }
+            b.swap(p, c);
+        }
+        for r in c + 1..n {
+            let f = a[r * n + c] / a[c * n + c];
+            for k in c..n {
+                a[r * n + k] -= f * a[c * n + k];
+            }
+            b[r] -= f * b[c];
+        }
+    }
+    let mut x = [0.0; MAX_JOINTS];
+    for r in (0..n).rev() {
+        let s: f64 = (r + 1..n).map(|k| a[r * n + k] * x[k]).sum();
+        x[r] = (b[r] - s) / a[r * n + r];
+    }
+    x[j]
+}
+
+#[cfg(test)]
+mod tests {
+    #[test]
+    fn the_inverse_diagonal_of_a_known_matrix() {
+        // [[4, 1], [1, 3]]^-1 = [[3, -1], [-1, 4]] / 11.
+        let m = [4.0, 1.0, 1.0, 3.0];
+        assert!((super::inverse_diagonal(&m, 2, 0) - 3.0 / 11.0).abs() < 1e-15);
+        assert!((super::inverse_diagonal(&m, 2, 1) - 4.0 / 11.0).abs() < 1e-15);
+        // A pivot of zero on the diagonal (rows swapped).
+        let p = [0.0, 1.0, 1.0, 0.0];
+        assert!((super::inverse_diagonal(&p, 2, 0)).abs() < 1e-15);
     }
 }

@@ -148,6 +148,15 @@ impl Launcher<'_> {
                 }
                 event_kind::COLD_START => "controller started cold".to_string(),
                 event_kind::GAIN_RESTORED => self.gain_restored(&e),
+                event_kind::LIMIT_CROSSED => format!(
+                    "crossed its {} by {:.4}: the gateway's limit law has it ({})",
+                    ipc_types::limit::describe(e.detail),
+                    e.value,
+                    match self.launch.supervise.on_limit {
+                        nm_config::LimitPolicy::Stop => "the run stops",
+                        nm_config::LimitPolicy::Hold => "for the rest of the run",
+                    }
+                ),
                 event_kind::PLANT_FAULT => {
                     let what = ipc_types::plant_fault::describe(e.value as u32);
                     let f = if e.joint > 0 { format!("joint {}: {what}", e.joint) } else { what.to_string() };
