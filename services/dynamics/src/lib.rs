@@ -28,6 +28,7 @@ mod chain;
 mod encoder;
 mod integrate;
 mod locked;
+mod noise;
 mod sim;
 mod two_dof;
 
@@ -35,6 +36,7 @@ pub use chain::{ChainError, DhConvention, JointFrame, JointType, LinkSpec, Seria
 pub use encoder::{DifferentiatingEncoder, Encoder, TWO_DOF_ENCODERS};
 pub use integrate::Rk4;
 pub use locked::LockedArm;
+pub use noise::Gauss;
 pub use sim::ArmSimulator;
 pub use two_dof::{TwoDofArm, TwoDofParams};
 

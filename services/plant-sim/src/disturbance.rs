@@ -7,8 +7,8 @@
 
 use nm_config::{Disturbance, DisturbanceKind};
 
-use crate::realism::Gauss;
 use crate::Stage;
+use nm_dynamics::Gauss;
 
 /// One entry, in ticks: it acts on the periods `start <= k < end`.
 struct Entry {

@@ -6,6 +6,7 @@
 //! default none of this is built, and the plant is exactly what it was.
 
 use nm_config::{Realism, RobotFile};
+use nm_dynamics::Gauss;
 
 use crate::Stage;
 
@@ -35,26 +36,6 @@ pub fn plant_robot(robot: &RobotFile, r: &Realism) -> RobotFile {
         last.mass += r.payload;
     }
     robot
-}
-
-/// A deterministic normal stream (SplitMix64 and Box-Muller), so a lockstep
-/// run with noise repeats bit for bit.
-pub(crate) struct Gauss(pub(crate) u64);
-
-impl Gauss {
-    fn uniform(&mut self) -> f64 {
-        self.0 = self.0.wrapping_add(0x9E37_79B9_7F4A_7C15);
-        let mut z = self.0;
-        z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
-        z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
-        // (0, 1]: never 0, so the logarithm is finite.
-        (((z ^ (z >> 31)) >> 11) as f64 + 1.0) / (1u64 << 53) as f64
-    }
-
-    pub(crate) fn next(&mut self) -> f64 {
-        let (a, b) = (self.uniform(), self.uniform());
-        (-2.0 * a.ln()).sqrt() * (std::f64::consts::TAU * b).cos()
-    }
 }
 
 /// The plant as a real arm's drives and sensors present it.

@@ -2,17 +2,11 @@
 //! and with every realism effect, a disturbance and a locked joint stacked on.
 
 use nm_config::Launch;
+
+mod common;
+use common::two_dof;
 use nm_plant::conformance::{check, Subject};
 use nm_plant::{Plant, Readings};
-
-fn two_dof(plant: &str) -> Launch {
-    let dir = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../../launch");
-    let text = std::fs::read_to_string(dir.join("two_dof.toml")).unwrap() + "\n[plant]\n" + plant;
-    let load = |rel: &str| -> Result<(String, String), nm_config::RobotReadError> {
-        Ok((std::fs::read_to_string(dir.join(rel)).unwrap(), rel.to_string()))
-    };
-    Launch::parse(&text, "two_dof.toml", &load).unwrap()
-}
 
 struct Sim(Launch);
 

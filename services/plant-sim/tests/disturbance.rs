@@ -7,18 +7,11 @@ use std::cell::RefCell;
 use std::rc::Rc;
 
 use nm_config::{Disturbance, DisturbanceKind, Launch};
+
+mod common;
+use common::two_dof;
 use nm_dynamics::Dynamics;
 use nm_plant_sim::{DisturbedPlant, Stage};
-
-/// The 2-DOF launch file with `plant` appended as its `[plant]` section.
-fn two_dof(plant: &str) -> Launch {
-    let dir = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../../launch");
-    let text = std::fs::read_to_string(dir.join("two_dof.toml")).unwrap() + "\n[plant]\n" + plant;
-    let load = |rel: &str| -> Result<(String, String), nm_config::RobotReadError> {
-        Ok((std::fs::read_to_string(dir.join(rel)).unwrap(), rel.to_string()))
-    };
-    Launch::parse(&text, "two_dof.toml", &load).unwrap()
-}
 
 /// The true state after each of `ticks` periods, every joint held by its
 /// gravity torque at its measured position (a held arm, no feedback).

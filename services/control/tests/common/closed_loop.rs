@@ -157,7 +157,8 @@ pub struct Conditions {
 }
 
 impl Conditions {
-    pub const NOMINAL: Self = Self { delay: false, motor_lag: 0.0, encoder_noise: 0.0, friction_scale: 1.0, ripple: 0.0 };
+    pub const NOMINAL: Self =
+        Self { delay: false, motor_lag: 0.0, encoder_noise: 0.0, friction_scale: 1.0, ripple: 0.0 };
     /// The five of `neuromesh compare`'s real_arm at once (motor lag T).
     pub const REAL_ARM: Self =
         Self { delay: true, motor_lag: PERIOD, encoder_noise: 2.0, friction_scale: 2.0, ripple: 0.02 };
@@ -175,22 +176,6 @@ impl Conditions {
     }
 }
 
-/// A deterministic normal stream (SplitMix64, Box-Muller).
-struct Gauss(u64);
-impl Gauss {
-    fn uniform(&mut self) -> f64 {
-        self.0 = self.0.wrapping_add(0x9E37_79B9_7F4A_7C15);
-        let mut z = self.0;
-        z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
-        z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
-        (((z ^ (z >> 31)) >> 11) as f64 + 1.0) / (1u64 << 53) as f64
-    }
-    fn next(&mut self) -> f64 {
-        let (a, b) = (self.uniform(), self.uniform());
-        (-2.0 * a.ln()).sqrt() * (std::f64::consts::TAU * b).cos()
-    }
-}
-
 /// [`run`] on the 2-DOF arm under `c` (the plant's drives, sensors and
 /// friction as the simulated plant's realism keys make them).
 pub fn run_under(mut ctl: Vec<Box<dyn JointController>>, duration: f64, c: &Conditions) -> Vec<Figures> {
@@ -204,7 +189,7 @@ pub fn run_under(mut ctl: Vec<Box<dyn JointController>>, duration: f64, c: &Cond
     let mut met: Vec<_> = (0..2).map(|j| JointMetrics::new(LIMITS[j], 1.0)).collect();
     let (mut qm, mut dqm) = ([0.0; 2], [0.0; 2]);
     let (mut in_flight, mut lagged, mut noise) = ([0.0; 2], [0.0; 2], [0.0; 2]);
-    let mut gauss = Gauss(1);
+    let mut gauss = nm_dynamics::Gauss(1);
     let lag = if c.motor_lag > 0.0 { 1.0 - (-PERIOD / c.motor_lag).exp() } else { 1.0 };
     for k in 0..(duration / PERIOD).round() as u64 {
         let t = k as f64 * PERIOD;
