@@ -117,7 +117,18 @@ fn pct(x: Option<f64>) -> String {
 }
 
 fn ratio_text(r: &Row) -> String {
-    r.worst_vs_nominal.map_or("-".into(), |x| format!("{x:.2}"))
+    r.worst_vs_nominal.map_or("-".into(), |x| match x {
+        x if x < 10.0 => format!("{x:.2}"),
+        x if x < 100.0 => format!("{x:.1}"),
+        x => format!("{x:.0}"),
+    })
+}
+
+/// Why a run stopped, in short: the gateway's message up to its first `;`
+/// or its state in brackets (the whole message is in compare.json).
+fn short(why: &str) -> &str {
+    let end = [" (q =", ";", "\n"].iter().filter_map(|p| why.find(p)).min().unwrap_or(why.len());
+    &why[..end]
 }
 
 /// The table on stdout.
@@ -132,7 +143,7 @@ pub(super) fn print_table(c: &Comparison) {
     for r in &c.rows {
         let mut line = format!("{:<14} {:<12}", r.condition, r.scheme);
         if let Some(why) = &r.stopped {
-            println!("{line} stopped: {why}");
+            println!("{line} stopped: {}", short(why));
             continue;
         }
         for j in &r.joints {
@@ -171,7 +182,7 @@ pub(super) fn markdown(c: &Comparison) -> String {
         let scheme = if wn.is_empty() { r.scheme.clone() } else { format!("{} (ωn {wn})", r.scheme) };
         let _ = write!(s, "| {} | {scheme} |", r.condition);
         if let Some(why) = &r.stopped {
-            let _ = writeln!(s, " stopped: {} |{}", why.replace('|', "/"), " |".repeat(n + 2));
+            let _ = writeln!(s, " stopped: {} |{}", short(why).replace('|', "/"), " |".repeat(n + 2));
             continue;
         }
         for j in &r.joints {
