@@ -31,8 +31,9 @@ enum Command {
     Run(run::RunArgs),
     /// Run a launch file in one process, no IPC (tuning; the compute lower bound).
     Sim(sim::SimArgs),
-    /// Every scheme (DNBC, DNBS, PID) under every condition (nominal, delay, motor lag, encoder
-    /// noise, payload, inertia x2) on a launch file's robot, in one process: a table, compare.json, compare.png.
+    /// Every scheme the launch file and its siblings run (and the PID, tuned once on the nominal plant
+    /// and re-tuned per condition) under every condition (nominal, delay, delay told, motor lag, encoder
+    /// noise, payload, inertia x2, friction, ripple, real_arm): a table, compare.json, compare.md, compare.png.
     Compare(compare::CompareArgs),
     /// Control a running mesh: status, kill or restart a joint's controller, move the arm (move, follow, hold), stop.
     Ctl(ctl::CtlArgs),
