@@ -141,8 +141,9 @@ impl Dnbc {
         cfg.validate()?;
         let terms1 =
             HighOrderTerms::new(1, vec![vec![], vec![(0, 1)], vec![(0, 2)]]).expect("static z1 terms are valid");
-        let vel = VelocityModel::new(cfg.inertia, cfg.beta_q, cfg.beta_dq, &cfg.ekf2, cfg.gain, cfg.law == Law::Measured)
-            .map_err(|e| DnbcConfigError::Ekf("ekf2", e))?;
+        let vel =
+            VelocityModel::new(cfg.inertia, cfg.beta_q, cfg.beta_dq, &cfg.ekf2, cfg.gain, cfg.law == Law::Measured)
+                .map_err(|e| DnbcConfigError::Ekf("ekf2", e))?;
         Ok(Self {
             ekf1: ekf(Z1_LEN, &cfg.ekf1, "ekf1")?,
             vel,

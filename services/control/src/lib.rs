@@ -17,9 +17,9 @@ pub mod tune;
 pub mod velocity;
 
 pub use dnbc::{Dnbc, DnbcConfig};
-pub use settings::Law;
 pub use dnbs::{Dnbs, DnbsConfig};
 pub use pid::{Pid, PidConfig};
+pub use settings::Law;
 pub use tune::{Gain, TuneError};
 
 /// What a joint's sensors read at tick k.

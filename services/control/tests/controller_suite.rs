@@ -372,7 +372,8 @@ fn without_learning_its_input_gain_dnbc_chatters_when_the_inertia_is_guessed_dou
         .enumerate()
         .map(|(j, _)| {
             let c = dnbc_config(j);
-            let c = nm_control::DnbcConfig { inertia: 2.0 * c.inertia, gain: None, law: nm_control::Law::Identifier, ..c };
+            let c =
+                nm_control::DnbcConfig { inertia: 2.0 * c.inertia, gain: None, law: nm_control::Law::Identifier, ..c };
             Box::new(Dnbc::new(c).unwrap()) as Box<dyn JointController>
         })
         .collect();
@@ -417,7 +418,10 @@ fn told_of_a_one_period_delay_both_neural_schemes_track_smoothly_and_untold_they
             // Untold, DNBS chatters; DNBC's measured-state law does not
             // (docs/dnbc.md "Untold"; pinned in dnbc_untold_...).
             if scheme == "dnbs" {
-                assert!(u.saturated_fraction > 0.1, "{who}: the untold controller did not chatter: the test shows nothing");
+                assert!(
+                    u.saturated_fraction > 0.1,
+                    "{who}: the untold controller did not chatter: the test shows nothing"
+                );
             }
         }
     }
@@ -537,14 +541,20 @@ fn a_restart_with_a_changed_gain_resumes_as_the_retuned_controller_would() {
 /// Untold (docs/dnbc.md "Untold: delay, lag and noise"): the 2-DOF arm under
 /// each of what a real arm adds, and all five at once, the controllers told
 /// nothing. Prints every figure; the assertions are in the tests below.
-fn untold(make: fn() -> Vec<Box<dyn JointController>>) -> (Vec<nm_control::metrics::Figures>, Vec<(&'static str, Vec<nm_control::metrics::Figures>)>) {
+fn untold(
+    make: fn() -> Vec<Box<dyn JointController>>,
+) -> (Vec<nm_control::metrics::Figures>, Vec<(&'static str, Vec<nm_control::metrics::Figures>)>) {
     use common::closed_loop::{run_under, Conditions};
     let nominal = run_under(make(), 20.0, &Conditions::NOMINAL);
     let under = Conditions::each().into_iter().map(|(name, c)| (name, run_under(make(), 20.0, &c))).collect();
     (nominal, under)
 }
 
-fn print_untold(scheme: &str, nominal: &[nm_control::metrics::Figures], under: &[(&str, Vec<nm_control::metrics::Figures>)]) {
+fn print_untold(
+    scheme: &str,
+    nominal: &[nm_control::metrics::Figures],
+    under: &[(&str, Vec<nm_control::metrics::Figures>)],
+) {
     for (name, f) in std::iter::once(("nominal", nominal.to_vec())).chain(under.iter().map(|(n, f)| (*n, f.clone()))) {
         for j in 0..2 {
             eprintln!(
@@ -598,7 +608,11 @@ fn dnbc_untold_of_delay_lag_noise_friction_and_ripple_stays_smooth_on_the_two_do
             let who = format!("dnbc {name} joint {}", j + 1);
             assert!(f.mse <= 2.0 * mse, "{who}: mse {:e} above 2x the measured {mse:e}", f.mse);
             assert!(f.mean_abs_du <= 2.0 * du, "{who}: mean |du| {} above 2x the measured {du}", f.mean_abs_du);
-            assert!(f.worst_window_du <= 2.0 * window, "{who}: window {} above 2x the measured {window}", f.worst_window_du);
+            assert!(
+                f.worst_window_du <= 2.0 * window,
+                "{who}: window {} above 2x the measured {window}",
+                f.worst_window_du
+            );
             // The rule: <= 1 % saturated, mean |du| <= 5 %, within 10x of nominal, window <= 10 % (but one).
             assert!(f.saturated_fraction <= 0.01, "{who}: saturated {}", f.saturated_fraction);
             assert!(f.mean_abs_du <= 0.05, "{who}: mean |du| {}", f.mean_abs_du);
