@@ -120,8 +120,8 @@ fn a_bad_launch_file_is_refused_naming_file_joint_and_key() {
     std::fs::create_dir_all(&dir).unwrap();
     let good = std::fs::read_to_string(repo().join("launch/two_dof.toml")).unwrap();
     // Joint 2's k1 (the second occurrence) out of range.
-    let i = good.rfind("k1 = 0.9").unwrap();
-    let bad = format!("{}k1 = 1.5{}", &good[..i], &good[i + "k1 = 0.9".len()..]);
+    let i = good.rfind("k1 = 0.95").unwrap();
+    let bad = format!("{}k1 = 1.5{}", &good[..i], &good[i + "k1 = 0.95".len()..]);
     // The copy lives elsewhere: name the robot file by its absolute path.
     let robot = repo().join("launch/robots/two_dof.toml").canonicalize().unwrap();
     let bad = bad.replace("robot = \"robots/two_dof.toml\"", &format!("robot = {:?}", robot.display().to_string()));

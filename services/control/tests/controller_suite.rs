@@ -5,7 +5,10 @@
 
 mod common;
 
-use common::closed_loop::{dnbc_config, dnbc_pair, dnbs_config, dnbs_pair, pid_config, pid_pair, run, LIMITS, PERIOD};
+use common::closed_loop::{
+    dnbc_config, dnbc_measured_config, dnbc_measured_pair, dnbc_pair, dnbs_config, dnbs_pair, pid_config, pid_pair,
+    run, LIMITS, PERIOD,
+};
 use nm_control::{Dnbc, Dnbs, JointController, Measurement, Pid, Reference, RestoreError, Status};
 use nm_neural::StateError;
 
@@ -351,9 +354,7 @@ fn both_schemes_track_with_a_smooth_torque_when_the_inertia_is_guessed_half_or_d
                     "{who}: mse {:e} (nominal {:e}), saturated {}, mean |du| {}",
                     f.mse, n.mse, f.saturated_fraction, f.mean_abs_du
                 );
-                // DNBC's measured-state law: joint 2 at x0.5 is 3.2x (5.8e-7; docs/dnbc.md "Untold").
-                let within = if scheme == "dnbc" { 4.0 } else { 3.0 };
-                assert!(f.mse <= within * n.mse, "{who}: mse {:e} above {within}x nominal {:e}", f.mse, n.mse);
+                assert!(f.mse <= 3.0 * n.mse, "{who}: mse {:e} above 3x nominal {:e}", f.mse, n.mse);
                 assert!(f.saturated_fraction <= 0.01, "{who}: saturated {}", f.saturated_fraction);
                 assert!(f.mean_abs_du <= 0.05, "{who}: mean |du| {}", f.mean_abs_du);
             }
@@ -365,8 +366,8 @@ fn both_schemes_track_with_a_smooth_torque_when_the_inertia_is_guessed_half_or_d
 fn without_learning_its_input_gain_dnbc_chatters_when_the_inertia_is_guessed_double() {
     // Why the gain is learned (docs/dnbc.md): the dissertation's fixed
     // w2' = T/m with m twice the truth drives joint 2 into its bounds.
-    // With the identifier's errors (SPEC §4). The measured-state law the
-    // launch file ships (docs/dnbc.md "Untold") stays smooth even then.
+    // With the identifier's errors (SPEC §4). The measured-state law
+    // (docs/dnbc.md "Untold") stays smooth even then.
     let identifier = scaled_pair("dnbc", 2.0, false)
         .into_iter()
         .enumerate()
@@ -381,7 +382,14 @@ fn without_learning_its_input_gain_dnbc_chatters_when_the_inertia_is_guessed_dou
     eprintln!("fixed gain, inertia x2: joint 2 saturated {}, mean |du| {}", f[1].saturated_fraction, f[1].mean_abs_du);
     assert!(f[1].saturated_fraction > 0.1 && f[1].mean_abs_du > 0.2, "joint 2: {:?}", f[1]);
     // Measured 4.6e-7 rad², 0 saturated, mean |du| 0.49 %.
-    let f = run(scaled_pair("dnbc", 2.0, false), 20.0);
+    let measured = (0..2)
+        .map(|j| {
+            let c = dnbc_measured_config(j);
+            let c = nm_control::DnbcConfig { inertia: 2.0 * c.inertia, gain: None, ..c };
+            Box::new(Dnbc::new(c).unwrap()) as Box<dyn JointController>
+        })
+        .collect();
+    let f = run(measured, 20.0);
     assert!(f[1].saturated_fraction == 0.0 && f[1].mean_abs_du < 0.01 && f[1].mse < 1e-6, "joint 2: {:?}", f[1]);
 }
 
@@ -415,14 +423,9 @@ fn told_of_a_one_period_delay_both_neural_schemes_track_smoothly_and_untold_they
                 assert!(f.mse <= 3.0 * n.mse, "{who}: mse {:e} above 3x the undelayed {:e}", f.mse, n.mse);
             }
             assert!(f.saturated_fraction <= 0.01 && f.mean_abs_du <= 0.05, "{who}: {f:?}");
-            // Untold, DNBS chatters; DNBC's measured-state law does not
-            // (docs/dnbc.md "Untold"; pinned in dnbc_untold_...).
-            if scheme == "dnbs" {
-                assert!(
-                    u.saturated_fraction > 0.1,
-                    "{who}: the untold controller did not chatter: the test shows nothing"
-                );
-            }
+            // Untold, both chatter (DNBC's measured-state law does not:
+            // docs/dnbc.md "Untold"; pinned in dnbc_untold_...).
+            assert!(u.saturated_fraction > 0.1, "{who}: the untold controller did not chatter: the test shows nothing");
         }
     }
 }
@@ -573,14 +576,15 @@ fn print_untold(
 #[test]
 #[ignore = "prints the untold table; run with --ignored --nocapture"]
 fn print_the_untold_table() {
-    let (n, u) = untold(dnbc_pair);
+    let (n, u) = untold(dnbc_measured_pair);
     print_untold("dnbc", &n, &u);
     let (n, u) = untold(dnbs_pair);
     print_untold("dnbs", &n, &u);
 }
 
-/// DNBC untold on the 2-DOF arm (launch/two_dof.toml's gains: law =
-/// "measured", k1 = 0.9, k2 = 0.8), measured 2026-12 in-process (the same
+/// DNBC untold on the 2-DOF arm with the measured-state law (law =
+/// "measured", k1 = 0.9, k2 = 0.8; not shipped in two_dof.toml yet:
+/// docs/dnbc.md "Untold"), measured 2026-12 in-process (the same
 /// figures as `neuromesh sim` on the launch file with the [plant] keys):
 /// per condition and joint, MSE, mean |du| and worst 0.5 s window (over the
 /// limit). Each is held to twice its measured value, so a regression of 2x
@@ -598,7 +602,7 @@ const DNBC_UNTOLD: [(&str, [(f64, f64, f64); 2]); 7] = [
 
 #[test]
 fn dnbc_untold_of_delay_lag_noise_friction_and_ripple_stays_smooth_on_the_two_dof_arm() {
-    let (nominal, under) = untold(dnbc_pair);
+    let (nominal, under) = untold(dnbc_measured_pair);
     print_untold("dnbc", &nominal, &under);
     let all: Vec<_> = std::iter::once(("nominal", nominal.clone())).chain(under).collect();
     for ((name, f), (want_name, want)) in all.iter().zip(DNBC_UNTOLD) {
@@ -626,13 +630,13 @@ fn dnbc_untold_of_delay_lag_noise_friction_and_ripple_stays_smooth_on_the_two_do
 
 #[test]
 fn the_dissertations_identifier_law_untold_of_one_period_of_delay_chatters() {
-    // Why DNBC's shipped law measures its errors from the measured state:
+    // Why DNBC's measured-state law measures its errors from the state:
     // the same gains with the identifier's errors (SPEC §4) put joint 2 on
     // its bounds under one period of delay (docs/dnbc.md "Untold").
     use common::closed_loop::{run_under, Conditions};
     let pair = (0..2)
         .map(|j| {
-            let c = nm_control::DnbcConfig { law: nm_control::Law::Identifier, ..dnbc_config(j) };
+            let c = nm_control::DnbcConfig { law: nm_control::Law::Identifier, ..dnbc_measured_config(j) };
             Box::new(Dnbc::new(c).unwrap()) as Box<dyn JointController>
         })
         .collect();

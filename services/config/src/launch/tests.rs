@@ -31,7 +31,7 @@ fn err_of(text: &str) -> LaunchError {
 
 #[test]
 fn bad_values_are_named_by_file_joint_and_key() {
-    let e = err_of(&GOOD.replacen("k1 = 0.9 ", "k1 = 1.0 ", 1));
+    let e = err_of(&GOOD.replacen("k1 = 0.95", "k1 = 1.0", 1));
     assert_eq!((e.joint, e.key.as_str()), (Some(1), "dnbc.k1"), "{e}");
     assert!(e.to_string().starts_with("f.toml: joint 1: dnbc.k1:"), "{e}");
     let e = err_of(&GOOD.replacen("eta = 1.0", "eta = 0.0", 1));
@@ -44,7 +44,7 @@ fn bad_values_are_named_by_file_joint_and_key() {
 fn unknown_scheme_and_keys_are_refused() {
     let e = err_of(&GOOD.replacen("scheme = \"dnbc\"", "scheme = \"pid\"", 1));
     assert!(e.to_string().contains("pid"), "{e}");
-    let e = err_of(&GOOD.replacen("k2 = 0.8", "k2 = 0.8\nkk = 1", 1));
+    let e = err_of(&GOOD.replacen("k2 = 0.5", "k2 = 0.5\nkk = 1", 1));
     assert!(e.to_string().contains("kk"), "{e}");
 }
 
@@ -288,13 +288,13 @@ fn a_lock_is_range_checked() {
 #[test]
 fn a_compensated_delay_other_than_0_or_1_is_refused_by_key() {
     let l = parse(
-        &GOOD.replace("k1 = 0.9              # position block", "delay_ticks = 1\nk1 = 0.9 # position block"),
+        &GOOD.replace("k1 = 0.95             # position block", "delay_ticks = 1\nk1 = 0.95 # position block"),
         "two_dof.toml",
     )
     .unwrap();
     assert_eq!(l.dnbc_config(0).unwrap().delay_ticks, 1);
     let e = parse(
-        &GOOD.replace("k1 = 0.9              # position block", "delay_ticks = 2\nk1 = 0.9 # position block"),
+        &GOOD.replace("k1 = 0.95             # position block", "delay_ticks = 2\nk1 = 0.95 # position block"),
         "two_dof.toml",
     )
     .unwrap_err();
@@ -400,7 +400,7 @@ fn a_gain_change_is_checked_as_the_launch_file_is_and_a_refused_one_changes_noth
     assert!(l.set_gain(2, "k1", 0.5).unwrap_err().contains("there is no joint 3"));
     assert_eq!(l, original, "a refused change changes nothing");
     // Accepted: the value it had, the new one in the section the controller is built from.
-    assert_eq!(l.set_gain(1, "k2", 0.3), Ok((Gain::K2, 0.8)));
+    assert_eq!(l.set_gain(1, "k2", 0.3), Ok((Gain::K2, 0.5)));
     assert_eq!((l.gain(1, Gain::K2), l.dnbc_config(1).unwrap().k2), (Some(0.3), 0.3));
     assert_eq!(l.set_gain(1, "ekf2.r", 0.02), Ok((Gain::Ekf2R, 1e-2)));
     assert_eq!(l.dnbc_config(1).unwrap().ekf2.r, 0.02);

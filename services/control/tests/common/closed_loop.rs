@@ -16,6 +16,12 @@ pub const INERTIA: [f64; 2] = [2.5, 0.1];
 
 /// The DNBC gains of launch/two_dof.toml (keep the two in step).
 pub fn dnbc_config(joint: usize) -> DnbcConfig {
+    DnbcConfig { k1: 0.95, k2: 0.5, law: nm_control::Law::Identifier, ..dnbc_measured_config(joint) }
+}
+
+/// The measured-state law's gains on the 2-DOF arm (docs/dnbc.md "Untold":
+/// law = "measured", k1 = 0.9, k2 = 0.8), not shipped in two_dof.toml yet.
+pub fn dnbc_measured_config(joint: usize) -> DnbcConfig {
     DnbcConfig {
         k1: 0.9,
         k2: 0.8,
@@ -74,6 +80,10 @@ pub fn pid_pair() -> Vec<Box<dyn JointController>> {
 
 pub fn dnbc_pair() -> Vec<Box<dyn JointController>> {
     (0..2).map(|j| Box::new(Dnbc::new(dnbc_config(j)).unwrap()) as Box<dyn JointController>).collect()
+}
+
+pub fn dnbc_measured_pair() -> Vec<Box<dyn JointController>> {
+    (0..2).map(|j| Box::new(Dnbc::new(dnbc_measured_config(j)).unwrap()) as Box<dyn JointController>).collect()
 }
 
 pub fn dnbs_pair() -> Vec<Box<dyn JointController>> {

@@ -75,6 +75,10 @@ struct Limits {
     policy: nm_config::LimitPolicy,
     /// The velocity limits hold from this tick on.
     velocity_from: u64,
+    /// Each joint's last plausible position and its tick, and the period
+    /// (to tell a glitch).
+    last_ok: Vec<(f64, u64)>,
+    period: f64,
     /// A crossing under `Stop`: the run ends after this tick, with this message.
     stop: Option<String>,
 }
@@ -90,6 +94,8 @@ impl Limits {
             names: links.iter().map(|l| l.name.clone()).collect(),
             policy: launch.supervise.on_limit,
             velocity_from: (launch.supervise.velocity_from / launch.run.period - 1e-9).ceil().max(0.0) as u64,
+            last_ok: vec![(f64::NAN, 0); links.len()],
+            period: launch.run.period,
             stop: None,
         }
     }
@@ -98,7 +104,16 @@ impl Limits {
     /// limit, or a position limit that the joint will cross before it can
     /// stop — where it gets to braking with `decel` (rad/s², its whole torque
     /// less gravity over its inertia), the stop distance ahead of `q`.
-    fn crossed(&self, k: u64, j: usize, q: f64, dq: f64, decel: f64) -> Option<(u32, f64)> {
+    fn crossed(&mut self, k: u64, j: usize, q: f64, dq: f64, decel: f64) -> Option<(u32, f64)> {
+        // A reading ten times farther from the last plausible one than the
+        // joint can move in the time between is a sensor's glitch, not a
+        // crossing: its controller rejects it (its plausibility box).
+        let (q_ok, k_ok) = self.last_ok[j];
+        let reach = 10.0 * self.velocity[j] * self.period * (k.saturating_sub(k_ok)).max(1) as f64;
+        if self.velocity[j] > 0.0 && q_ok.is_finite() && (q - q_ok).abs() > reach {
+            return None;
+        }
+        self.last_ok[j] = (q, k);
         use ipc_types::limit::{POSITION_HIGH, POSITION_LOW, VELOCITY};
         let (lo, hi) = self.position[j];
         let v = if k >= self.velocity_from { self.velocity[j] } else { 0.0 };
