@@ -75,8 +75,8 @@ fn launch(file: &str, hold: bool) -> nm_config::Launch {
     let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../../launch").join(file);
     let mut l = nm_runtime::load_launch(&path).unwrap();
     l.run.duration = 6.0;
-    // From the first tick (the shipped default waits out the start-up: 1 s).
-    l.supervise.velocity_from = 0.0;
+    // The velocity limit on (it is off by default), from the first tick.
+    (l.supervise.velocity_trip, l.supervise.velocity_from) = (1.0, 0.0);
     if hold {
         l.supervise.on_limit = nm_config::LimitPolicy::Hold;
     }

@@ -66,8 +66,14 @@ pub struct SuperviseSection {
     /// stop a joint before the file's limit (docs/supervision.md, "Limits").
     #[serde(default = "default_limit_margin")]
     pub limit_margin: f64,
-    /// The gateway's velocity limit, as a multiple of the robot file's.
-    #[serde(default = "default_velocity_trip")]
+    /// The gateway's velocity limit, as a multiple of the robot file's; 0
+    /// (the default): no velocity limit. Off by default because the shipped
+    /// files cross their robot files' velocity limits in their start-up (up
+    /// to 2.2x, the ANAT), after a hand-back to a controller whose reference
+    /// moved on (10.2 rad/s on the 2-DOF elbow, whose limit is 10: issue
+    /// 31's smooth rejoin is not built yet) and, on the serial ANAT, in the
+    /// decoder's velocity after corrupted replies (docs/supervision.md).
+    #[serde(default)]
     pub velocity_trip: f64,
     /// The velocity limit is enforced from this plant time on, s: the
     /// shipped PA10 and ANAT files exceed their files' velocity limits (by
@@ -87,7 +93,7 @@ impl Default for SuperviseSection {
             joints: Restart::default(),
             reference: Restart::default(),
             limit_margin: default_limit_margin(),
-            velocity_trip: default_velocity_trip(),
+            velocity_trip: 0.0,
             velocity_from: default_velocity_from(),
             on_limit: LimitPolicy::default(),
         }
@@ -96,10 +102,6 @@ impl Default for SuperviseSection {
 
 fn default_limit_margin() -> f64 {
     0.05
-}
-
-fn default_velocity_trip() -> f64 {
-    1.0
 }
 
 fn default_velocity_from() -> f64 {

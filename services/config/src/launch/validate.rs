@@ -76,11 +76,11 @@ impl Launch {
             return Err(fail(None, "supervise.limit_margin", format!("must be finite and >= 0, got {m}")));
         }
         let v = self.supervise.velocity_trip;
-        if !(v >= 1.0 && v.is_finite()) {
+        if !(v == 0.0 || (v >= 1.0 && v.is_finite())) {
             return Err(fail(
                 None,
                 "supervise.velocity_trip",
-                format!("must be finite and >= 1 (a multiple of the robot file's velocity limit), got {v}"),
+                format!("must be 0 (off) or at least 1 (a multiple of the robot file's velocity limit), got {v}"),
             ));
         }
         let from = self.supervise.velocity_from;

@@ -69,7 +69,10 @@ pub struct Tick {
 #[derive(Debug, Clone)]
 struct Limits {
     position: Vec<(f64, f64)>,
+    /// The velocity limits (0: none).
     velocity: Vec<f64>,
+    /// The robot file's velocity limits (to tell a glitch).
+    reach: Vec<f64>,
     effort: Vec<f64>,
     names: Vec<String>,
     policy: nm_config::LimitPolicy,
@@ -90,6 +93,7 @@ impl Limits {
         Self {
             position: links.iter().map(|l| (l.position_limits[0] + m, l.position_limits[1] - m)).collect(),
             velocity: links.iter().map(|l| l.velocity_limit * launch.supervise.velocity_trip).collect(),
+            reach: links.iter().map(|l| l.velocity_limit).collect(),
             effort: links.iter().map(|l| l.effort_limit).collect(),
             names: links.iter().map(|l| l.name.clone()).collect(),
             policy: launch.supervise.on_limit,
@@ -109,8 +113,8 @@ impl Limits {
         // joint can move in the time between is a sensor's glitch, not a
         // crossing: its controller rejects it (its plausibility box).
         let (q_ok, k_ok) = self.last_ok[j];
-        let reach = 10.0 * self.velocity[j] * self.period * (k.saturating_sub(k_ok)).max(1) as f64;
-        if self.velocity[j] > 0.0 && q_ok.is_finite() && (q - q_ok).abs() > reach {
+        let reach = 10.0 * self.reach[j] * self.period * (k.saturating_sub(k_ok)).max(1) as f64;
+        if self.reach[j] > 0.0 && q_ok.is_finite() && (q - q_ok).abs() > reach {
             return None;
         }
         self.last_ok[j] = (q, k);
