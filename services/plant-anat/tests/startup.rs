@@ -45,6 +45,12 @@ fn one_at_a_time() -> std::sync::MutexGuard<'static, ()> {
 /// late. An echo read back wrong would make every period bad.
 const SCHEDULER_BAD: u32 = 20;
 
+/// The relays stand for an adapter, which is hardware: SCHED_FIFO where
+/// permitted (as the system test's; at normal priority on this shared VM
+/// their replies came late on a fifth of the periods, and the tests failed
+/// 2-4 of 7 runs of the file).
+const RELAY_PRIORITY: i32 = 20;
+
 const HOST_ECHO: (&str, &str) = ("max_bad_periods = 5 ", "echo = true\nmax_bad_periods = 5 ");
 const DEVICE_ECHO: (&str, &str) = ("line_rate = true ", "echo = true\nline_rate = true ");
 
@@ -143,7 +149,7 @@ fn an_echo_the_line_does_not_give_stops_the_first_reading_naming_the_key() {
 fn an_adapters_echo_through_a_relay_is_detected_and_read_back() {
     let _one = one_at_a_time();
     let device = Device::start(&anat_serial(&[]));
-    let cfg = RelayConfig { echo: true, ..Default::default() };
+    let cfg = RelayConfig { echo: true, rt_priority: RELAY_PRIORITY, ..Default::default() };
     let relay = Relay::start(&device.tty, cfg).unwrap();
     let path = relay.path.display().to_string();
     let (plant, first) = first_read(&anat_serial(&[]), &path);
@@ -170,7 +176,8 @@ fn over_a_slow_line_with(
 ) -> (AnatPlant, Result<(), String>, Launch, Relay, Device) {
     let launch = anat_serial(edits);
     let device = Device::start(&launch);
-    let relay = Relay::start(&device.tty, RelayConfig { to_host, ..Default::default() }).unwrap();
+    let relay =
+        Relay::start(&device.tty, RelayConfig { to_host, rt_priority: RELAY_PRIORITY, ..Default::default() }).unwrap();
     let (plant, first) = first_read(&launch, &relay.path.display().to_string());
     (plant, first, launch, relay, device)
 }
