@@ -96,7 +96,8 @@ pub fn run(args: &DeviceArgs) -> anyhow::Result<()> {
 }
 
 /// The virtual device of `launch` in a thread of this process, for tests
-/// (the ANAT plant's conformance): its tty's path, and the thread. Setting
+/// (the ANAT plant's conformance and start-up tests; at SCHED_FIFO 20
+/// where permitted): its tty's path, and the thread. Setting
 /// `stop` ends the thread within 100 ms and closes the pty: the device is
 /// gone, as a pulled cable.
 pub fn spawn_in_thread(
@@ -111,6 +112,9 @@ pub fn spawn_in_thread(
     let pty = Pty::open().context("cannot open a pseudo-terminal")?;
     let path = pty.path.display().to_string();
     let thread = std::thread::spawn(move || {
+        // Hardware is on time: SCHED_FIFO where permitted (as the relays
+        // that stand for an adapter), else normal priority.
+        let _ = nm_runtime::set_realtime_priority(20);
         let mut server = Server::new(dev, n, pace);
         while !stop.load(std::sync::atomic::Ordering::Relaxed) {
             if server.serve(&pty).is_err() {
