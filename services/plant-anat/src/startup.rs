@@ -77,7 +77,7 @@ impl AnatPlant {
                 Fit::Raised(t) => {
                     eprintln!(
                         "gateway: ANAT on {}: the start-up frames' replies took {list} ms (the line takes {:.2} ms): \
-                         the default reply timeout {:.2} ms is raised to {:.2} ms to fit them with {:.1} ms to spare \
+                         the default reply timeout {:.2} ms is raised to {:.2} ms to fit them with at least {:.1} ms to spare \
                          (T = {:.1} ms, at most 0.9 T); the adapter adds {:.2} ms: {}",
                         self.port,
                         self.line_time * 1e3,
@@ -146,7 +146,12 @@ impl AnatPlant {
         if need <= self.reply_timeout {
             Fit::Fits
         } else if self.default_timeout && need + self.quiet_gap <= 0.9 * self.period {
-            Fit::Raised(need)
+            // Half the room the period leaves beyond the need, too: a line
+            // slow enough to need a raise jitters more than its start-up
+            // shows (a relay 2 ms slow, raised to the need alone, was late
+            // on a fifth of its periods).
+            let room = 0.9 * self.period - self.quiet_gap;
+            Fit::Raised(need.max(0.5 * (need + room)))
         } else {
             Fit::TooSlow
         }

@@ -230,7 +230,10 @@ fn a_default_reply_timeout_is_raised_to_fit_a_slower_line_when_the_period_has_ro
     let (measured, timeout) = (plant.measured_reply_time().unwrap(), plant.reply_timeout());
     println!("measured {:.2} ms, reply timeout raised to {:.2} ms", measured * 1e3, timeout * 1e3);
     assert!(measured > 4.6e-3, "2.7 ms of line and 2 ms of relay measured as {measured} s");
-    assert!((timeout - (measured + 0.5e-3)).abs() < 1e-9, "the timeout is the measured time + 0.5 ms: {timeout}");
+    assert!(
+        timeout >= measured + 0.5e-3 && timeout <= 0.9 * 0.01,
+        "raised past the measured time + 0.5 ms, within 0.9 T: {timeout}"
+    );
     let bad = run_periods(&launch, &mut plant, 200);
     assert!(bad.iter().all(|&b| b <= SCHEDULER_BAD), "bad replies with the raised timeout: {bad:?}");
     drop(plant);
