@@ -582,6 +582,9 @@ fn print_the_untold_table() {
     print_untold("dnbs", &n, &u);
 }
 
+/// Per joint: MSE, mean |du| and worst window, measured.
+type Measured = [(f64, f64, f64); 2];
+
 /// DNBC untold on the 2-DOF arm with the measured-state law (law =
 /// "measured", k1 = 0.9, k2 = 0.8; not shipped in two_dof.toml yet:
 /// docs/dnbc.md "Untold"), measured 2026-12 in-process (the same
@@ -590,7 +593,7 @@ fn print_the_untold_table() {
 /// limit). Each is held to twice its measured value, so a regression of 2x
 /// fails; the effort rule is asserted where it holds (all but real_arm's
 /// joint 2 window, 17 %: docs/dnbc.md says so).
-const DNBC_UNTOLD: [(&str, [(f64, f64, f64); 2]); 7] = [
+const DNBC_UNTOLD: [(&str, Measured); 7] = [
     ("nominal", [(4.647e-8, 0.0050, 0.0064), (1.826e-7, 0.0131, 0.0173)]),
     ("delay", [(4.706e-8, 0.0057, 0.0268), (5.407e-7, 0.0138, 0.0858)]),
     ("motor_lag", [(4.665e-8, 0.0050, 0.0067), (1.857e-7, 0.0107, 0.0135)]),
