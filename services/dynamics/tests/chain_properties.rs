@@ -160,3 +160,23 @@ fn mdot_minus_two_c_is_skew_symmetric() {
         }
     }
 }
+
+#[test]
+fn the_inverse_mass_diagonal_solves_m_x_for_a_unit_vector() {
+    let chain = common::robots::pa10();
+    let q = [0.3, -0.7, 0.2, 1.1, -0.4, 0.9, 0.1];
+    let n = chain.dof();
+    let mut m = vec![0.0; n * n];
+    chain.mass_matrix(&q, &mut m);
+    for j in 0..n {
+        let inv = chain.inverse_mass_diagonal(&q, j);
+        // (M^-1)_jj lies in (0, 1/M_jj]: the joint is lightest with the rest free.
+        assert!(inv > 0.0 && inv >= 1.0 / m[j * n + j] * (1.0 - 1e-12), "joint {}: {inv}", j + 1);
+    }
+    // Against the dense inverse's diagonal.
+    let mut a = DMatrix::from_row_slice(n, n, &m);
+    assert!(a.try_inverse_mut());
+    for j in 0..n {
+        assert!((a[(j, j)] - chain.inverse_mass_diagonal(&q, j)).abs() < 1e-9 * a[(j, j)].abs(), "joint {}", j + 1);
+    }
+}

@@ -35,6 +35,20 @@ pub(crate) fn cholesky_solve(n: usize, a: &mut Square, b: &mut [f64; MAX_DOF]) -
 }
 
 impl SerialChain {
+    /// `(M(q)^-1)_jj`: the inverse of the smallest inertia joint j shows at
+    /// q (the rest of the chain free), by the Cholesky solve of `M x = e_j`.
+    /// NaN if M is not positive definite.
+    pub fn inverse_mass_diagonal(&self, q: &[f64], j: usize) -> f64 {
+        let mut a = self.mass_square(q);
+        let mut b = [0.0; MAX_DOF];
+        b[j] = 1.0;
+        if cholesky_solve(self.joints.len(), &mut a, &mut b) {
+            b[j]
+        } else {
+            f64::NAN
+        }
+    }
+
     /// `M(q)` by [`SerialChain::crba`] into a square stack array.
     fn mass_square(&self, q: &[f64]) -> Square {
         let n = self.joints.len();

@@ -257,7 +257,8 @@ impl Tick {
         // A reading more than one period after the last: what a controller
         // predicted one period ahead cannot be checked against it, so it is
         // flagged as a controller must not learn from (STALE).
-        let skipped = if r.skipped > 0 { state_flags::STALE } else { 0 };
+        let plant_skipped = r.skipped > 0;
+        let skipped = if plant_skipped { state_flags::STALE } else { 0 };
         if let Some(spike) = self.spike.as_ref().filter(|s| s.j < n && s.ticks.contains(&k)) {
             self.q[spike.j] += 1000.0;
         }
@@ -299,7 +300,7 @@ impl Tick {
                 x.transition(k, j, a.transition, self.mixer.fallback_ticks(j));
             }
         }
-        let skipped = if self.readings.skipped > 0 { state_flags::PLANT_SKIPPED } else { 0 };
+        let skipped = if plant_skipped { state_flags::PLANT_SKIPPED } else { 0 };
         (o.tick, o.time, o.flags, o.round_trip_ns, o.publish_late_ns, o.wait_past_deadline_ns) =
             (k, time, last | skipped, 0, 0, 0);
         o.bad_replies[..n].copy_from_slice(&self.readings.bad);
@@ -331,7 +332,7 @@ impl Tick {
             // The joint's inertia lies between 1 / (M^-1)_jj (the rest of the
             // arm free) and M_jj (the rest held): the law brakes on the
             // larger and holds on the smaller (docs/supervision.md, "Limits").
-            let inertia = (1.0 / inverse_diagonal(&self.mass[..n * n], n, j), self.mass[j * n + j]);
+            let inertia = (1.0 / self.model.inverse_mass_diagonal(&self.q[..n], j), self.mass[j * n + j]);
             let dir = self.dq[j].signum();
             self.mixer.trip(j, dir, self.limits.position[j], inertia, self.period);
             x.limit(k, j, which, excess);
@@ -348,54 +349,5 @@ impl Tick {
                 ));
             }
         }
-    }
-}
-
-/// (M^-1)_jj of the n x n matrix `m` (row-major, positive definite): the
-/// j-th entry of the solution of M x = e_j, by Gaussian elimination with
-/// partial pivoting on a copy. NaN if M is singular.
-fn inverse_diagonal(m: &[f64], n: usize, j: usize) -> f64 {
-    let mut a = [0.0; MAX_JOINTS * MAX_JOINTS];
-    a[..n * n].copy_from_slice(&m[..n * n]);
-    let mut b = [0.0; MAX_JOINTS];
-    b[j] = 1.0;
-    for c in 0..n {
-        let p = (c..n).max_by(|&x, &y| a[x * n + c].abs().total_cmp(&a[y * n + c].abs())).unwrap_or(c);
-        if a[p * n + c] == 0.0 {
-            return f64::NAN;
-        }
-        if p != c {
-            for k in 0..n {
-                a.swap(p * n + k, c * n + k);
-            }
-            b.swap(p, c);
-        }
-        for r in c + 1..n {
-            let f = a[r * n + c] / a[c * n + c];
-            for k in c..n {
-                a[r * n + k] -= f * a[c * n + k];
-            }
-            b[r] -= f * b[c];
-        }
-    }
-    let mut x = [0.0; MAX_JOINTS];
-    for r in (0..n).rev() {
-        let s: f64 = (r + 1..n).map(|k| a[r * n + k] * x[k]).sum();
-        x[r] = (b[r] - s) / a[r * n + r];
-    }
-    x[j]
-}
-
-#[cfg(test)]
-mod tests {
-    #[test]
-    fn the_inverse_diagonal_of_a_known_matrix() {
-        // [[4, 1], [1, 3]]^-1 = [[3, -1], [-1, 4]] / 11.
-        let m = [4.0, 1.0, 1.0, 3.0];
-        assert!((super::inverse_diagonal(&m, 2, 0) - 3.0 / 11.0).abs() < 1e-15);
-        assert!((super::inverse_diagonal(&m, 2, 1) - 4.0 / 11.0).abs() < 1e-15);
-        // A pivot of zero on the diagonal (rows swapped).
-        let p = [0.0, 1.0, 1.0, 0.0];
-        assert!((super::inverse_diagonal(&p, 2, 0)).abs() < 1e-15);
     }
 }
