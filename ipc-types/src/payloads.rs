@@ -341,6 +341,17 @@ pub mod limit {
             _ => "unknown limit",
         }
     }
+
+    /// A crossing event (code, by how much), for logs: a position limit not
+    /// yet crossed (by 0) was tripped by the stop distance, the joint too
+    /// fast to stop before it.
+    pub fn crossing(code: u32, excess: f64) -> String {
+        if code != VELOCITY && excess == 0.0 {
+            format!("cannot stop before its {}", describe(code))
+        } else {
+            format!("crossed its {} by {excess:.4}", describe(code))
+        }
+    }
 }
 
 /// The gains `ctl set` may change, by code (the code is the index + 1):

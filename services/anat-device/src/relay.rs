@@ -41,6 +41,8 @@ pub struct Relay {
     /// The tty the host opens.
     pub path: PathBuf,
     stop: Arc<AtomicBool>,
+    /// While set, the device's replies are dropped on their way to the host.
+    mute: Arc<AtomicBool>,
     threads: Vec<JoinHandle<()>>,
 }
 
@@ -58,6 +60,7 @@ impl Relay {
         let pty = Arc::new(nm_runtime::open_raw_pty()?);
         let device = Arc::new(device);
         let stop = Arc::new(AtomicBool::new(false));
+        let mute = Arc::new(AtomicBool::new(false));
         let (to_dev_tx, to_dev_rx) = mpsc::channel::<Chunk>();
         let (to_host_tx, to_host_rx) = mpsc::channel::<Chunk>();
         let mut threads = Vec::new();
@@ -67,15 +70,15 @@ impl Relay {
             let echo = cfg.echo.then_some((echo, cfg.to_host));
             threads.push(std::thread::spawn(move || {
                 realtime(cfg.rt_priority);
-                read_side(&pty.master, cfg.to_device, &tx, echo, &stop)
+                read_side(&pty.master, cfg.to_device, &tx, echo, &stop, None)
             }));
         }
         // Device → host.
         {
-            let (device, stop, tx) = (device.clone(), stop.clone(), to_host_tx);
+            let (device, stop, tx, mute) = (device.clone(), stop.clone(), to_host_tx, mute.clone());
             threads.push(std::thread::spawn(move || {
                 realtime(cfg.rt_priority);
-                read_side(&device, cfg.to_host, &tx, None, &stop)
+                read_side(&device, cfg.to_host, &tx, None, &stop, Some(&mute))
             }));
         }
         {
@@ -92,7 +95,14 @@ impl Relay {
                 write_side(&pty.master, &to_host_rx, &stop)
             }));
         }
-        Ok(Self { path: pty.path.clone(), stop, threads })
+        Ok(Self { path: pty.path.clone(), stop, mute, threads })
+    }
+
+    /// Drops every reply of the device's from now on (`true`), as a cable
+    /// pulled between the adapter and the cards would, or passes them again.
+    /// The frames still reach the device; the host's tty stays open.
+    pub fn mute_replies(&self, mute: bool) {
+        self.mute.store(mute, Ordering::Relaxed);
     }
 
     /// Whether the relay still runs (it ends when the device hangs up).
@@ -122,13 +132,14 @@ fn realtime(priority: i32) {
 
 /// Reads `from` until stopped or it fails (the peer gone: then stops the
 /// whole relay), sending each chunk on `tx` due `delay` after it came, and
-/// on `echo` too if given.
+/// on `echo` too if given; a chunk read while `mute` is set is dropped.
 fn read_side(
     mut from: &File,
     delay: Duration,
     tx: &mpsc::Sender<Chunk>,
     echo: Option<(mpsc::Sender<Chunk>, Duration)>,
     stop: &AtomicBool,
+    mute: Option<&AtomicBool>,
 ) {
     let mut buf = [0u8; 256];
     while !stop.load(Ordering::Relaxed) {
@@ -142,6 +153,9 @@ fn read_side(
             Ok(0) | Err(_) => break,
             Ok(k) => k,
         };
+        if mute.is_some_and(|m| m.load(Ordering::Relaxed)) {
+            continue;
+        }
         let now = Instant::now();
         if let Some((echo, d)) = &echo {
             let _ = echo.send((now + *d, buf[..got].to_vec()));

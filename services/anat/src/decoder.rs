@@ -354,7 +354,16 @@ impl ReplyDecoder {
         if self.cfg.stuck_periods > 0 && self.stuck_run[j] >= self.cfg.stuck_periods {
             self.stuck[j] = true;
         }
-        if self.has_good[j] {
+        if self.has_good[j] && self.since_good[j] > 0 {
+            // The first reading after an outage: the filter followed the
+            // extrapolation, at a velocity that may have been the noise of
+            // one period; fed this reading as one period's step it would
+            // see the whole gap between the two as velocity (seen: -9.3
+            // rad/s on a joint limited to 2, after 3 bad periods of a
+            // chattering start). The velocity over the outage is what the
+            // two good readings tell.
+            self.svf[j].reset_moving(pos, (pos - self.q_good[j]) / (elapsed * period));
+        } else if self.has_good[j] {
             self.svf[j].update(pos);
         } else {
             // The first reading: start the filter at rest there (no step
@@ -510,6 +519,32 @@ mod tests {
         }
         assert!(d.decode(&reply(&ws, &q(54)), t).is_good());
         assert!((d.dq()[1] - v).abs() < 0.05, "velocity after the outage {}", d.dq()[1]);
+    }
+
+    #[test]
+    fn a_reading_after_an_outage_restarts_the_velocity_from_the_two_good_readings() {
+        let ws = wires();
+        let t = 0.005;
+        let mut d = ReplyDecoder::new(ws.clone(), DecoderConfig::default(), t).unwrap();
+        // Joint 2 chatters about 0.1 (+-5 mrad a period, as a cold start's
+        // saturated torque makes it): its filtered velocity is noise, up to
+        // 2 rad/s, when the replies stop.
+        for k in 0..40 {
+            let q2 = 0.1 + if k % 2 == 0 { 0.005 } else { -0.005 };
+            assert!(d.decode(&reply(&ws, &[0.9, q2]), t).is_good());
+        }
+        let v_before = d.dq()[1];
+        assert!(v_before.abs() > 0.5, "the chatter's velocity {v_before}");
+        let q_last = d.q()[1];
+        for _ in 0..3 {
+            assert!(!d.decode(&[], t).is_good());
+        }
+        // Back 2 mrad from the last good reading, 4 periods later: 0.1 rad/s.
+        let q_back = q_last - 0.002;
+        assert!(d.decode(&reply(&ws, &[0.9, q_back]), t).is_good());
+        let want = (q_back - q_last) / (4.0 * t);
+        assert!((d.dq()[1] - want).abs() < 1e-3, "velocity after the outage {} (over it: {want})", d.dq()[1]);
+        assert!((d.q()[1] - q_back).abs() < 1e-5);
     }
 
     #[test]

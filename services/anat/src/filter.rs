@@ -140,8 +140,13 @@ impl Svf {
 
     /// Starts at rest at `q`: `x = [q, 0]`, held input `q`.
     pub fn reset(&mut self, q: f64) {
-        if q.is_finite() {
-            self.x = [q, 0.0];
+        self.reset_moving(q, 0.0);
+    }
+
+    /// Starts at `q` moving at `v`: `x = [q, v]`, held input `q` (both finite, or unchanged).
+    pub fn reset_moving(&mut self, q: f64, v: f64) {
+        if q.is_finite() && v.is_finite() {
+            self.x = [q, v];
             self.input = q;
         }
     }

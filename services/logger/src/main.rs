@@ -321,10 +321,9 @@ fn describe_event(e: &ipc_types::MeshEvent) -> Option<(String, &'static str)> {
         ),
         event_kind::HOST_LOST => (format!("host of joint {j}: link lost, its joints on their fallbacks"), "WARN"),
         event_kind::HOST_UP => (format!("host of joint {j}: link up"), "INFO"),
-        event_kind::LIMIT_CROSSED => (
-            format!("joint {j}: crossed its {} by {:.4}; limit law", ipc_types::limit::describe(e.detail), e.value),
-            "CRITICAL",
-        ),
+        event_kind::LIMIT_CROSSED => {
+            (format!("joint {j}: {}; limit law", ipc_types::limit::crossing(e.detail, e.value)), "CRITICAL")
+        }
         event_kind::CONTROLLER_STATUS if e.detail == 0 => (
             format!("joint {j}: from tick {}, {}", e.tick, ipc_types::command_status::describe(e.value as u32)),
             "WARN",

@@ -24,6 +24,11 @@ fn anat_serial(edits: &[(&str, &str)]) -> Launch {
         assert!(text.contains(from), "no {from:?} in anat_serial.toml");
         text = text.replace(from, to);
     }
+    // The safety stop after 200 ms of bad periods, not 25: what these tests
+    // count is bad periods, and a stall of the VM's (10-30 ms seen) would
+    // stop the plant before they were counted. The stop itself is
+    // tests/system_anat.rs's.
+    text = text.replace("max_bad_periods = 5 ", &format!("max_bad_periods = {TEST_BAD_STOP} "));
     let dir = path.parent().unwrap().to_path_buf();
     let load = move |rel: &str| -> Result<(String, String), nm_config::RobotReadError> {
         Ok((std::fs::read_to_string(dir.join(rel)).unwrap(), rel.to_string()))
@@ -39,11 +44,28 @@ fn one_at_a_time() -> std::sync::MutexGuard<'static, ()> {
     ONE_AT_A_TIME.lock().unwrap_or_else(|p| p.into_inner())
 }
 
-/// Bad replies a joint may have in a few hundred periods on a busy machine
+/// Bad replies a joint may have in a few hundred periods on a quiet machine
 /// (seen: up to 3 in 400 straight to the device, 9 in 200 through the
-/// relay's threads): a device thread, not real-time here, that answered
-/// late. An echo read back wrong would make every period bad.
+/// relay's threads). An echo read back wrong, or a reply timeout the line
+/// does not meet, makes every period bad.
 const SCHEDULER_BAD: u32 = 20;
+
+/// The consecutive bad periods that stop the plant in these tests (see [`anat_serial`]).
+const TEST_BAD_STOP: u32 = 40;
+
+/// Checks every joint's bad replies over `periods`: at most [`SCHEDULER_BAD`]
+/// when the hypervisor left the machine quiet, at most half the periods when
+/// it did not (its stalls of 10-30 ms each spoil a few periods; what these
+/// tests are for spoils them all).
+fn check_bad(what: &str, bad: &[u32], periods: usize, steal: &nm_testkit::steal::Steal) {
+    let bound = if steal.quiet() { SCHEDULER_BAD } else { periods as u32 / 2 };
+    println!("{what}: bad replies per joint over {periods} periods {bad:?} (bound {bound}; {})", steal.summary());
+    assert!(
+        bad.iter().all(|&b| b <= bound),
+        "{what}: bad replies per joint over {periods} periods {bad:?} > {bound} ({})",
+        steal.summary()
+    );
+}
 
 /// The relays stand for an adapter, which is hardware: SCHED_FIFO where
 /// permitted (as the system test's; at normal priority on this shared VM
@@ -112,9 +134,9 @@ fn the_echo_on_both_sides_runs_with_no_bad_period() {
     let device = Device::start(&launch);
     let (mut plant, first) = first_read(&launch, &device.tty);
     first.unwrap();
+    let steal = nm_testkit::steal::Steal::start();
     let bad = run_periods(&launch, &mut plant, 400);
-    println!("bad replies per joint over 400 periods, the echo on both sides: {bad:?}");
-    assert!(bad.iter().all(|&b| b <= SCHEDULER_BAD), "bad replies per joint over 400 periods: {bad:?}");
+    check_bad("the echo on both sides", &bad, 400, &steal);
 }
 
 #[test]
@@ -159,8 +181,9 @@ fn an_adapters_echo_through_a_relay_is_detected_and_read_back() {
     let host = anat_serial(&[HOST_ECHO]);
     let (mut plant, first) = first_read(&host, &path);
     first.unwrap();
+    let steal = nm_testkit::steal::Steal::start();
     let bad = run_periods(&host, &mut plant, 200);
-    assert!(bad.iter().all(|&b| b <= SCHEDULER_BAD), "bad replies with the relay's echo read back: {bad:?}");
+    check_bad("the relay's echo read back", &bad, 200, &steal);
 }
 
 /// A relay delaying every byte from the device by `to_host`: the plant
@@ -186,6 +209,7 @@ fn over_a_slow_line_with(
 fn a_line_too_slow_for_the_period_stops_at_start_up_with_the_figures_and_the_fix() {
     let _one = one_at_a_time();
     // 2.7 ms of line time + 2 ms: past 0.9 T = 4.5 ms.
+    let steal = nm_testkit::steal::Steal::start();
     let (_plant, first, ..) = over_a_slow_line(Duration::from_millis(2));
     let e = first.expect_err("replies 4.7 ms after the frame cannot fit T = 5 ms");
     println!("{e}");
@@ -196,7 +220,13 @@ fn a_line_too_slow_for_the_period_stops_at_start_up_with_the_figures_and_the_fix
         .and_then(|s| s.split(" ms").next())
         .and_then(|s| s.parse().ok())
         .unwrap_or_else(|| panic!("no measured reply time in {e}"));
-    assert!((4.6..6.0).contains(&took), "measured {took} ms for 2.7 ms of line and 2 ms of relay");
+    // A stall of the VM's during the start-up frames is measured too.
+    let most = if steal.quiet() { 6.0 } else { 40.0 };
+    assert!(
+        (4.6..most).contains(&took),
+        "measured {took} ms for 2.7 ms of line and 2 ms of relay ({})",
+        steal.summary()
+    );
     assert!(e.contains("the reply timeout is 4.19 ms") && e.contains("T = 5.0 ms"), "{e}");
     assert!(e.contains("latency_timer") && e.contains("echo 1 | sudo tee"), "{e}");
     assert!(e.contains("ASYNC_LOW_LATENCY") && e.contains("low_latency"), "{e}");
@@ -210,8 +240,9 @@ fn a_line_a_little_slow_gets_a_raised_reply_timeout_or_the_latency_message() {
     let (mut plant, first, launch, _relay, _device) = over_a_slow_line(Duration::from_micros(1000));
     match first {
         Ok(()) => {
-            let bad: u32 = run_periods(&launch, &mut plant, 400).iter().sum();
-            assert!(bad <= 5 * 4, "{bad} bad replies over 400 periods after the timeout was fitted");
+            let steal = nm_testkit::steal::Steal::start();
+            let bad = run_periods(&launch, &mut plant, 400);
+            check_bad("the timeout fitted to a relay + 1 ms", &bad, 400, &steal);
         }
         Err(e) => {
             println!("{e}");
@@ -234,12 +265,58 @@ fn a_default_reply_timeout_is_raised_to_fit_a_slower_line_when_the_period_has_ro
         timeout >= measured + 0.5e-3 && timeout <= 0.9 * 0.01,
         "raised past the measured time + 0.5 ms, within 0.9 T: {timeout}"
     );
+    let steal = nm_testkit::steal::Steal::start();
     let bad = run_periods(&launch, &mut plant, 200);
-    assert!(bad.iter().all(|&b| b <= SCHEDULER_BAD), "bad replies with the raised timeout: {bad:?}");
+    check_bad("the raised timeout", &bad, 200, &steal);
     drop(plant);
     // A reply timeout the launch file gives is the user's: not raised.
     let own = [slow_period[0], ("max_bad_periods = 5 ", "reply_timeout = 0.0042\nmax_bad_periods = 5 ")];
     let (_plant, first, ..) = over_a_slow_line_with(Duration::from_millis(2), &own);
     let e = first.expect_err("a reply timeout of the launch file's that the line does not meet");
     assert!(e.contains("the replies are too slow for the period") && e.contains("4.20 ms ([plant.serial])"), "{e}");
+}
+
+/// The safety stop itself: with the cards' replies gone (the relay drops
+/// them, as a cable pulled behind the adapter would), the plant stops at
+/// the launch file's consecutive bad periods, not before and not after,
+/// naming them; the fault is latched. Every muted period is bad whatever
+/// the machine does, so the count is exact (less only by periods already
+/// bad just before the replies went).
+#[test]
+fn replies_gone_stop_the_plant_after_the_launch_files_consecutive_bad_periods() {
+    let _one = one_at_a_time();
+    let (mut plant, first, launch, relay, _device) = over_a_slow_line(Duration::ZERO);
+    first.unwrap();
+    run_periods(&launch, &mut plant, 20);
+    // The bad replies of the last few periods before the mute: a VM stall there
+    // starts the count early.
+    let mut r = Readings::new(plant.joints());
+    let g = vec![0.0; plant.joints()];
+    let mut before = Vec::new();
+    for _ in 0..TEST_BAD_STOP {
+        plant.write(&g).unwrap();
+        plant.read(&mut r).unwrap();
+        before.push(r.fresh[0]);
+    }
+    let already = before.iter().rev().take_while(|&&fresh| !fresh).count() as u32;
+    relay.mute_replies(true);
+    let mut writes = 0;
+    let fault = loop {
+        writes += 1;
+        match plant.write(&g) {
+            Ok(()) => plant.read(&mut r).unwrap(),
+            Err(f) => break f,
+        }
+        assert!(writes <= 2 * TEST_BAD_STOP, "no stop after {writes} periods with no reply");
+    };
+    println!("stopped after {writes} muted periods ({already} bad before): {}", fault.message);
+    assert!(
+        writes <= TEST_BAD_STOP && writes + already >= TEST_BAD_STOP,
+        "stopped after {writes} periods with no reply ({already} bad just before), not {TEST_BAD_STOP}"
+    );
+    assert_eq!(fault.kind, nm_plant::FaultKind::BadPeriods, "{}", fault.message);
+    assert!(fault.message.contains(&format!("{} consecutive bad periods", writes + already)), "{}", fault.message);
+    assert!(fault.message.contains("motors stopped (zero PWM sent)"), "{}", fault.message);
+    let again = plant.write(&g).expect_err("a write after the stop");
+    assert_eq!(again.kind, nm_plant::FaultKind::BadPeriods, "the first fault is latched: {}", again.message);
 }

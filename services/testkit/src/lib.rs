@@ -1,8 +1,10 @@
 //! Test-only helpers shared by the pure libraries' test suites (a
-//! dev-dependency only; nothing here ships in a process), and the network
-//! namespaces of the mesh-across-hosts test and bench.
+//! dev-dependency only; nothing here ships in a process), the network
+//! namespaces of the mesh-across-hosts test and bench, and the hypervisor's
+//! steal the timing tests read.
 
 pub mod netns;
+pub mod steal;
 
 use std::alloc::{GlobalAlloc, Layout, System};
 use std::cell::Cell;

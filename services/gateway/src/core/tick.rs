@@ -104,11 +104,12 @@ impl Limits {
         }
     }
 
-    /// The limit joint j is past, if any, with by how much: its velocity
-    /// limit, or a position limit that the joint will cross before it can
-    /// stop — where it gets to braking with `decel` (rad/s², its whole torque
-    /// less gravity over its inertia), the stop distance ahead of `q`.
-    fn crossed(&mut self, k: u64, j: usize, q: f64, dq: f64, decel: f64) -> Option<(u32, f64)> {
+    /// The limit joint j is past, if any, with by how much and where it
+    /// would stop: its velocity limit, or a position limit that the joint
+    /// will cross before it can stop — where it gets to braking with `decel`
+    /// (rad/s², its whole torque less gravity over its inertia), the stop
+    /// distance ahead of `q`.
+    fn crossed(&mut self, k: u64, j: usize, q: f64, dq: f64, decel: f64) -> Option<(u32, f64, f64)> {
         // A reading ten times farther from the last plausible one than the
         // joint can move in the time between is a sensor's glitch, not a
         // crossing: its controller rejects it (its plausibility box).
@@ -124,11 +125,11 @@ impl Limits {
         let ahead = if decel > 0.0 { dq * dq.abs() / (2.0 * decel) } else { dq.signum() * f64::INFINITY };
         let stop_at = if dq == 0.0 { q } else { q + ahead };
         if v > 0.0 && dq.abs() > v {
-            Some((VELOCITY, dq.abs() - v))
+            Some((VELOCITY, dq.abs() - v, stop_at))
         } else if stop_at > hi {
-            Some((POSITION_HIGH, (q - hi).max(0.0)))
+            Some((POSITION_HIGH, (q - hi).max(0.0), stop_at))
         } else if stop_at < lo {
-            Some((POSITION_LOW, (lo - q).max(0.0)))
+            Some((POSITION_LOW, (lo - q).max(0.0), stop_at))
         } else {
             None
         }
@@ -328,7 +329,9 @@ impl Tick {
                 continue;
             }
             let decel = (self.limits.effort[j] - self.gravity[j].abs()) / self.mass[j * n + j];
-            let Some((which, excess)) = self.limits.crossed(k, j, self.q[j], self.dq[j], decel) else { continue };
+            let Some((which, excess, stop_at)) = self.limits.crossed(k, j, self.q[j], self.dq[j], decel) else {
+                continue;
+            };
             // The joint's inertia lies between 1 / (M^-1)_jj (the rest of the
             // arm free) and M_jj (the rest held): the law brakes on the
             // larger and holds on the smaller (docs/supervision.md, "Limits").
@@ -338,12 +341,21 @@ impl Tick {
             x.limit(k, j, which, excess);
             if self.limits.policy == nm_config::LimitPolicy::Stop && self.limits.stop.is_none() {
                 let unit = if which == ipc_types::limit::VELOCITY { "rad/s" } else { "rad" };
+                // Inside its range but too fast to stop in it: say so, with
+                // where braking at full torque would end.
+                let what = if which != ipc_types::limit::VELOCITY && excess == 0.0 {
+                    format!(
+                        "{} (braking with its whole torque, {decel:.1} rad/s^2, it would stop at {stop_at:.4} rad)",
+                        ipc_types::limit::crossing(which, excess)
+                    )
+                } else {
+                    format!("{} {unit}", ipc_types::limit::crossing(which, excess))
+                };
                 self.limits.stop = Some(format!(
-                    "joint {} ({}) crossed its {} by {excess:.4} {unit} (q = {:.4}, dq = {:.4}); its limit law holds \
-                     it, and the run stops ([supervise] on_limit = \"stop\"; \"hold\" keeps the others going)",
+                    "joint {} ({}) {what} (q = {:.4}, dq = {:.4}); its limit law holds it, and the run stops \
+                     ([supervise] on_limit = \"stop\"; \"hold\" keeps the others going)",
                     j + 1,
                     self.limits.names[j],
-                    ipc_types::limit::describe(which),
                     self.q[j],
                     self.dq[j],
                 ));

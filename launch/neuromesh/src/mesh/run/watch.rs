@@ -149,9 +149,8 @@ impl Launcher<'_> {
                 event_kind::COLD_START => "controller started cold".to_string(),
                 event_kind::GAIN_RESTORED => self.gain_restored(&e),
                 event_kind::LIMIT_CROSSED => format!(
-                    "crossed its {} by {:.4}: the gateway's limit law has it ({})",
-                    ipc_types::limit::describe(e.detail),
-                    e.value,
+                    "{}: the gateway's limit law has it ({})",
+                    ipc_types::limit::crossing(e.detail, e.value),
                     match self.launch.supervise.on_limit {
                         nm_config::LimitPolicy::Stop => "the run stops",
                         nm_config::LimitPolicy::Hold => "for the rest of the run",
