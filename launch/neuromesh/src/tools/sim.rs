@@ -164,6 +164,21 @@ pub fn sim(args: &SimArgs) -> anyhow::Result<()> {
         launch.plant.lock.clone_from(lock);
     }
     launch.validate(&args.launch.display().to_string())?;
+    // `sim` always simulates the robot file's model: say so when the launch
+    // file's plant is something else, so a user does not take the figures
+    // for their hardware's.
+    let other = match launch.plant.backend {
+        nm_config::Backend::Sim => None,
+        nm_config::Backend::Anat => Some("\"anat\" (the ANAT over RS-485)"),
+        nm_config::Backend::External => Some("\"external\" (an outside plant)"),
+    };
+    if let Some(other) = other {
+        eprintln!(
+            "neuromesh sim: {}: the plant is backend = {other}; simulating its robot file's model instead \
+             (`neuromesh run` drives the plant itself)",
+            args.launch.display()
+        );
+    }
     let (joints, run) = run_in_process(&launch, &args.out, args.time_steps)?;
     println!("{}", table(&joints, &run));
     println!("results: {}", args.out.join("results.json").display());
