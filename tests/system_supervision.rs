@@ -212,8 +212,26 @@ fn fifty_kill_restart_cycles_leak_nothing_and_every_joint_still_tracks() {
         let (_, status) = ctl(&mesh, &["status"]);
         seen_pids.extend(status_pids(&status));
     }
-    // Let the last restart settle, then check the status and the tracking.
+    // Let the last restart settle (2 s, and a second past the end of the
+    // last rejoin path: a controller restarted into the mesh rejoins its
+    // reference along a path, up to 6.7 s long for the 2-DOF's range at its
+    // rejoin speed; docs/supervision.md, "Rejoin"), then check the status
+    // and the tracking.
     std::thread::sleep(Duration::from_secs(2));
+    let waited = std::time::Instant::now();
+    loop {
+        let (ok, status) = ctl(&mesh, &["status"]);
+        assert!(ok, "{status}");
+        let now = status.lines().next().and_then(|l| l.strip_prefix("tick ")).and_then(|t| t.parse::<f64>().ok());
+        let now = now.expect("ctl status begins with the tick") * 0.0025;
+        let end = rejoins_end(&run.out);
+        if now >= end + 1.0 {
+            eprintln!("the last rejoin path ended at t = {end:.2} s; now t = {now:.2} s");
+            break;
+        }
+        assert!(waited.elapsed() < Duration::from_secs(20), "a rejoin path still running at t = {now} (ends {end})");
+        std::thread::sleep(Duration::from_millis(200));
+    }
     let (ok, status) = ctl(&mesh, &["status"]);
     assert!(ok, "{status}");
     eprintln!("{status}");
@@ -502,5 +520,70 @@ fn by_default_the_control_processes_share_one_cpu_and_the_rest_run_beside_it_als
     let e = run.wait();
     assert!(e.success, "run failed\nstdout:\n{}\nstderr:\n{}", e.stdout, e.stderr);
     assert_eq!(ipc_types::mesh::count_mesh_files(&mesh), 0, "the run left shared-memory files");
+    let _ = std::fs::remove_dir_all(&e.out);
+}
+
+/// When the last rejoin path of a running mesh's events.log ends, s of plant time (0 if none).
+fn rejoins_end(out: &std::path::Path) -> f64 {
+    let log = std::fs::read_to_string(out.join("events.log")).unwrap_or_default();
+    log.lines()
+        .filter_map(|l| {
+            let t: f64 = l.strip_prefix("t =")?.split(" s").next()?.trim().parse().ok()?;
+            let over: f64 = l.split("rejoins its reference over ").nth(1)?.split(" s").next()?.parse().ok()?;
+            Some(t + over)
+        })
+        .fold(0.0, f64::max)
+}
+
+/// The peak speed of `q` over ticks `from..to` of a series at `period`.
+fn peak_speed(q: &[f64], from: usize, to: usize, period: f64) -> f64 {
+    q[from..to.min(q.len())].windows(2).map(|w| ((w[1] - w[0]) / period).abs()).fold(0.0, f64::max)
+}
+
+#[test]
+fn a_controller_stopped_two_seconds_rejoins_its_moving_reference_along_a_path_not_by_chasing_it() {
+    let _slot = realtime_slot();
+    let period = 0.0025;
+    let mut run = MeshRun::start(
+        "launch/two_dof.toml",
+        "rejoin",
+        &["--clock", "realtime", "--duration", "12"],
+        Duration::from_secs(60),
+    );
+    run.wait_line("running:");
+    let mesh = run.mesh.clone();
+    std::thread::sleep(Duration::from_secs(2));
+    let (ok, status) = ctl(&mesh, &["status"]);
+    assert!(ok, "{status}");
+    let pid = status_pids(&status)[3];
+    support::signal(pid, libc::SIGSTOP);
+    std::thread::sleep(Duration::from_secs(2));
+    support::signal(pid, libc::SIGCONT);
+    let e = run.wait();
+    assert!(e.success, "run failed\nstdout:\n{}\nstderr:\n{}", e.stdout, e.stderr);
+    assert_eq!(ipc_types::mesh::count_mesh_files(&mesh), 0, "the run left shared-memory files");
+    let s = series(&e.out, 2);
+    let away = longest_run(s.mode[1].iter().map(|&m| m != 0));
+    assert!(away.len() as f64 * period >= 1.5, "joint 2 on its fallback for only {} ticks", away.len());
+    let back = away.end;
+    let second = (1.0 / period) as usize;
+    let gap = s.err[1][back];
+    let (joint, reference) =
+        (peak_speed(&s.q[1], back, back + second, period), peak_speed(&s.qd[1], back, back + second, period));
+    println!(
+        "joint 2 back at t = {:.3} s, {gap:+.3} rad from its reference; over the next second its peak speed {joint:.2} \
+         rad/s, the reference's {reference:.2} rad/s",
+        s.t[back]
+    );
+    assert!(gap.abs() > 0.5, "the reference moved on while joint 2 was away: the gap {gap} rad tests nothing");
+    assert!(
+        joint <= 1.5 * reference,
+        "joint 2 rejoined at {joint:.2} rad/s, above 1.5x the reference's {reference:.2}"
+    );
+    // The path ends on the reference: the last second tracks it.
+    let last = s.err[1][s.t.len() - second..].iter().fold(0.0f64, |m, e| m.max(e.abs()));
+    assert!(last < 0.05, "joint 2 still {last} rad off its reference in the run's last second");
+    let log = std::fs::read_to_string(e.out.join("events.log")).unwrap();
+    assert!(log.contains("joint 2: back under its controller: rejoins its reference over"), "{log}");
     let _ = std::fs::remove_dir_all(&e.out);
 }

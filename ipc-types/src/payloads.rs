@@ -321,6 +321,11 @@ pub mod event_kind {
     /// (joint; value: by how much it was past the limit, rad, m or rad/s;
     /// detail: a [`super::limit`] code). Published by the gateway.
     pub const LIMIT_CROSSED: u32 = 14;
+    /// A controller back after ticks it did not control rejoins its
+    /// reference along a planned path (joint; value: how long the path
+    /// takes, s; detail: its offset's peak speed, mrad/s or mm/s).
+    /// Published by the controller.
+    pub const REJOIN: u32 = 15;
 }
 
 /// Codes of [`event_kind::LIMIT_CROSSED`] events: which limit.
@@ -340,6 +345,16 @@ pub mod limit {
             VELOCITY => "velocity limit",
             _ => "unknown limit",
         }
+    }
+
+    /// A rejoin event (its path's duration, s; its offset's peak speed, the
+    /// event's detail in thousandths), for logs.
+    pub fn rejoin(duration: f64, peak_milli: u32) -> String {
+        format!(
+            "back under its controller: rejoins its reference over {duration:.2} s, at most {:.3} rad/s off \
+             the reference's own speed",
+            peak_milli as f64 * 1e-3
+        )
     }
 
     /// A crossing event (code, by how much), for logs: a position limit not

@@ -104,7 +104,8 @@ pub fn run(args: &Args) -> anyhow::Result<()> {
     // tick's wake-up (seen: every run's tick 0 waited the 100 ms timeout).
     let seen = ports.tick_sequence();
     let _announcement = mesh.announce(process_kind::JOINT, args.joint)?;
-    let stepper = Stepper::new(controller, args.joint);
+    let rejoin = launch.supervise.rejoin_speed * launch.robot().link[j - 1].velocity_limit;
+    let stepper = Stepper::new(controller, args.joint).with_rejoin(rejoin);
     let result = serve(&ports, seen, refs, stepper, writer.map(|w| (w, every)), reference_wait(&launch));
     knobs.leave();
     result
@@ -260,6 +261,9 @@ fn serve(
                 }
                 steps += 1;
                 ports.send_command(stepper.step(&state, window))?;
+                if let Some(r) = stepper.take_rejoin() {
+                    ports.event_detail(event_kind::REJOIN, r.duration, (r.peak_speed * 1e3).round() as u32);
+                }
                 true
             }
             // Waited long enough: the last torque held, nothing learned.

@@ -56,6 +56,87 @@ impl ReferenceRing {
     }
 }
 
+/// The shortest rejoin path, s: a joint back a hair from its reference
+/// (one missed deadline) returns over this, not in one period.
+pub const REJOIN_MIN_S: f64 = 0.1;
+
+/// A joint's way back to its reference after ticks it was not controlled
+/// (docs/supervision.md, "Rejoin"). Two smooth pieces, blended:
+///
+/// * a stop from the measured state: a quintic from (q, dq, 0) to rest at
+///   `q + dq t_s / 2` over `t_s` ([`REJOIN_MIN_S`]), so the path starts at
+///   the joint's own position and velocity;
+/// * a blend from that stop into the reference, `(1 - σ) stop + σ ref`, σ
+///   the quintic smooth step over `duration`, chosen so that the blend's
+///   own speed, `σ' |ref - stop|`, peaks at the rejoin speed (1.875 |gap| /
+///   duration).
+///
+/// The controller tracks the blended reference, so it never chases the gap
+/// itself: the joint's speed is at most its stop's, plus the reference's
+/// own, plus the rejoin speed. (A quintic offset added to the reference
+/// instead kept the joint's speed relative to the reference for the whole
+/// path and carried a joint held still away from a moving reference toward
+/// its limit.)
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Rejoin {
+    /// The tick the path starts at.
+    pub from: u64,
+    /// How long the blend takes, s.
+    pub duration: f64,
+    /// The blend's own peak speed, rad/s (or m/s): the rejoin speed, or less
+    /// for a gap the shortest blend closes slower.
+    pub peak_speed: f64,
+    /// How far the stop ends from the reference at the start, rad (or m).
+    pub gap: f64,
+    period: f64,
+    /// The stop: `q + dq s + c3 s^3 + c4 s^4 + c5 s^5` for s < REJOIN_MIN_S.
+    q: f64,
+    dq: f64,
+    c: [f64; 3],
+}
+
+impl Rejoin {
+    /// The path from the measured `q`, `dq` at `tick` into the reference
+    /// window `x1d` (positions at tick, tick+1, tick+2), its blend at most
+    /// `speed` (rad/s or m/s); None if not finite.
+    pub fn plan(tick: u64, q: f64, dq: f64, x1d: [f64; 3], period: f64, speed: f64) -> Option<Self> {
+        if !(q.is_finite() && dq.is_finite() && x1d[0].is_finite() && speed > 0.0 && period > 0.0) {
+            return None;
+        }
+        let t = REJOIN_MIN_S;
+        // From (q, dq, 0) to (q + dq t / 2, 0, 0) over t.
+        let (d, v) = (dq * t / 2.0, dq);
+        let c = [
+            (10.0 * d - 6.0 * v * t) / t.powi(3),
+            (-15.0 * d + 8.0 * v * t) / t.powi(4),
+            (6.0 * d - 3.0 * v * t) / t.powi(5),
+        ];
+        let gap = x1d[0] - (q + d);
+        let duration = (1.875 * gap.abs() / speed).max(2.0 * REJOIN_MIN_S);
+        Some(Self { from: tick, duration, peak_speed: 1.875 * gap.abs() / duration, gap, period, q, dq, c })
+    }
+
+    /// The stop's position `s` seconds into the path.
+    fn stop(&self, s: f64) -> f64 {
+        let s = s.min(REJOIN_MIN_S);
+        let c = &self.c;
+        self.q + s * (self.dq + s * s * (c[0] + s * (c[1] + s * c[2])))
+    }
+
+    /// The blended reference at `tick`, whose reference is `x`.
+    pub fn blend(&self, tick: u64, x: f64) -> f64 {
+        let s = tick.saturating_sub(self.from) as f64 * self.period;
+        let u = (s / self.duration).clamp(0.0, 1.0);
+        let sigma = u * u * u * (10.0 + u * (-15.0 + 6.0 * u));
+        (1.0 - sigma) * self.stop(s) + sigma * x
+    }
+
+    /// Whether the path is over by `tick` (the reference itself from then on).
+    pub fn done(&self, tick: u64) -> bool {
+        tick >= self.from && (tick - self.from) as f64 * self.period >= self.duration
+    }
+}
+
 /// A controller plus what the process remembers between ticks.
 pub struct Stepper {
     controller: Box<dyn JointController + Send>,
@@ -69,11 +150,47 @@ pub struct Stepper {
     pub stale: u64,
     /// The last torque sent (what a tick without a reference holds).
     last_u: f64,
+    /// The rejoin speed, rad/s (0: off; [`Stepper::with_rejoin`]).
+    rejoin_speed: f64,
+    /// The rejoin path being followed, if any.
+    rejoin: Option<Rejoin>,
+    /// A rejoin planned and not yet told ([`Stepper::take_rejoin`]).
+    rejoin_new: bool,
 }
 
 impl Stepper {
     pub fn new(controller: Box<dyn JointController + Send>, joint: u32) -> Self {
-        Self { controller, joint, last_tick: None, gaps: 0, last_stale: false, stale: 0, last_u: 0.0 }
+        Self {
+            controller,
+            joint,
+            last_tick: None,
+            gaps: 0,
+            last_stale: false,
+            stale: 0,
+            last_u: 0.0,
+            rejoin_speed: 0.0,
+            rejoin: None,
+            rejoin_new: false,
+        }
+    }
+
+    /// After ticks it did not control (skipped, or before a restart into a
+    /// running mesh), the joint rejoins its reference along a [`Rejoin`]
+    /// path at most `speed` (rad/s or m/s; 0: off, the law chases the gap)
+    /// faster or slower than the reference.
+    pub fn with_rejoin(mut self, speed: f64) -> Self {
+        self.rejoin_speed = if speed.is_finite() && speed > 0.0 { speed } else { 0.0 };
+        self
+    }
+
+    /// The rejoin path planned since the last call, once (for the event).
+    pub fn take_rejoin(&mut self) -> Option<Rejoin> {
+        std::mem::take(&mut self.rejoin_new).then_some(self.rejoin).flatten()
+    }
+
+    /// The rejoin path being followed, if any.
+    pub fn rejoin(&self) -> Option<&Rejoin> {
+        self.rejoin.as_ref()
     }
 
     /// The controller (for snapshots).
@@ -114,15 +231,33 @@ impl Stepper {
     /// first: it must not learn across the gap. Likewise for a state marked
     /// stale, and the one after it.
     pub fn step(&mut self, state: &JointState, x1d: [f64; 3]) -> JointCommand {
-        match self.last_tick {
+        let rejoining = match self.last_tick {
             Some(t) if state.tick != t + 1 => {
                 self.controller.resync();
                 self.gaps += 1;
+                true
             }
             // A (re)started controller joining a running mesh: nothing pending to learn from.
-            None if state.tick > 0 => self.controller.resync(),
-            _ => {}
+            None if state.tick > 0 => {
+                self.controller.resync();
+                true
+            }
+            _ => false,
+        };
+        // Back after ticks another law had the joint: the way back to the
+        // reference is planned from where the joint is, not chased.
+        if rejoining && self.rejoin_speed > 0.0 {
+            self.rejoin = Rejoin::plan(state.tick, state.q, state.dq, x1d, state.period, self.rejoin_speed);
+            self.rejoin_new = self.rejoin.is_some();
         }
+        let x1d = match self.rejoin {
+            Some(r) if r.done(state.tick) => {
+                self.rejoin = None;
+                x1d
+            }
+            Some(r) => [0, 1, 2].map(|i| r.blend(state.tick + i as u64, x1d[i])),
+            None => x1d,
+        };
         // A held reading, or the first fresh one after it (the pending
         // prediction was made from the held one): control, but learn nothing.
         // The gateway's limit law has the joint: what it does is not the
@@ -227,6 +362,53 @@ mod tests {
         assert_eq!(r.get(6), None);
         r.insert(w(5 + REFERENCE_BUFFER as u64));
         assert_eq!(r.get(5), None, "overwritten by the window one lap later");
+    }
+
+    #[test]
+    fn a_rejoin_path_starts_at_the_joint_and_ends_on_the_reference_within_the_rejoin_speed() {
+        let t = 0.0025;
+        // Held still 3.6 rad above a reference at rest at 0; then moving at 0.4 rad/s.
+        for dq in [0.0, 0.4] {
+            let r = Rejoin::plan(100, 3.6, dq, [0.0; 3], t, 0.5).unwrap();
+            assert!((r.duration - 1.875 * 3.6 / 0.5).abs() < 0.1, "{r:?}");
+            assert!((r.blend(100, 0.0) - 3.6).abs() < 1e-12, "starts where the joint is");
+            let v0 = (r.blend(101, 0.0) - r.blend(100, 0.0)) / t;
+            assert!((v0 - dq).abs() < 0.01, "starts at the joint's velocity {dq}: {v0}");
+            let ticks = (r.duration / t).ceil() as u64;
+            let path: Vec<f64> = (0..=ticks + 10).map(|i| r.blend(100 + i, 0.0)).collect();
+            let peak = path.windows(2).map(|w| ((w[1] - w[0]) / t).abs()).fold(0.0, f64::max);
+            assert!(peak <= 0.5 + dq + 1e-3, "peak speed {peak} above the rejoin speed 0.5 + the stop's {dq}");
+            assert!(path[ticks as usize].abs() < 1e-9 && r.done(100 + ticks), "ends on the reference");
+        }
+        // A gap the shortest blend closes: no faster than needed.
+        let r = Rejoin::plan(0, 0.001, 0.0, [0.0; 3], t, 0.5).unwrap();
+        assert_eq!(r.duration, 2.0 * REJOIN_MIN_S);
+        assert!(r.peak_speed < 0.05);
+    }
+
+    #[test]
+    fn after_a_gap_the_controller_is_given_the_rejoin_path_once_planned_then_the_reference() {
+        let mut s = Stepper::new(build_controller(&launch(), 0).unwrap(), 1).with_rejoin(1.0);
+        for k in 0..10 {
+            s.step(&state(k, 0.0), [0.0; 3]);
+        }
+        assert!(s.take_rejoin().is_none(), "no gap, no path");
+        s.step(&state(800, 2.0), [0.0; 3]);
+        let r = s.take_rejoin().expect("a path after the gap");
+        assert!(s.take_rejoin().is_none(), "told once");
+        assert_eq!((r.from, r.gap), (800, -2.0));
+        let end = 800 + (r.duration / 0.0025).ceil() as u64;
+        for k in 801..end {
+            s.step(&state(k, 2.0), [0.0; 3]);
+            assert!(s.rejoin().is_some(), "tick {k}: still on the path");
+        }
+        s.step(&state(end, 0.0), [0.0; 3]);
+        assert!(s.rejoin().is_none(), "the reference itself after the path");
+        // Off: no path.
+        let mut off = Stepper::new(build_controller(&launch(), 0).unwrap(), 1);
+        off.step(&state(0, 0.0), [0.0; 3]);
+        off.step(&state(800, 2.0), [0.0; 3]);
+        assert!(off.take_rejoin().is_none() && off.rejoin().is_none());
     }
 
     fn launch() -> Launch {

@@ -70,8 +70,8 @@ pub struct SuperviseSection {
     /// (the default): no velocity limit. Off by default because the shipped
     /// files cross their robot files' velocity limits in their start-up (up
     /// to 2.2x, the ANAT), after a hand-back to a controller whose reference
-    /// moved on (10.2 rad/s on the 2-DOF elbow, whose limit is 10: issue
-    /// 31's smooth rejoin is not built yet) and, on the serial ANAT, in the
+    /// moved on (10.2 rad/s on the 2-DOF elbow, whose limit is 10, before
+    /// the rejoin path, `rejoin_speed`) and, on the serial ANAT, in the
     /// decoder's velocity after corrupted replies (docs/supervision.md).
     #[serde(default)]
     pub velocity_trip: f64,
@@ -85,6 +85,13 @@ pub struct SuperviseSection {
     /// What a joint's crossing a limit does to the run.
     #[serde(default)]
     pub on_limit: LimitPolicy,
+    /// A controller back after ticks it did not control (its fallback, a
+    /// restart, a lost link) rejoins its reference along a path at most
+    /// this fraction of the robot file's velocity limit faster or slower
+    /// than the reference (docs/supervision.md, "Rejoin"); 0: no path, the
+    /// law chases the gap (23.6 rad/s on the 2-DOF elbow after 2 s away).
+    #[serde(default = "default_rejoin_speed")]
+    pub rejoin_speed: f64,
 }
 
 impl Default for SuperviseSection {
@@ -96,8 +103,13 @@ impl Default for SuperviseSection {
             velocity_trip: 0.0,
             velocity_from: default_velocity_from(),
             on_limit: LimitPolicy::default(),
+            rejoin_speed: default_rejoin_speed(),
         }
     }
+}
+
+fn default_rejoin_speed() -> f64 {
+    0.1
 }
 
 fn default_limit_margin() -> f64 {

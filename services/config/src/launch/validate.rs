@@ -83,6 +83,14 @@ impl Launch {
                 format!("must be 0 (off) or at least 1 (a multiple of the robot file's velocity limit), got {v}"),
             ));
         }
+        let rs = self.supervise.rejoin_speed;
+        if !(0.0..=1.0).contains(&rs) {
+            return Err(fail(
+                None,
+                "supervise.rejoin_speed",
+                format!("must be a fraction of the velocity limit in [0, 1] (0: off), got {rs}"),
+            ));
+        }
         let from = self.supervise.velocity_from;
         if !(from >= 0.0 && from.is_finite()) {
             return Err(fail(None, "supervise.velocity_from", format!("must be a time >= 0 s, got {from}")));
