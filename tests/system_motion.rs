@@ -152,3 +152,62 @@ fn move_follow_and_hold_reach_rest_smoothly_and_a_move_beyond_a_limit_is_refused
     }
     let _ = std::fs::remove_dir_all(&e.out);
 }
+
+/// `ctl move --wait`: exit 0 once every joint is within the goal tolerance
+/// after the move's end, with the final errors; non-zero, naming the joint,
+/// when one leaves its path (a controller stopped: its joint held on its
+/// brake while the reference moves on), the reference then brought to
+/// rest; non-zero at the timeout.
+#[test]
+fn move_wait_returns_at_the_goal_and_fails_naming_the_joint_on_a_broken_path_or_a_timeout() {
+    let _slot = realtime_slot();
+    let mut run = MeshRun::start(
+        "launch/two_dof.toml",
+        "wait",
+        &["--clock", "realtime", "--duration", "0"],
+        Duration::from_secs(90),
+    );
+    run.wait_line("running:");
+    let mesh = run.mesh.clone();
+    wait_tick(&mesh, 400);
+    // 1. Reached: every joint within 0.01 rad of its target after the end.
+    let (ok, said) = ctl(&mesh, &["move", "--to", "0.5,-0.3", "--duration", "1", "--wait", "--tolerance", "0.01"]);
+    assert!(ok, "{said}");
+    let errors: Vec<f64> = said
+        .split("errors to the target [")
+        .nth(1)
+        .and_then(|r| r.split(']').next())
+        .map(|l| l.split(", ").map(|e| e.parse().unwrap()).collect())
+        .unwrap_or_else(|| panic!("no final errors in {said}"));
+    assert!(errors.len() == 2 && errors.iter().all(|e: &f64| e.abs() <= 0.01), "{said}");
+    // 2. A broken path: joint 2's controller stopped mid-move.
+    let (ok, status) = ctl(&mesh, &["status"]);
+    assert!(ok, "{status}");
+    let pid: u32 = status
+        .lines()
+        .find(|l| l.starts_with("joint 2"))
+        .and_then(|l| l.split_whitespace().nth(3)?.parse().ok())
+        .unwrap_or_else(|| panic!("no pid of joint 2 in {status}"));
+    let waiter = std::thread::spawn({
+        let mesh = mesh.clone();
+        move || ctl(&mesh, &["move", "--to", "-0.5,0.8", "--duration", "2", "--wait", "--path-tolerance", "0.05"])
+    });
+    std::thread::sleep(Duration::from_millis(600));
+    support::signal(pid, libc::SIGSTOP);
+    let (ok, said) = waiter.join().unwrap();
+    support::signal(pid, libc::SIGCONT);
+    assert!(!ok, "a path broken by 0.05 rad must fail: {said}");
+    assert!(said.contains("joint 2 left its path by") && said.contains("(path tolerance 0.05)"), "{said}");
+    assert!(said.contains("the reference is brought to rest"), "{said}");
+    // 3. A timeout shorter than the move.
+    let (ok, said) = ctl(&mesh, &["move", "--to", "0,0", "--duration", "2", "--wait", "--timeout", "0.5"]);
+    assert!(!ok && said.contains("timed out after 0.5 s") && said.contains("from its target"), "{said}");
+    let (ok, said) = ctl(&mesh, &["stop"]);
+    assert!(ok, "{said}");
+    let e = run.wait();
+    assert!(e.success, "stdout:\n{}\nstderr:\n{}", e.stdout, e.stderr);
+    let log = std::fs::read_to_string(e.out.join("events.log")).unwrap();
+    assert!(log.contains("ctl: hold"), "the broken path's hold is logged: {log}");
+    assert_eq!(ipc_types::mesh::count_mesh_files(&mesh), 0, "the run left shared-memory files");
+    let _ = std::fs::remove_dir_all(&e.out);
+}

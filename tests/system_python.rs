@@ -16,7 +16,8 @@ use std::time::{Duration, Instant};
 
 use ipc_types::iceoryx2::prelude::ZeroCopySend;
 use ipc_types::{
-    CtlRequest, CtlResponse, MotionRequest, PlantReading, PlantState, PlantTorques, ProcessStatus, TuneRequest,
+    CtlRequest, CtlResponse, MotionProgress, MotionRequest, PlantReading, PlantState, PlantTorques, ProcessStatus,
+    TuneRequest,
 };
 use support::*;
 
@@ -136,7 +137,8 @@ fn the_python_mirrors_have_the_rust_payloads_sizes_offsets_and_type_names() {
             None,
             [name, state, pid, restarts, joint, fallback_ticks, last_fault, gains_state, _reserved, gains]
         ),
-        layout!(CtlResponse, type_name::<CtlResponse>(), [ok, count, tick, processes, message]),
+        layout!(MotionProgress, None, [start_tick, end_tick, joints, _reserved, q, path_error]),
+        layout!(CtlResponse, type_name::<CtlResponse>(), [ok, count, tick, processes, motion, message]),
         layout!(
             PlantReading,
             type_name::<PlantReading>(),

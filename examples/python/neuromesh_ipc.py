@@ -137,6 +137,19 @@ class ProcessStatus(ctypes.Structure):
     ]
 
 
+class MotionProgress(ctypes.Structure):
+    """Where the last accepted motion command stands, in every CtlResponse."""
+
+    _fields_ = [
+        ("start_tick", ctypes.c_uint64),
+        ("end_tick", ctypes.c_uint64),
+        ("joints", ctypes.c_uint32),
+        ("_reserved", ctypes.c_uint32),
+        ("q", ctypes.c_double * MAX_JOINTS),
+        ("path_error", ctypes.c_double * MAX_JOINTS),
+    ]
+
+
 class CtlResponse(ctypes.Structure):
     """Launcher -> `neuromesh ctl`."""
 
@@ -145,12 +158,13 @@ class CtlResponse(ctypes.Structure):
         ("count", ctypes.c_uint32),
         ("tick", ctypes.c_uint64),
         ("processes", ProcessStatus * MAX_PROCESSES),
+        ("motion", MotionProgress),
         ("message", ctypes.c_uint8 * 320),
     ]
 
     @staticmethod
     def type_name():
-        return "neuromesh.CtlResponse.v3"
+        return "neuromesh.CtlResponse.v4"
 
 
 class PlantReading(ctypes.Structure):
@@ -249,7 +263,9 @@ def open_mesh(mesh, iox2, node_name=None, signals=True):
 def layout():
     """Size, alignment, field offsets and type name of every mirrored payload."""
     out = {}
-    for cls in (PlantState, MotionRequest, TuneRequest, CtlRequest, ProcessStatus, CtlResponse, PlantReading, PlantTorques):
+    mirrored = (PlantState, MotionRequest, TuneRequest, CtlRequest, ProcessStatus, MotionProgress, CtlResponse,
+                PlantReading, PlantTorques)
+    for cls in mirrored:
         out[cls.__name__] = {
             "size": ctypes.sizeof(cls),
             "align": ctypes.alignment(cls),

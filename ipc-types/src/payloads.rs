@@ -617,10 +617,41 @@ pub mod gains_state {
     pub const PENDING: u32 = 2;
 }
 
+/// Where the last accepted motion command stands (in every [`CtlResponse`],
+/// for `neuromesh ctl move --wait`).
+#[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
+#[repr(C)]
+pub struct MotionProgress {
+    /// The tick the last accepted motion command starts at, and the tick it
+    /// ends at (both 0 before the first).
+    pub start_tick: u64,
+    pub end_tick: u64,
+    /// Joints in use.
+    pub joints: u32,
+    pub _reserved: u32,
+    /// Each joint's position at [`CtlResponse::tick`] (true in simulation,
+    /// measured on hardware), rad or m.
+    pub q: [f64; MAX_JOINTS],
+    /// Each joint's largest |q − reference| from `start_tick` to
+    /// [`CtlResponse::tick`]: its path error, rad or m.
+    pub path_error: [f64; MAX_JOINTS],
+}
+
+impl MotionProgress {
+    pub const NONE: Self = Self {
+        start_tick: 0,
+        end_tick: 0,
+        joints: 0,
+        _reserved: 0,
+        q: [0.0; MAX_JOINTS],
+        path_error: [0.0; MAX_JOINTS],
+    };
+}
+
 /// Launcher → `neuromesh ctl`.
 #[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
 #[repr(C)]
-#[type_name("neuromesh.CtlResponse.v3")]
+#[type_name("neuromesh.CtlResponse.v4")]
 pub struct CtlResponse {
     /// 1 if the command was carried out.
     pub ok: u32,
@@ -629,6 +660,8 @@ pub struct CtlResponse {
     /// Current plant tick.
     pub tick: u64,
     pub processes: [ProcessStatus; MAX_PROCESSES],
+    /// The last motion command's progress.
+    pub motion: MotionProgress,
     /// What was done, or why not, NUL-padded UTF-8.
     pub message: [u8; 320],
 }

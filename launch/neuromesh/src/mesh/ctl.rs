@@ -39,6 +39,23 @@ pub enum CtlCommand {
         /// How long the move takes, s.
         #[arg(long)]
         duration: f64,
+        /// Return only when the move is done: exit 0 once every joint is
+        /// within --tolerance of its target after the move's end (printing
+        /// the final errors), non-zero at --timeout or when a joint leaves
+        /// its path by more than --path-tolerance (naming it).
+        #[arg(long)]
+        wait: bool,
+        /// With --wait: how close to its target every joint must come, rad (or m).
+        #[arg(long, default_value_t = 0.01, requires = "wait")]
+        tolerance: f64,
+        /// With --wait: give up this long after the command was sent, s (default: the move's duration + 5 s).
+        #[arg(long, requires = "wait")]
+        timeout: Option<f64>,
+        /// With --wait: the largest |position - reference| a joint may have
+        /// during the move, rad (or m); past it the reference is brought to
+        /// rest (`ctl hold`) and ctl exits non-zero (default: no path tolerance).
+        #[arg(long, requires = "wait")]
+        path_tolerance: Option<f64>,
     },
     /// Follow a waypoint file (columns t,q1,…,qn, optionally dq1,…,dqn, as
     /// `[reference] file` takes): a smooth blend from where the reference is
@@ -100,7 +117,99 @@ pub fn ctl(args: &CtlArgs) -> anyhow::Result<()> {
     if !message.is_empty() {
         println!("{message}");
     }
+    if let CtlCommand::Move { to, duration, wait: true, tolerance, timeout, path_tolerance } = &args.command {
+        let goal = Goal { to, tolerance: *tolerance, path_tolerance: *path_tolerance };
+        let timeout = timeout.unwrap_or(duration + 5.0);
+        let mut ask = |r: CtlRequest, wait: Duration| -> anyhow::Result<CtlResponse> {
+            let pending = client.send_copy(r).context("ctl: send")?;
+            let every = nm_runtime::sleep_for(Duration::from_millis(5));
+            nm_runtime::wait_for(wait, every, || Ok(pending.receive().context("ctl: receive")?.map(|r| *r.payload())))
+                .map_err(|_| {
+                    anyhow::anyhow!(
+                        "mesh {:?} ended, or its launcher stopped answering, before the move was done",
+                        args.mesh
+                    )
+                })
+        };
+        return wait_for_goal(&mut ask, &resp.motion, &goal, timeout);
+    }
     Ok(())
+}
+
+/// What `ctl move --wait` holds the move to.
+struct Goal<'a> {
+    to: &'a [f64],
+    tolerance: f64,
+    path_tolerance: Option<f64>,
+}
+
+/// Polls the launcher (its answer carries the move's progress) until every
+/// joint is within the goal tolerance after the move's end (Ok, printing the
+/// final errors), or a joint leaves its path (the reference is then brought
+/// to rest), the move is superseded, the mesh ends or `timeout` (s) passes.
+fn wait_for_goal(
+    ask: &mut dyn FnMut(CtlRequest, Duration) -> anyhow::Result<CtlResponse>,
+    ours: &ipc_types::MotionProgress,
+    goal: &Goal,
+    timeout: f64,
+) -> anyhow::Result<()> {
+    if !(goal.tolerance > 0.0 && goal.tolerance.is_finite()) {
+        bail!("--tolerance must be a positive distance, not {}", goal.tolerance);
+    }
+    if let Some(p) = goal.path_tolerance.filter(|p| !(*p > 0.0 && p.is_finite())) {
+        bail!("--path-tolerance must be a positive distance, not {p}");
+    }
+    let started = std::time::Instant::now();
+    loop {
+        let r = ask(CtlRequest::new(ctl_command::STATUS, 0), Duration::from_secs(3))?;
+        let m = &r.motion;
+        if (m.start_tick, m.end_tick) != (ours.start_tick, ours.end_tick) {
+            bail!(
+                "the move was replaced by another motion command (starting at tick {}) before it was done",
+                m.start_tick
+            );
+        }
+        let n = goal.to.len().min(m.joints as usize);
+        let worst = |v: &mut dyn Iterator<Item = f64>| {
+            v.enumerate().fold((0, 0.0f64), |(jw, ew), (j, e)| if e > ew || e.is_nan() { (j, e) } else { (jw, ew) })
+        };
+        if let Some(p) = goal.path_tolerance {
+            let (j, e) = worst(&mut m.path_error[..n].iter().copied());
+            if e > p || e.is_nan() {
+                let held = ask(CtlRequest::new(ctl_command::HOLD, 0), Duration::from_secs(10));
+                let held = match held {
+                    Ok(h) if h.ok != 0 => "the reference is brought to rest".to_string(),
+                    Ok(h) => format!("bringing the reference to rest was refused: {}", ipc_types::get_str(&h.message)),
+                    Err(e) => format!("bringing the reference to rest failed: {e}"),
+                };
+                bail!("joint {} left its path by {e:.4} (path tolerance {p}) by tick {}: {held}", j + 1, r.tick);
+            }
+        }
+        let errors: Vec<f64> = (0..n).map(|j| m.q[j] - goal.to[j]).collect();
+        let (j, e) = worst(&mut errors.iter().map(|e| e.abs()));
+        if r.tick >= m.end_tick && e <= goal.tolerance {
+            let shown: Vec<String> = errors.iter().map(|e| format!("{e:+.5}")).collect();
+            println!(
+                "reached at tick {} ({} ticks after the move's end): errors to the target [{}] (tolerance {})",
+                r.tick,
+                r.tick - m.end_tick,
+                shown.join(", "),
+                goal.tolerance
+            );
+            return Ok(());
+        }
+        if started.elapsed().as_secs_f64() > timeout {
+            bail!(
+                "timed out after {timeout} s at tick {} (the move ends at tick {}): joint {} is {e:.4} from its target \
+                 (tolerance {})",
+                r.tick,
+                m.end_tick,
+                j + 1,
+                goal.tolerance
+            );
+        }
+        std::thread::sleep(Duration::from_millis(20));
+    }
 }
 
 /// The request a command line asks for; a bad argument is refused here,
@@ -124,7 +233,7 @@ fn request(c: &CtlCommand) -> anyhow::Result<CtlRequest> {
         }
     };
     match c {
-        CtlCommand::Move { to, duration } => {
+        CtlCommand::Move { to, duration, .. } => {
             if to.len() > MAX_JOINTS || to.iter().any(|q| !q.is_finite()) {
                 bail!("--to: at most {MAX_JOINTS} finite positions, got {to:?}");
             }

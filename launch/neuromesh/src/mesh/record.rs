@@ -50,6 +50,9 @@ pub struct Recorder {
     below_bound: Vec<(f64, u64, u64)>,
     /// The controllers' statuses: counts, and runs as they begin and end.
     pub statuses: super::status::Statuses,
+    /// The last accepted motion command's progress (`ctl move --wait`): its
+    /// ticks, each joint's latest position and path error since it started.
+    motion: ipc_types::MotionProgress,
 }
 
 impl Recorder {
@@ -109,6 +112,7 @@ impl Recorder {
             ekf_max: vec![(f64::NAN, f64::NAN); n],
             below_bound: (0..n).map(|j| (launch.u0(j), 0, 0)).collect(),
             statuses: super::status::Statuses::new(n),
+            motion: ipc_types::MotionProgress { joints: n as u32, ..ipc_types::MotionProgress::NONE },
         })
     }
 
@@ -166,6 +170,11 @@ impl Recorder {
         for j in 0..self.n {
             let qd = self.trajectory.position(j, s.time).unwrap_or(f64::NAN);
             self.metrics[j].add(s.time, s.q[j] - qd, s.u[j]);
+            self.motion.q[j] = s.q[j];
+            if self.motion.end_tick > 0 && s.tick >= self.motion.start_tick {
+                // f64::max keeps the other operand when one is NaN.
+                self.motion.path_error[j] = self.motion.path_error[j].max((s.q[j] - qd).abs());
+            }
             self.misses[j] = s.misses[j];
             self.fallback_ticks[j] += u64::from(s.mode[j] != joint_mode::CONTROLLER);
             let r = &mut self.q_range[j];
@@ -207,10 +216,19 @@ impl Recorder {
 
     /// A motion command the reference generator accepted, applied to the
     /// reference the figures are taken against (the same function of the
-    /// same edit: the same reference, bit for bit).
-    pub fn apply(&mut self, edit: &nm_trajectory::Edit) -> Result<(), String> {
+    /// same edit: the same reference, bit for bit), from tick `start` to
+    /// `end`: its progress is counted from `start` ([`Recorder::motion`]).
+    pub fn apply(&mut self, edit: &nm_trajectory::Edit, start: u64, end: u64) -> Result<(), String> {
         self.trajectory = self.trajectory.with(edit, self.period, &self.limits)?.0;
+        let m = &mut self.motion;
+        (m.start_tick, m.end_tick) = (start, end.max(1));
+        m.path_error = [0.0; ipc_types::MAX_JOINTS];
         Ok(())
+    }
+
+    /// The last accepted motion command's progress.
+    pub fn motion(&self) -> ipc_types::MotionProgress {
+        self.motion
     }
 
     /// The control period, s.

@@ -226,6 +226,7 @@ impl Launcher<'_> {
             count,
             tick: self.rec.received.saturating_sub(1),
             processes,
+            motion: self.rec.motion(),
             message: ipc_types::put_str(message),
         }
     }
