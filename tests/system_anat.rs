@@ -425,9 +425,12 @@ fn a_slow_line_is_measured_at_start_up_and_never_left_to_the_bad_period_stop() {
             let run = json(&ended.out, "run.json");
             assert_eq!(run["ticks_received"].as_u64(), Some(1000), "{run}");
             let bad = bad_replies(&json(&ended.out, "results.json"));
-            // Quiet, a few stray periods; noisy, the VM's stalls spoil more;
-            // a timeout the line does not meet spoils them all.
-            let bound = if steal.quiet() { 25 } else { 500 };
+            // A relay 300 us slow leaves a reply 0.8 ms of margin: on a
+            // quiet machine a few percent of the periods miss it (9 and 41
+            // of 1000 seen, the second at 2.5 % steal: the relay's and the
+            // pty's own jitter); noisy, the VM's stalls spoil more. A
+            // timeout the line does not meet spoils them all.
+            let bound = if steal.quiet() { 100 } else { 500 };
             println!("relay + {us} us: ran; bad replies {bad:?} (bound {bound}; {})", steal.summary());
             assert!(
                 bad.iter().all(|&b| b <= bound),
