@@ -237,6 +237,48 @@ fn two_hosts_in_network_namespaces_match_one_host_and_ride_out_a_200_ms_link_cut
     for d in [&ea.out, &eb.out, &ra.out, &rb.out] {
         let _ = std::fs::remove_dir_all(d);
     }
+    // 4. The link cut for 2 s while the reference moves on: the remote
+    //    controller, back, rejoins its reference along a path from where
+    //    its joint is (docs/supervision.md, "Rejoin"), not by chasing the
+    //    gap: over the second after the hand-back, no faster than 1.5x the
+    //    reference's own peak speed over that second.
+    let rt = ["--clock", "realtime", "--duration", "10"];
+    let (mut a, b, _files) = start_two_hosts(Some(&ns), launch, "cut2", &rt, Duration::from_secs(120));
+    a.wait_line("running:");
+    std::thread::sleep(Duration::from_secs(2));
+    ns.link(false).unwrap();
+    std::thread::sleep(Duration::from_secs(2));
+    ns.link(true).unwrap();
+    let (ea, eb) = (a.wait(), b.wait());
+    assert!(ea.success, "host a failed\nstdout:\n{}\nstderr:\n{}", ea.stdout, ea.stderr);
+    assert!(eb.success, "host b failed\nstdout:\n{}\nstderr:\n{}", eb.stdout, eb.stderr);
+    let s = series(&ea.out, 2);
+    let away = longest_run(s.mode[1].iter().map(|&m| m != 0));
+    assert!(
+        away.len() as f64 * period >= 1.5,
+        "joint 2 off its controller for only {} ticks of the 2 s cut",
+        away.len()
+    );
+    let (back, second) = (away.end, (1.0 / period) as usize);
+    assert!(back + second < s.t.len(), "joint 2 came back at tick {back}, too late to watch a second of it");
+    let peak =
+        |q: &[f64]| q[back..back + second].windows(2).map(|w| ((w[1] - w[0]) / period).abs()).fold(0.0, f64::max);
+    let (joint, reference, gap) = (peak(&s.q[1]), peak(&s.qd[1]), s.err[1][back]);
+    eprintln!(
+        "2 s link cut: joint 2 off its controller {:.3} s, back {gap:+.3} rad from its reference; over the next second \
+         its peak speed {joint:.2} rad/s, the reference's {reference:.2} rad/s",
+        away.len() as f64 * period
+    );
+    assert!(gap.abs() > 0.3, "the reference moved on while joint 2 was away: a gap of {gap} rad tests nothing");
+    assert!(
+        joint <= 1.5 * reference,
+        "joint 2 rejoined at {joint:.2} rad/s, above 1.5x the reference's {reference:.2}"
+    );
+    let logs = [&ea.out, &eb.out].map(|d| std::fs::read_to_string(d.join("events.log")).unwrap_or_default());
+    assert!(logs.iter().any(|l| l.contains("rejoins its reference over")), "no rejoin event: {logs:?}");
+    for d in [&ea.out, &eb.out] {
+        let _ = std::fs::remove_dir_all(d);
+    }
 }
 
 #[test]

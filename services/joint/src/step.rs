@@ -137,6 +137,22 @@ impl Rejoin {
     }
 }
 
+/// Whether a joint back under its controller is off its reference by more
+/// than its law should close on its own: by more than the rejoin speed
+/// covers in [`REJOIN_ON_REFERENCE`] periods, or moving relative to it
+/// faster than the rejoin speed. (A path for a joint still on a moving
+/// reference starts with the stop of its own velocity: up to a centimetre
+/// off on the MuJoCo Panda's joint 1 after one missed deadline, 45x its
+/// MSE.)
+fn off_its_reference(state: &JointState, x1d: [f64; 3], speed: f64) -> bool {
+    let (gap, rel) = (state.q - x1d[0], state.dq - (x1d[1] - x1d[0]) / state.period);
+    !(gap.abs() <= speed * state.period * REJOIN_ON_REFERENCE && rel.abs() <= speed)
+}
+
+/// See [`off_its_reference`]: ten periods (25 mrad on the 2-DOF arm at its
+/// default rejoin speed, 1 rad/s; 10 mrad on the ANAT's modules).
+const REJOIN_ON_REFERENCE: f64 = 10.0;
+
 /// A controller plus what the process remembers between ticks.
 pub struct Stepper {
     controller: Box<dyn JointController + Send>,
@@ -245,8 +261,10 @@ impl Stepper {
             _ => false,
         };
         // Back after ticks another law had the joint: the way back to the
-        // reference is planned from where the joint is, not chased.
-        if rejoining && self.rejoin_speed > 0.0 {
+        // reference is planned from where the joint is, not chased — unless
+        // the joint is still on it (a missed deadline or two), where a path
+        // from its stop would only throw it off a moving reference.
+        if rejoining && self.rejoin_speed > 0.0 && off_its_reference(state, x1d, self.rejoin_speed) {
             self.rejoin = Rejoin::plan(state.tick, state.q, state.dq, x1d, state.period, self.rejoin_speed);
             self.rejoin_new = self.rejoin.is_some();
         }
@@ -384,6 +402,20 @@ mod tests {
         let r = Rejoin::plan(0, 0.001, 0.0, [0.0; 3], t, 0.5).unwrap();
         assert_eq!(r.duration, 2.0 * REJOIN_MIN_S);
         assert!(r.peak_speed < 0.05);
+    }
+
+    #[test]
+    fn a_joint_still_on_its_reference_after_a_missed_deadline_gets_no_path() {
+        let mut s = Stepper::new(build_controller(&launch(), 0).unwrap(), 1).with_rejoin(1.0);
+        for k in 0..10 {
+            s.step(&state(k, 0.0), [0.0; 3]);
+        }
+        // Two ticks missed, the joint 1 mrad off: its law closes that.
+        s.step(&state(12, 0.001), [0.0; 3]);
+        assert!(s.take_rejoin().is_none() && s.rejoin().is_none());
+        // 0.1 rad off: a path.
+        s.step(&state(20, 0.1), [0.0; 3]);
+        assert!(s.take_rejoin().is_some());
     }
 
     #[test]
