@@ -141,7 +141,7 @@ impl Rejoin {
 /// than its law should close on its own: by more than the rejoin speed
 /// covers in [`REJOIN_ON_REFERENCE`] periods, or moving relative to it
 /// faster than the rejoin speed. (A path for a joint still on a moving
-/// reference starts with the stop of its own velocity, about 0.04 v off
+/// reference starts with the stop of its own velocity, up to 0.025 v off
 /// it: a realtime MuJoCo Panda run with such paths after its missed
 /// deadlines ended with joint 1 at 45x its lockstep MSE.)
 fn off_its_reference(state: &JointState, x1d: [f64; 3], speed: f64) -> bool {
