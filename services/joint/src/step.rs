@@ -142,8 +142,7 @@ impl Rejoin {
 /// covers in [`REJOIN_ON_REFERENCE`] periods, or moving relative to it
 /// faster than the rejoin speed. (A path for a joint still on a moving
 /// reference starts with the stop of its own velocity, up to 0.025 v off
-/// it: a realtime MuJoCo Panda run with such paths after its missed
-/// deadlines ended with joint 1 at 45x its lockstep MSE.)
+/// it: more than a missed deadline or two moves it.)
 fn off_its_reference(state: &JointState, x1d: [f64; 3], speed: f64) -> bool {
     let (gap, rel) = (state.q - x1d[0], state.dq - (x1d[1] - x1d[0]) / state.period);
     !(gap.abs() <= speed * state.period * REJOIN_ON_REFERENCE && rel.abs() <= speed)
