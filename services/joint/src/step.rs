@@ -61,74 +61,131 @@ impl ReferenceRing {
 pub const REJOIN_MIN_S: f64 = 0.1;
 
 /// A joint's way back to its reference after ticks it was not controlled
-/// (docs/supervision.md, "Rejoin"). Two smooth pieces, blended:
+/// (docs/supervision.md, "Rejoin"): the reference plus an offset that
+/// starts at the joint's offset from it, in position and velocity, and
 ///
-/// * a stop from the measured state: a quintic from (q, dq, 0) to rest at
-///   `q + dq t_s / 2` over `t_s` ([`REJOIN_MIN_S`]), so the path starts at
-///   the joint's own position and velocity;
-/// * a blend from that stop into the reference, `(1 - σ) stop + σ ref`, σ
-///   the quintic smooth step over `duration`, chosen so that the blend's
-///   own speed, `σ' |ref - stop|`, peaks at the rejoin speed (1.875 |gap| /
-///   duration).
+/// * stops the offset's velocity over [`REJOIN_MIN_S`] (a quintic to rest
+///   relative to the reference): the joint takes up the reference's own
+///   velocity, with no step in either;
+/// * then shrinks the held offset to zero with the quintic smooth step σ
+///   over `duration`, chosen so that its speed, σ' |gap|, peaks at the
+///   rejoin speed (1.875 |gap| / duration);
+/// * inside the joint's range: the offset reference approaches the range
+///   less two limit margins smoothly (an exponential knee one margin wide,
+///   no step in position or velocity) instead of crossing it.
 ///
-/// The controller tracks the blended reference, so it never chases the gap
-/// itself: the joint's speed is at most its stop's, plus the reference's
-/// own, plus the rejoin speed. (A quintic offset added to the reference
-/// instead kept the joint's speed relative to the reference for the whole
-/// path and carried a joint held still away from a moving reference toward
-/// its limit.)
+/// So the joint's speed is at most its own at the start or the reference's,
+/// plus the rejoin speed. (Two earlier forms failed: an offset decaying over
+/// the whole path kept the joint's speed relative to the reference for all
+/// of it and carried a held joint away from a moving reference; a stop of
+/// the joint's absolute velocity blended into the reference made the blend
+/// up to 1.76x as fast as a moving reference — 8.6 rad/s on the 2-DOF elbow
+/// in kill/restart cycles against its reference's 4.5.)
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Rejoin {
     /// The tick the path starts at.
     pub from: u64,
-    /// How long the blend takes, s.
+    /// How long the path takes, s.
     pub duration: f64,
-    /// The blend's own peak speed, rad/s (or m/s): the rejoin speed, or less
-    /// for a gap the shortest blend closes slower.
+    /// The held offset's shrinking speed at its peak, rad/s (or m/s): the
+    /// rejoin speed, or less for a gap the shortest path closes slower.
     pub peak_speed: f64,
-    /// How far the stop ends from the reference at the start, rad (or m).
+    /// The offset held once its velocity is stopped, rad (or m).
     pub gap: f64,
     period: f64,
-    /// The stop: `q + dq s + c3 s^3 + c4 s^4 + c5 s^5` for s < REJOIN_MIN_S.
-    q: f64,
-    dq: f64,
+    /// The offset while its velocity stops: `d0 + v0 s + c3 s^3 + c4 s^4 + c5 s^5`, s < REJOIN_MIN_S.
+    d0: f64,
+    v0: f64,
     c: [f64; 3],
+    /// The range the offset reference keeps to, and the knee's width.
+    range: (f64, f64),
+    knee: f64,
 }
 
 impl Rejoin {
-    /// The path from the measured `q`, `dq` at `tick` into the reference
-    /// window `x1d` (positions at tick, tick+1, tick+2), its blend at most
-    /// `speed` (rad/s or m/s); None if not finite.
-    pub fn plan(tick: u64, q: f64, dq: f64, x1d: [f64; 3], period: f64, speed: f64) -> Option<Self> {
-        if !(q.is_finite() && dq.is_finite() && x1d[0].is_finite() && speed > 0.0 && period > 0.0) {
+    /// The path from the measured `q`, `dq` at `tick` onto the reference
+    /// window `x1d` (positions at tick, tick+1, tick+2), the offset shrinking
+    /// at most `speed` (rad/s or m/s), inside `range` with a knee `knee`
+    /// wide; None if not finite.
+    pub fn plan(
+        tick: u64,
+        (q, dq): (f64, f64),
+        x1d: [f64; 3],
+        period: f64,
+        speed: f64,
+        (range, knee): ((f64, f64), f64),
+    ) -> Option<Self> {
+        let d0 = q - x1d[0];
+        let v0 = dq - (x1d[1] - x1d[0]) / period;
+        if !(d0.is_finite() && v0.is_finite() && speed > 0.0 && period > 0.0) {
             return None;
         }
         let t = REJOIN_MIN_S;
-        // From (q, dq, 0) to (q + dq t / 2, 0, 0) over t.
-        let (d, v) = (dq * t / 2.0, dq);
+        // From (d0, v0, 0) to (d0 + v0 t / 2, 0, 0) over t.
+        let (d, v) = (v0 * t / 2.0, v0);
         let c = [
             (10.0 * d - 6.0 * v * t) / t.powi(3),
             (-15.0 * d + 8.0 * v * t) / t.powi(4),
             (6.0 * d - 3.0 * v * t) / t.powi(5),
         ];
-        let gap = x1d[0] - (q + d);
+        let gap = d0 + d;
         let duration = (1.875 * gap.abs() / speed).max(2.0 * REJOIN_MIN_S);
-        Some(Self { from: tick, duration, peak_speed: 1.875 * gap.abs() / duration, gap, period, q, dq, c })
+        let knee = if knee.is_finite() && knee > 0.0 { knee } else { 0.0 };
+        Some(Self {
+            from: tick,
+            duration,
+            peak_speed: 1.875 * gap.abs() / duration,
+            gap,
+            period,
+            d0,
+            v0,
+            c,
+            range,
+            knee,
+        })
     }
 
-    /// The stop's position `s` seconds into the path.
-    fn stop(&self, s: f64) -> f64 {
-        let s = s.min(REJOIN_MIN_S);
-        let c = &self.c;
-        self.q + s * (self.dq + s * s * (c[0] + s * (c[1] + s * c[2])))
-    }
-
-    /// The blended reference at `tick`, whose reference is `x`.
-    pub fn blend(&self, tick: u64, x: f64) -> f64 {
-        let s = tick.saturating_sub(self.from) as f64 * self.period;
+    /// The offset `s` seconds into the path.
+    fn offset(&self, s: f64) -> f64 {
         let u = (s / self.duration).clamp(0.0, 1.0);
         let sigma = u * u * u * (10.0 + u * (-15.0 + 6.0 * u));
-        (1.0 - sigma) * self.stop(s) + sigma * x
+        let s = s.min(REJOIN_MIN_S);
+        let c = &self.c;
+        let held = self.d0 + s * (self.v0 + s * s * (c[0] + s * (c[1] + s * c[2])));
+        (1.0 - sigma) * held
+    }
+
+    /// `y` kept inside the range: unchanged up to a knee short of either
+    /// end, then approaching the end exponentially (continuous in value and
+    /// slope). A reference already past the knee is left as it is.
+    fn inside(&self, y: f64, x: f64) -> f64 {
+        let ((lo, hi), w) = (self.range, self.knee);
+        if !(w > 0.0 && lo.is_finite() && hi.is_finite() && hi - lo > 2.0 * w) {
+            return y;
+        }
+        if y > x && y > hi - w {
+            let start = (hi - w).max(x);
+            let room = hi - start;
+            if room <= 0.0 {
+                return y.min(x.max(hi));
+            }
+            start + room * (1.0 - (-(y - start) / room).exp())
+        } else if y < x && y < lo + w {
+            let start = (lo + w).min(x);
+            let room = start - lo;
+            if room <= 0.0 {
+                return y.max(x.min(lo));
+            }
+            start - room * (1.0 - (-(start - y) / room).exp())
+        } else {
+            y
+        }
+    }
+
+    /// The reference to track at `tick`, whose reference is `x`.
+    pub fn blend(&self, tick: u64, x: f64) -> f64 {
+        let y = x + self.offset(tick.saturating_sub(self.from) as f64 * self.period);
+        self.inside(y, x)
     }
 
     /// Whether the path is over by `tick` (the reference itself from then on).
@@ -167,6 +224,8 @@ pub struct Stepper {
     last_u: f64,
     /// The rejoin speed, rad/s (0: off; [`Stepper::with_rejoin`]).
     rejoin_speed: f64,
+    /// The range rejoin paths keep to, and their knee ([`Stepper::with_rejoin_range`]).
+    rejoin_range: ((f64, f64), f64),
     /// The rejoin path being followed, if any.
     rejoin: Option<Rejoin>,
     /// A rejoin planned and not yet told ([`Stepper::take_rejoin`]).
@@ -184,6 +243,7 @@ impl Stepper {
             stale: 0,
             last_u: 0.0,
             rejoin_speed: 0.0,
+            rejoin_range: ((f64::NEG_INFINITY, f64::INFINITY), 0.0),
             rejoin: None,
             rejoin_new: false,
         }
@@ -195,6 +255,13 @@ impl Stepper {
     /// faster or slower than the reference.
     pub fn with_rejoin(mut self, speed: f64) -> Self {
         self.rejoin_speed = if speed.is_finite() && speed > 0.0 { speed } else { 0.0 };
+        self
+    }
+
+    /// The range a rejoin path keeps to (the robot file's, less two limit
+    /// margins: inside the gateway's limits by one) and its knee's width.
+    pub fn with_rejoin_range(mut self, range: (f64, f64), knee: f64) -> Self {
+        self.rejoin_range = (range, knee);
         self
     }
 
@@ -264,7 +331,8 @@ impl Stepper {
         // the joint is still on it (a missed deadline or two), where a path
         // from its stop would only throw it off a moving reference.
         if rejoining && self.rejoin_speed > 0.0 && off_its_reference(state, x1d, self.rejoin_speed) {
-            self.rejoin = Rejoin::plan(state.tick, state.q, state.dq, x1d, state.period, self.rejoin_speed);
+            let (q, speed, range) = ((state.q, state.dq), self.rejoin_speed, self.rejoin_range);
+            self.rejoin = Rejoin::plan(state.tick, q, x1d, state.period, speed, range);
             self.rejoin_new = self.rejoin.is_some();
         }
         let x1d = match self.rejoin {
@@ -386,7 +454,7 @@ mod tests {
         let t = 0.0025;
         // Held still 3.6 rad above a reference at rest at 0; then moving at 0.4 rad/s.
         for dq in [0.0, 0.4] {
-            let r = Rejoin::plan(100, 3.6, dq, [0.0; 3], t, 0.5).unwrap();
+            let r = Rejoin::plan(100, (3.6, dq), [0.0; 3], t, 0.5, NO_RANGE).unwrap();
             assert!((r.duration - 1.875 * 3.6 / 0.5).abs() < 0.1, "{r:?}");
             assert!((r.blend(100, 0.0) - 3.6).abs() < 1e-12, "starts where the joint is");
             let v0 = (r.blend(101, 0.0) - r.blend(100, 0.0)) / t;
@@ -398,9 +466,34 @@ mod tests {
             assert!(path[ticks as usize].abs() < 1e-9 && r.done(100 + ticks), "ends on the reference");
         }
         // A gap the shortest blend closes: no faster than needed.
-        let r = Rejoin::plan(0, 0.001, 0.0, [0.0; 3], t, 0.5).unwrap();
+        let r = Rejoin::plan(0, (0.001, 0.0), [0.0; 3], t, 0.5, NO_RANGE).unwrap();
         assert_eq!(r.duration, 2.0 * REJOIN_MIN_S);
         assert!(r.peak_speed < 0.05);
+    }
+
+    const NO_RANGE: ((f64, f64), f64) = ((f64::NEG_INFINITY, f64::INFINITY), 0.0);
+
+    #[test]
+    fn a_held_joint_takes_up_its_moving_references_speed_and_keeps_inside_its_range() {
+        let t = 0.0025;
+        // Held still 3.0 rad above a reference at 0 moving up at 1.35 rad/s
+        // (a sine of amplitude 3.2, inside the range); the range's top at 3.5
+        // (knee 0.05).
+        let v_ref = 1.35;
+        let x = |k: u64| 3.2 * (v_ref / 3.2 * t * k as f64).sin();
+        let r = Rejoin::plan(0, (3.0, 0.0), [x(0), x(1), x(2)], t, 1.0, ((-3.5, 3.5), 0.05)).unwrap();
+        let path: Vec<f64> = (0..=(r.duration / t) as u64 + 4).map(|k| r.blend(k, x(k))).collect();
+        assert!((path[0] - 3.0).abs() < 1e-12, "starts where the joint is");
+        let speeds: Vec<f64> = path.windows(2).map(|w| (w[1] - w[0]) / t).collect();
+        assert!(speeds[0].abs() < 0.05, "starts at the joint's own velocity, 0: {}", speeds[0]);
+        let peak = speeds.iter().fold(0.0f64, |m, v| m.max(v.abs()));
+        assert!(peak <= v_ref + 1.0 + 1e-3, "peak {peak}: the reference's speed plus the rejoin speed at most");
+        let top = path.iter().fold(f64::MIN, |m, &y| m.max(y));
+        assert!(top < 3.5, "the path stays inside the range: {top}");
+        let k_end = (r.duration / t).ceil() as usize;
+        assert!((path[k_end] - x(k_end as u64)).abs() < 1e-9, "ends on the reference");
+        // No step in the slope where the knee begins.
+        assert!(speeds.windows(2).all(|w| (w[1] - w[0]).abs() < 0.5), "the path's velocity jumps");
     }
 
     #[test]
@@ -427,7 +520,7 @@ mod tests {
         s.step(&state(800, 2.0), [0.0; 3]);
         let r = s.take_rejoin().expect("a path after the gap");
         assert!(s.take_rejoin().is_none(), "told once");
-        assert_eq!((r.from, r.gap), (800, -2.0));
+        assert_eq!((r.from, r.gap), (800, 2.0));
         let end = 800 + (r.duration / 0.0025).ceil() as u64;
         for k in 801..end {
             s.step(&state(k, 2.0), [0.0; 3]);

@@ -71,7 +71,7 @@ pub struct SuperviseSection {
     /// files cross their robot files' velocity limits in their start-up (up
     /// to 2.2x, the ANAT), after a hand-back to a controller whose reference
     /// moved on (10.2 rad/s on the 2-DOF elbow, whose limit is 10, before
-    /// the rejoin path, `rejoin_speed`) and, on the serial ANAT, in the
+    /// the rejoin path, `rejoin_speed`; 5.6 with it) and, on the serial ANAT, in the
     /// decoder's velocity after corrupted replies (docs/supervision.md).
     #[serde(default)]
     pub velocity_trip: f64,
