@@ -153,8 +153,8 @@ fn move_follow_and_hold_reach_rest_smoothly_and_a_move_beyond_a_limit_is_refused
     let _ = std::fs::remove_dir_all(&e.out);
 }
 
-/// `ctl move --wait`: exit 0 once every joint is within the goal tolerance
-/// after the move's end, with the final errors; non-zero, naming the joint,
+/// `ctl move --wait` (and `follow --wait`): exit 0 once every joint is
+/// within the goal tolerance after the motion's end, with the final errors; non-zero, naming the joint,
 /// when one leaves its path (a controller stopped: its joint held on its
 /// brake while the reference moves on), the reference then brought to
 /// rest; non-zero at the timeout.
@@ -199,7 +199,13 @@ fn move_wait_returns_at_the_goal_and_fails_naming_the_joint_on_a_broken_path_or_
     assert!(!ok, "a path broken by 0.05 rad must fail: {said}");
     assert!(said.contains("joint 2 left its path by") && said.contains("(path tolerance 0.05)"), "{said}");
     assert!(said.contains("the reference is brought to rest"), "{said}");
-    // 3. A timeout shorter than the move.
+    // 3. follow --wait: the file's last row is the target.
+    let csv = std::env::temp_dir().join(unique_mesh("wait-follow")).with_extension("csv");
+    std::fs::write(&csv, "t,q1,q2\n0.0,0.2,-0.2\n1.0,0.4,0.1\n").unwrap();
+    let (ok, said) = ctl(&mesh, &["follow", csv.to_str().unwrap(), "--blend", "0.5", "--wait", "--tolerance", "0.01"]);
+    let _ = std::fs::remove_file(&csv);
+    assert!(ok && said.contains("errors to the target ["), "follow --wait: {said}");
+    // 4. A timeout shorter than the move.
     let (ok, said) = ctl(&mesh, &["move", "--to", "0,0", "--duration", "2", "--wait", "--timeout", "0.5"]);
     assert!(!ok && said.contains("timed out after 0.5 s") && said.contains("from its target"), "{said}");
     let (ok, said) = ctl(&mesh, &["stop"]);

@@ -39,23 +39,8 @@ pub enum CtlCommand {
         /// How long the move takes, s.
         #[arg(long)]
         duration: f64,
-        /// Return only when the move is done: exit 0 once every joint is
-        /// within --tolerance of its target after the move's end (printing
-        /// the final errors), non-zero at --timeout or when a joint leaves
-        /// its path by more than --path-tolerance (naming it).
-        #[arg(long)]
-        wait: bool,
-        /// With --wait: how close to its target every joint must come, rad (or m).
-        #[arg(long, default_value_t = 0.01, requires = "wait")]
-        tolerance: f64,
-        /// With --wait: give up this long after the command was sent, s (default: the move's duration + 5 s).
-        #[arg(long, requires = "wait")]
-        timeout: Option<f64>,
-        /// With --wait: the largest |position - reference| a joint may have
-        /// during the move, rad (or m); past it the reference is brought to
-        /// rest (`ctl hold`) and ctl exits non-zero (default: no path tolerance).
-        #[arg(long, requires = "wait")]
-        path_tolerance: Option<f64>,
+        #[command(flatten)]
+        wait: WaitArgs,
     },
     /// Follow a waypoint file (columns t,q1,…,qn, optionally dq1,…,dqn, as
     /// `[reference] file` takes): a smooth blend from where the reference is
@@ -66,6 +51,8 @@ pub enum CtlCommand {
         /// How long the blend to the first row takes, s.
         #[arg(long, default_value_t = 1.0)]
         blend: f64,
+        #[command(flatten)]
+        wait: WaitArgs,
     },
     /// Bring the reference smoothly to rest (from its current velocity and acceleration).
     Hold {
@@ -83,6 +70,30 @@ pub enum CtlCommand {
         #[arg(allow_hyphen_values = true)]
         value: f64,
     },
+}
+
+/// `--wait` and its tolerances, for `move` and `follow`.
+#[derive(Debug, Clone, clap::Args)]
+pub struct WaitArgs {
+    /// Return only when the motion is done: exit 0 once every joint is
+    /// within --tolerance of its target (the move's, or the file's last
+    /// row) after the motion's end, printing the final errors; non-zero at
+    /// --timeout or when a joint leaves its path by more than
+    /// --path-tolerance, naming it.
+    #[arg(long)]
+    pub wait: bool,
+    /// With --wait: how close to its target every joint must come, rad (or m).
+    #[arg(long, default_value_t = 0.01, requires = "wait")]
+    pub tolerance: f64,
+    /// With --wait: give up this long after the command was sent, s
+    /// (default: the motion's own duration + 5 s).
+    #[arg(long, requires = "wait")]
+    pub timeout: Option<f64>,
+    /// With --wait: the largest |position - reference| a joint may have
+    /// during the motion, rad (or m); past it the reference is brought to
+    /// rest (`ctl hold`) and ctl exits non-zero (default: no path tolerance).
+    #[arg(long, requires = "wait")]
+    pub path_tolerance: Option<f64>,
 }
 
 pub fn ctl(args: &CtlArgs) -> anyhow::Result<()> {
@@ -117,9 +128,18 @@ pub fn ctl(args: &CtlArgs) -> anyhow::Result<()> {
     if !message.is_empty() {
         println!("{message}");
     }
-    if let CtlCommand::Move { to, duration, wait: true, tolerance, timeout, path_tolerance } = &args.command {
-        let goal = Goal { to, tolerance: *tolerance, path_tolerance: *path_tolerance };
-        let timeout = timeout.unwrap_or(duration + 5.0);
+    // The target and the motion's own duration, for --wait.
+    let waited = match &args.command {
+        CtlCommand::Move { to, duration, wait } if wait.wait => Some((to.clone(), *duration, wait)),
+        CtlCommand::Follow { file, blend, wait } if wait.wait => {
+            let (to, length) = last_row(file, resp.motion.joints as usize)?;
+            Some((to, blend + length, wait))
+        }
+        _ => None,
+    };
+    if let Some((to, duration, w)) = waited {
+        let goal = Goal { to: &to, tolerance: w.tolerance, path_tolerance: w.path_tolerance };
+        let timeout = w.timeout.unwrap_or(duration + 5.0);
         let mut ask = |r: CtlRequest, wait: Duration| -> anyhow::Result<CtlResponse> {
             let pending = client.send_copy(r).context("ctl: send")?;
             let every = nm_runtime::sleep_for(Duration::from_millis(5));
@@ -134,6 +154,19 @@ pub fn ctl(args: &CtlArgs) -> anyhow::Result<()> {
         return wait_for_goal(&mut ask, &resp.motion, &goal, timeout);
     }
     Ok(())
+}
+
+/// A waypoint file's last row (the target of `follow --wait`) and its
+/// time after the first row, s.
+fn last_row(file: &std::path::Path, joints: usize) -> anyhow::Result<(Vec<f64>, f64)> {
+    let text = std::fs::read_to_string(file).with_context(|| format!("cannot read {}", file.display()))?;
+    let (rows, _) = nm_config::parse_csv(&text, joints)
+        .map_err(|(line, why)| anyhow::anyhow!("{}: line {line}: {why}", file.display()))?;
+    let (first, last) = match (rows.first(), rows.last()) {
+        (Some(f), Some(l)) => (f, l),
+        _ => bail!("{}: no rows", file.display()),
+    };
+    Ok((last.q.clone(), last.t - first.t))
 }
 
 /// What `ctl move --wait` holds the move to.
@@ -242,7 +275,7 @@ fn request(c: &CtlCommand) -> anyhow::Result<CtlRequest> {
             r.motion.duration = positive(*duration)?;
         }
         CtlCommand::Hold { duration: Some(d) } => r.motion.duration = positive(*d)?,
-        CtlCommand::Follow { file, blend } => {
+        CtlCommand::Follow { file, blend, .. } => {
             r.motion.duration = positive(*blend).context("--blend")?;
             // The reference generator reads it: give it the whole path.
             let path = std::fs::canonicalize(file).with_context(|| format!("cannot read {}", file.display()))?;
