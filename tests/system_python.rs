@@ -205,6 +205,62 @@ fn the_python_example_sees_every_tick_of_a_live_mesh_and_moves_it() {
     let _ = std::fs::remove_dir_all(&e.out);
 }
 
+/// examples/python/move_and_wait.py, `ctl move --wait` from Python: a move
+/// reached (exit 0, the final errors), and one whose path a stopped
+/// controller breaks (exit 1, the joint named, the reference held).
+#[test]
+fn the_python_example_waits_for_a_move_and_names_the_joint_that_breaks_its_path() {
+    let test = "the_python_example_waits_for_a_move_and_names_the_joint_that_breaks_its_path";
+    let Some(_) = python(test) else {
+        return;
+    };
+    let _slot = realtime_slot();
+    let mut run = MeshRun::start(
+        "launch/two_dof.toml",
+        "py-wait",
+        &["--clock", "realtime", "--duration", "0"],
+        Duration::from_secs(120),
+    );
+    run.wait_line("running:");
+    let mesh = run.mesh.clone();
+    let wait = move |mesh: &str, extra: &[&str]| {
+        let mut py = python(test).unwrap();
+        let o = py.args(["examples/python/move_and_wait.py", "--mesh", mesh]).args(extra).output().unwrap();
+        let said = String::from_utf8_lossy(&o.stdout).to_string();
+        let report: serde_json::Value = serde_json::from_str(said.lines().last().unwrap_or("null"))
+            .unwrap_or_else(|_| panic!("no JSON line:\n{said}\n{}", String::from_utf8_lossy(&o.stderr)));
+        (o.status.success(), report)
+    };
+    let (ok, report) = wait(&mesh, &["--to", "0.5,-0.3", "--duration", "1", "--tolerance", "0.01"]);
+    eprintln!("{report}");
+    assert!(ok && report["outcome"] == "reached", "{report}");
+    assert!(report["errors"].as_array().unwrap().iter().all(|e| e.as_f64().unwrap().abs() <= 0.01), "{report}");
+    let (ok, status) = ctl(&mesh, &["status"]);
+    assert!(ok, "{status}");
+    let pid: u32 = status
+        .lines()
+        .find(|l| l.starts_with("joint 2"))
+        .and_then(|l| l.split_whitespace().nth(3)?.parse().ok())
+        .unwrap_or_else(|| panic!("no pid of joint 2 in {status}"));
+    let m = mesh.clone();
+    let waiter =
+        std::thread::spawn(move || wait(&m, &["--to=-0.5,0.8", "--duration", "2", "--path-tolerance", "0.05"]));
+    std::thread::sleep(Duration::from_millis(600));
+    signal(pid, libc::SIGSTOP);
+    let (ok, report) = waiter.join().unwrap();
+    signal(pid, libc::SIGCONT);
+    eprintln!("{report}");
+    assert!(!ok && report["outcome"] == "path broken", "{report}");
+    assert_eq!(report["joint"].as_u64(), Some(2), "{report}");
+    assert_eq!(report["held"].as_bool(), Some(true), "{report}");
+    let (ok, stop) = ctl(&mesh, &["stop"]);
+    assert!(ok, "{stop}");
+    let e = run.wait();
+    assert!(e.success, "stdout:\n{}\nstderr:\n{}", e.stdout, e.stderr);
+    assert_eq!(ipc_types::mesh::count_mesh_files(&mesh), 0, "the run left shared-memory files");
+    let _ = std::fs::remove_dir_all(&e.out);
+}
+
 /// `PATH=<python's bin>:$PATH` for a launcher whose outside plant runs
 /// `python3` (launch/panda_mujoco.toml): the Python of [`python`], which
 /// must also import MuJoCo. None when opted out.
