@@ -181,13 +181,7 @@ fn move_wait_returns_at_the_goal_and_fails_naming_the_joint_on_a_broken_path_or_
         .unwrap_or_else(|| panic!("no final errors in {said}"));
     assert!(errors.len() == 2 && errors.iter().all(|e: &f64| e.abs() <= 0.01), "{said}");
     // 2. A broken path: joint 2's controller stopped mid-move.
-    let (ok, status) = ctl(&mesh, &["status"]);
-    assert!(ok, "{status}");
-    let pid: u32 = status
-        .lines()
-        .find(|l| l.starts_with("joint 2"))
-        .and_then(|l| l.split_whitespace().nth(3)?.parse().ok())
-        .unwrap_or_else(|| panic!("no pid of joint 2 in {status}"));
+    let pid = joint_pid(&mesh, 2);
     let waiter = std::thread::spawn({
         let mesh = mesh.clone();
         move || ctl(&mesh, &["move", "--to", "-0.5,0.8", "--duration", "2", "--wait", "--path-tolerance", "0.05"])

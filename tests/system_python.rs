@@ -235,13 +235,7 @@ fn the_python_example_waits_for_a_move_and_names_the_joint_that_breaks_its_path(
     eprintln!("{report}");
     assert!(ok && report["outcome"] == "reached", "{report}");
     assert!(report["errors"].as_array().unwrap().iter().all(|e| e.as_f64().unwrap().abs() <= 0.01), "{report}");
-    let (ok, status) = ctl(&mesh, &["status"]);
-    assert!(ok, "{status}");
-    let pid: u32 = status
-        .lines()
-        .find(|l| l.starts_with("joint 2"))
-        .and_then(|l| l.split_whitespace().nth(3)?.parse().ok())
-        .unwrap_or_else(|| panic!("no pid of joint 2 in {status}"));
+    let pid = joint_pid(&mesh, 2);
     let m = mesh.clone();
     let waiter =
         std::thread::spawn(move || wait(&m, &["--to=-0.5,0.8", "--duration", "2", "--path-tolerance", "0.05"]));

@@ -61,12 +61,7 @@ def main():
 
     iox2.set_log_level_from_env_or(iox2.LogLevel.Warn)
     node = nm.open_mesh(a.mesh, iox2)
-    control = (
-        node.service_builder(iox2.ServiceName.new(nm.service_name(a.mesh, "mesh/control")))
-        .request_response(nm.CtlRequest, nm.CtlResponse)
-        .open()
-    )
-    client = control.client_builder().create()
+    client = nm.control_client(node, a.mesh, iox2)
 
     def finish(outcome, **extra):
         print(json.dumps({"outcome": outcome, **extra}), flush=True)

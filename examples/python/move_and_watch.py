@@ -49,12 +49,7 @@ def main():
         .open()
     )
     sub = plant.subscriber_builder().buffer_size(1024).create()
-    control = (
-        node.service_builder(iox2.ServiceName.new(nm.service_name(a.mesh, "mesh/control")))
-        .request_response(nm.CtlRequest, nm.CtlResponse)
-        .open()
-    )
-    client = control.client_builder().create()
+    client = nm.control_client(node, a.mesh, iox2)
 
     received, gaps, last_tick, last = 0, 0, None, None
     pending, answer, end_time = None, None, None

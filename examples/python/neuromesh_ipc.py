@@ -260,6 +260,16 @@ def open_mesh(mesh, iox2, node_name=None, signals=True):
     return builder.create(iox2.ServiceType.Ipc)
 
 
+def control_client(node, mesh, iox2):
+    """A client of the mesh's control service (`mesh/control`, what `neuromesh ctl` talks to)."""
+    service = (
+        node.service_builder(iox2.ServiceName.new(service_name(mesh, "mesh/control")))
+        .request_response(CtlRequest, CtlResponse)
+        .open()
+    )
+    return service.client_builder().create()
+
+
 def layout():
     """Size, alignment, field offsets and type name of every mirrored payload."""
     out = {}

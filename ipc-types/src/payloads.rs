@@ -326,6 +326,16 @@ pub mod event_kind {
     /// takes, s; detail: its offset's peak speed, mrad/s or mm/s).
     /// Published by the controller.
     pub const REJOIN: u32 = 15;
+
+    /// A [`REJOIN`] event (its path's duration, s; its offset's peak speed,
+    /// the event's detail in thousandths), for logs.
+    pub fn rejoin_text(duration: f64, peak_milli: u32) -> String {
+        format!(
+            "back under its controller: rejoins its reference over {duration:.2} s, at most {:.3} rad/s off \
+             the reference's own speed",
+            peak_milli as f64 * 1e-3
+        )
+    }
 }
 
 /// Codes of [`event_kind::LIMIT_CROSSED`] events: which limit.
@@ -345,16 +355,6 @@ pub mod limit {
             VELOCITY => "velocity limit",
             _ => "unknown limit",
         }
-    }
-
-    /// A rejoin event (its path's duration, s; its offset's peak speed, the
-    /// event's detail in thousandths), for logs.
-    pub fn rejoin(duration: f64, peak_milli: u32) -> String {
-        format!(
-            "back under its controller: rejoins its reference over {duration:.2} s, at most {:.3} rad/s off \
-             the reference's own speed",
-            peak_milli as f64 * 1e-3
-        )
     }
 
     /// A crossing event (code, by how much), for logs: a position limit not

@@ -187,6 +187,18 @@ pub fn ctl(mesh: &str, args: &[&str]) -> (bool, String) {
     (o.status.success(), format!("{}{}", String::from_utf8_lossy(&o.stdout), String::from_utf8_lossy(&o.stderr)))
 }
 
+/// The pid of joint `joint`'s controller in a running mesh, from `ctl status`.
+#[allow(dead_code)] // not every test binary uses every helper
+pub fn joint_pid(mesh: &str, joint: u32) -> u32 {
+    let (ok, status) = ctl(mesh, &["status"]);
+    assert!(ok, "{status}");
+    status
+        .lines()
+        .find(|l| l.starts_with(&format!("joint {joint} ")))
+        .and_then(|l| l.split_whitespace().nth(3)?.parse().ok())
+        .unwrap_or_else(|| panic!("no pid of joint {joint} in {status}"))
+}
+
 /// Send `sig` to process `pid` (a test's own mesh process).
 #[allow(dead_code)] // not every test binary uses every helper
 pub fn signal(pid: u32, sig: libc::c_int) {

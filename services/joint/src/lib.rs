@@ -104,10 +104,12 @@ pub fn run(args: &Args) -> anyhow::Result<()> {
     // tick's wake-up (seen: every run's tick 0 waited the 100 ms timeout).
     let seen = ports.tick_sequence();
     let _announcement = mesh.announce(process_kind::JOINT, args.joint)?;
-    let link = &launch.robot().link[j - 1];
-    let (rejoin, m) = (launch.supervise.rejoin_speed * link.velocity_limit, launch.supervise.limit_margin);
-    let range = (link.position_limits[0] + 2.0 * m, link.position_limits[1] - 2.0 * m);
-    let stepper = Stepper::new(controller, args.joint).with_rejoin(rejoin).with_rejoin_range(range, m);
+    let rejoin = step::RejoinConfig {
+        speed: launch.supervise.rejoin_speed * launch.robot().link[j - 1].velocity_limit,
+        range: launch.range_inside(j - 1, 2.0),
+        knee: launch.supervise.limit_margin,
+    };
+    let stepper = Stepper::new(controller, args.joint).with_rejoin(rejoin);
     let result = serve(&ports, seen, refs, stepper, writer.map(|w| (w, every)), reference_wait(&launch));
     knobs.leave();
     result

@@ -60,6 +60,35 @@ impl ReferenceRing {
 /// (one missed deadline) returns over this, not in one period.
 pub const REJOIN_MIN_S: f64 = 0.1;
 
+/// How a joint rejoins its reference ([`Stepper::with_rejoin`]).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct RejoinConfig {
+    /// The held offset's peak shrinking speed, rad/s or m/s (0: no path, the law chases the gap).
+    pub speed: f64,
+    /// The range the offset reference keeps to (the robot file's less two
+    /// limit margins: inside the gateway's limits by one), and the width of
+    /// the knee it bends into before either end (0: no range).
+    pub range: (f64, f64),
+    pub knee: f64,
+}
+
+impl RejoinConfig {
+    /// No path: the law chases the gap.
+    pub const OFF: Self = Self { speed: 0.0, range: (f64::NEG_INFINITY, f64::INFINITY), knee: 0.0 };
+
+    /// At `speed`, with no range.
+    pub fn speed(speed: f64) -> Self {
+        Self { speed, ..Self::OFF }
+    }
+}
+
+/// The joint's offset from its reference window `x1d` (positions at tick,
+/// tick+1, tick+2): in position, and in velocity (the reference's by its
+/// forward difference over `period`).
+fn offset_from(q: f64, dq: f64, x1d: [f64; 3], period: f64) -> (f64, f64) {
+    (q - x1d[0], dq - (x1d[1] - x1d[0]) / period)
+}
+
 /// A joint's way back to its reference after ticks it was not controlled
 /// (docs/supervision.md, "Rejoin"): the reference plus an offset that
 /// starts at the joint's offset from it, in position and velocity, and
@@ -104,19 +133,11 @@ pub struct Rejoin {
 
 impl Rejoin {
     /// The path from the measured `q`, `dq` at `tick` onto the reference
-    /// window `x1d` (positions at tick, tick+1, tick+2), the offset shrinking
-    /// at most `speed` (rad/s or m/s), inside `range` with a knee `knee`
-    /// wide; None if not finite.
-    pub fn plan(
-        tick: u64,
-        (q, dq): (f64, f64),
-        x1d: [f64; 3],
-        period: f64,
-        speed: f64,
-        (range, knee): ((f64, f64), f64),
-    ) -> Option<Self> {
-        let d0 = q - x1d[0];
-        let v0 = dq - (x1d[1] - x1d[0]) / period;
+    /// window `x1d` (positions at tick, tick+1, tick+2) as `cfg` says; None
+    /// if not finite or `cfg` is off.
+    pub fn plan(tick: u64, (q, dq): (f64, f64), x1d: [f64; 3], period: f64, cfg: RejoinConfig) -> Option<Self> {
+        let (d0, v0) = offset_from(q, dq, x1d, period);
+        let RejoinConfig { speed, range, knee } = cfg;
         if !(d0.is_finite() && v0.is_finite() && speed > 0.0 && period > 0.0) {
             return None;
         }
@@ -201,7 +222,7 @@ impl Rejoin {
 /// reference starts with the stop of its own velocity, up to 0.025 v off
 /// it: more than a missed deadline or two moves it.)
 fn off_its_reference(state: &JointState, x1d: [f64; 3], speed: f64) -> bool {
-    let (gap, rel) = (state.q - x1d[0], state.dq - (x1d[1] - x1d[0]) / state.period);
+    let (gap, rel) = offset_from(state.q, state.dq, x1d, state.period);
     !(gap.abs() <= speed * state.period * REJOIN_ON_REFERENCE && rel.abs() <= speed)
 }
 
@@ -222,10 +243,8 @@ pub struct Stepper {
     pub stale: u64,
     /// The last torque sent (what a tick without a reference holds).
     last_u: f64,
-    /// The rejoin speed, rad/s (0: off; [`Stepper::with_rejoin`]).
-    rejoin_speed: f64,
-    /// The range rejoin paths keep to, and their knee ([`Stepper::with_rejoin_range`]).
-    rejoin_range: ((f64, f64), f64),
+    /// How the joint rejoins its reference ([`Stepper::with_rejoin`]).
+    rejoin_cfg: RejoinConfig,
     /// The rejoin path being followed, if any.
     rejoin: Option<Rejoin>,
     /// A rejoin planned and not yet told ([`Stepper::take_rejoin`]).
@@ -242,8 +261,7 @@ impl Stepper {
             last_stale: false,
             stale: 0,
             last_u: 0.0,
-            rejoin_speed: 0.0,
-            rejoin_range: ((f64::NEG_INFINITY, f64::INFINITY), 0.0),
+            rejoin_cfg: RejoinConfig::OFF,
             rejoin: None,
             rejoin_new: false,
         }
@@ -251,17 +269,11 @@ impl Stepper {
 
     /// After ticks it did not control (skipped, or before a restart into a
     /// running mesh), the joint rejoins its reference along a [`Rejoin`]
-    /// path at most `speed` (rad/s or m/s; 0: off, the law chases the gap)
-    /// faster or slower than the reference.
-    pub fn with_rejoin(mut self, speed: f64) -> Self {
-        self.rejoin_speed = if speed.is_finite() && speed > 0.0 { speed } else { 0.0 };
-        self
-    }
-
-    /// The range a rejoin path keeps to (the robot file's, less two limit
-    /// margins: inside the gateway's limits by one) and its knee's width.
-    pub fn with_rejoin_range(mut self, range: (f64, f64), knee: f64) -> Self {
-        self.rejoin_range = (range, knee);
+    /// path as `cfg` says (a speed that is not finite and > 0: off, the law
+    /// chases the gap).
+    pub fn with_rejoin(mut self, cfg: RejoinConfig) -> Self {
+        let on = cfg.speed.is_finite() && cfg.speed > 0.0;
+        self.rejoin_cfg = if on { cfg } else { RejoinConfig::OFF };
         self
     }
 
@@ -330,9 +342,9 @@ impl Stepper {
         // reference is planned from where the joint is, not chased — unless
         // the joint is still on it (a missed deadline or two), where a path
         // from its stop would only throw it off a moving reference.
-        if rejoining && self.rejoin_speed > 0.0 && off_its_reference(state, x1d, self.rejoin_speed) {
-            let (q, speed, range) = ((state.q, state.dq), self.rejoin_speed, self.rejoin_range);
-            self.rejoin = Rejoin::plan(state.tick, q, x1d, state.period, speed, range);
+        let cfg = self.rejoin_cfg;
+        if rejoining && cfg.speed > 0.0 && off_its_reference(state, x1d, cfg.speed) {
+            self.rejoin = Rejoin::plan(state.tick, (state.q, state.dq), x1d, state.period, cfg);
             self.rejoin_new = self.rejoin.is_some();
         }
         let x1d = match self.rejoin {
@@ -454,7 +466,7 @@ mod tests {
         let t = 0.0025;
         // Held still 3.6 rad above a reference at rest at 0; then moving at 0.4 rad/s.
         for dq in [0.0, 0.4] {
-            let r = Rejoin::plan(100, (3.6, dq), [0.0; 3], t, 0.5, NO_RANGE).unwrap();
+            let r = Rejoin::plan(100, (3.6, dq), [0.0; 3], t, RejoinConfig::speed(0.5)).unwrap();
             assert!((r.duration - 1.875 * 3.6 / 0.5).abs() < 0.1, "{r:?}");
             assert!((r.blend(100, 0.0) - 3.6).abs() < 1e-12, "starts where the joint is");
             let v0 = (r.blend(101, 0.0) - r.blend(100, 0.0)) / t;
@@ -466,12 +478,10 @@ mod tests {
             assert!(path[ticks as usize].abs() < 1e-9 && r.done(100 + ticks), "ends on the reference");
         }
         // A gap the shortest blend closes: no faster than needed.
-        let r = Rejoin::plan(0, (0.001, 0.0), [0.0; 3], t, 0.5, NO_RANGE).unwrap();
+        let r = Rejoin::plan(0, (0.001, 0.0), [0.0; 3], t, RejoinConfig::speed(0.5)).unwrap();
         assert_eq!(r.duration, 2.0 * REJOIN_MIN_S);
         assert!(r.peak_speed < 0.05);
     }
-
-    const NO_RANGE: ((f64, f64), f64) = ((f64::NEG_INFINITY, f64::INFINITY), 0.0);
 
     #[test]
     fn a_held_joint_takes_up_its_moving_references_speed_and_keeps_inside_its_range() {
@@ -481,7 +491,14 @@ mod tests {
         // (knee 0.05).
         let v_ref = 1.35;
         let x = |k: u64| 3.2 * (v_ref / 3.2 * t * k as f64).sin();
-        let r = Rejoin::plan(0, (3.0, 0.0), [x(0), x(1), x(2)], t, 1.0, ((-3.5, 3.5), 0.05)).unwrap();
+        let r = Rejoin::plan(
+            0,
+            (3.0, 0.0),
+            [x(0), x(1), x(2)],
+            t,
+            RejoinConfig { speed: 1.0, range: (-3.5, 3.5), knee: 0.05 },
+        )
+        .unwrap();
         let path: Vec<f64> = (0..=(r.duration / t) as u64 + 4).map(|k| r.blend(k, x(k))).collect();
         assert!((path[0] - 3.0).abs() < 1e-12, "starts where the joint is");
         let speeds: Vec<f64> = path.windows(2).map(|w| (w[1] - w[0]) / t).collect();
@@ -498,7 +515,7 @@ mod tests {
 
     #[test]
     fn a_joint_still_on_its_reference_after_a_missed_deadline_gets_no_path() {
-        let mut s = Stepper::new(build_controller(&launch(), 0).unwrap(), 1).with_rejoin(1.0);
+        let mut s = Stepper::new(build_controller(&launch(), 0).unwrap(), 1).with_rejoin(RejoinConfig::speed(1.0));
         for k in 0..10 {
             s.step(&state(k, 0.0), [0.0; 3]);
         }
@@ -512,7 +529,7 @@ mod tests {
 
     #[test]
     fn after_a_gap_the_controller_is_given_the_rejoin_path_once_planned_then_the_reference() {
-        let mut s = Stepper::new(build_controller(&launch(), 0).unwrap(), 1).with_rejoin(1.0);
+        let mut s = Stepper::new(build_controller(&launch(), 0).unwrap(), 1).with_rejoin(RejoinConfig::speed(1.0));
         for k in 0..10 {
             s.step(&state(k, 0.0), [0.0; 3]);
         }

@@ -321,7 +321,7 @@ fn describe_event(e: &ipc_types::MeshEvent) -> Option<(String, &'static str)> {
         ),
         event_kind::HOST_LOST => (format!("host of joint {j}: link lost, its joints on their fallbacks"), "WARN"),
         event_kind::HOST_UP => (format!("host of joint {j}: link up"), "INFO"),
-        event_kind::REJOIN => (format!("joint {j}: {}", ipc_types::limit::rejoin(e.value, e.detail)), "INFO"),
+        event_kind::REJOIN => (format!("joint {j}: {}", event_kind::rejoin_text(e.value, e.detail)), "INFO"),
         event_kind::LIMIT_CROSSED => {
             (format!("joint {j}: {}; limit law", ipc_types::limit::crossing(e.detail, e.value)), "CRITICAL")
         }

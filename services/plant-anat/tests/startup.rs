@@ -53,11 +53,13 @@ const SCHEDULER_BAD: u32 = 20;
 /// The consecutive bad periods that stop the plant in these tests (see [`anat_serial`]).
 const TEST_BAD_STOP: u32 = 40;
 
-/// Checks every joint's bad replies over `periods`: at most [`SCHEDULER_BAD`]
-/// when the hypervisor left the machine quiet, at most half the periods when
-/// it did not (its stalls of 10-30 ms each spoil a few periods; what these
-/// tests are for spoils them all).
-fn check_bad(what: &str, bad: &[u32], periods: usize, steal: &nm_testkit::steal::Steal) {
+/// Runs `periods` periods ([`run_periods`]) and checks every joint's bad
+/// replies over them: at most [`SCHEDULER_BAD`] when the hypervisor left the
+/// machine quiet, at most half the periods when it did not (its stalls of
+/// 10-30 ms each spoil a few periods; what these tests are for spoils them all).
+fn run_and_check_bad(what: &str, host: &Launch, plant: &mut AnatPlant, periods: usize) {
+    let steal = nm_testkit::steal::Steal::start();
+    let bad = run_periods(host, plant, periods);
     let bound = if steal.quiet() { SCHEDULER_BAD } else { periods as u32 / 2 };
     println!("{what}: bad replies per joint over {periods} periods {bad:?} (bound {bound}; {})", steal.summary());
     assert!(
@@ -134,9 +136,7 @@ fn the_echo_on_both_sides_runs_with_no_bad_period() {
     let device = Device::start(&launch);
     let (mut plant, first) = first_read(&launch, &device.tty);
     first.unwrap();
-    let steal = nm_testkit::steal::Steal::start();
-    let bad = run_periods(&launch, &mut plant, 400);
-    check_bad("the echo on both sides", &bad, 400, &steal);
+    run_and_check_bad("the echo on both sides", &launch, &mut plant, 400);
 }
 
 #[test]
@@ -181,9 +181,7 @@ fn an_adapters_echo_through_a_relay_is_detected_and_read_back() {
     let host = anat_serial(&[HOST_ECHO]);
     let (mut plant, first) = first_read(&host, &path);
     first.unwrap();
-    let steal = nm_testkit::steal::Steal::start();
-    let bad = run_periods(&host, &mut plant, 200);
-    check_bad("the relay's echo read back", &bad, 200, &steal);
+    run_and_check_bad("the relay's echo read back", &host, &mut plant, 200);
 }
 
 /// A relay delaying every byte from the device by `to_host`: the plant
@@ -240,9 +238,7 @@ fn a_line_a_little_slow_gets_a_raised_reply_timeout_or_the_latency_message() {
     let (mut plant, first, launch, _relay, _device) = over_a_slow_line(Duration::from_micros(1000));
     match first {
         Ok(()) => {
-            let steal = nm_testkit::steal::Steal::start();
-            let bad = run_periods(&launch, &mut plant, 400);
-            check_bad("the timeout fitted to a relay + 1 ms", &bad, 400, &steal);
+            run_and_check_bad("the timeout fitted to a relay + 1 ms", &launch, &mut plant, 400);
         }
         Err(e) => {
             println!("{e}");
@@ -265,9 +261,7 @@ fn a_default_reply_timeout_is_raised_to_fit_a_slower_line_when_the_period_has_ro
         timeout >= measured + 0.5e-3 && timeout <= 0.9 * 0.01,
         "raised past the measured time + 0.5 ms, within 0.9 T: {timeout}"
     );
-    let steal = nm_testkit::steal::Steal::start();
-    let bad = run_periods(&launch, &mut plant, 200);
-    check_bad("the raised timeout", &bad, 200, &steal);
+    run_and_check_bad("the raised timeout", &launch, &mut plant, 200);
     drop(plant);
     // A reply timeout the launch file gives is the user's: not raised.
     let own = [slow_period[0], ("max_bad_periods = 5 ", "reply_timeout = 0.0042\nmax_bad_periods = 5 ")];

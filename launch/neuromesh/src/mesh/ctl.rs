@@ -109,15 +109,17 @@ pub fn ctl(args: &CtlArgs) -> anyhow::Result<()> {
         args.command,
         CtlCommand::Move { .. } | CtlCommand::Follow { .. } | CtlCommand::Hold { .. } | CtlCommand::Set { .. }
     );
-    let pending = client.send_copy(request).context("ctl: send")?;
-    let every = nm_runtime::sleep_for(Duration::from_millis(5));
-    let wait = Duration::from_secs(if forwarded { 10 } else { 3 });
-    let resp: CtlResponse =
+    // One request, its answer (`wait` at most): the command's, and --wait's polls.
+    let mut ask = |r: CtlRequest, wait: Duration| -> anyhow::Result<CtlResponse> {
+        let pending = client.send_copy(r).context("ctl: send")?;
+        let every = nm_runtime::sleep_for(Duration::from_millis(5));
         nm_runtime::wait_for(wait, every, || Ok(pending.receive().context("ctl: receive")?.map(|r| *r.payload())))
             .map_err(|e| match e {
                 nm_runtime::WaitEnd::Failed(e) => e,
                 _ => anyhow::anyhow!("mesh {:?}: the launcher did not answer within {} s", args.mesh, wait.as_secs()),
-            })?;
+            })
+    };
+    let resp = ask(request, Duration::from_secs(if forwarded { 10 } else { 3 }))?;
     if !forwarded {
         print_status(&resp);
     }
@@ -140,17 +142,6 @@ pub fn ctl(args: &CtlArgs) -> anyhow::Result<()> {
     if let Some((to, duration, w)) = waited {
         let goal = Goal { to: &to, tolerance: w.tolerance, path_tolerance: w.path_tolerance };
         let timeout = w.timeout.unwrap_or(duration + 5.0);
-        let mut ask = |r: CtlRequest, wait: Duration| -> anyhow::Result<CtlResponse> {
-            let pending = client.send_copy(r).context("ctl: send")?;
-            let every = nm_runtime::sleep_for(Duration::from_millis(5));
-            nm_runtime::wait_for(wait, every, || Ok(pending.receive().context("ctl: receive")?.map(|r| *r.payload())))
-                .map_err(|_| {
-                    anyhow::anyhow!(
-                        "mesh {:?} ended, or its launcher stopped answering, before the move was done",
-                        args.mesh
-                    )
-                })
-        };
         return wait_for_goal(&mut ask, &resp.motion, &goal, timeout);
     }
     Ok(())
@@ -194,7 +185,8 @@ fn wait_for_goal(
     }
     let started = std::time::Instant::now();
     loop {
-        let r = ask(CtlRequest::new(ctl_command::STATUS, 0), Duration::from_secs(3))?;
+        let r = ask(CtlRequest::new(ctl_command::STATUS, 0), Duration::from_secs(3))
+            .context("the mesh ended before the motion was done")?;
         let m = &r.motion;
         if (m.start_tick, m.end_tick) != (ours.start_tick, ours.end_tick) {
             bail!(

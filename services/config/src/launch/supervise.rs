@@ -135,6 +135,14 @@ pub enum LimitPolicy {
 }
 
 impl Launch {
+    /// Joint `j`'s (0-based) position range `margins` times
+    /// `[supervise] limit_margin` inside the robot file's: at 1, the
+    /// gateway's limits; at 2, where a rejoin path keeps to.
+    pub fn range_inside(&self, j: usize, margins: f64) -> (f64, f64) {
+        let ([lo, hi], m) = (self.robot().link[j].position_limits, margins * self.supervise.limit_margin);
+        (lo + m, hi - m)
+    }
+
     /// The restart policy of joint `j` (0-based).
     pub fn joint_restart(&self, j: usize) -> Restart {
         self.joint[j].restart.unwrap_or(self.supervise.joints)

@@ -88,10 +88,9 @@ struct Limits {
 
 impl Limits {
     fn of(launch: &nm_config::Launch) -> Self {
-        let m = launch.supervise.limit_margin;
         let links = &launch.robot().link;
         Self {
-            position: links.iter().map(|l| (l.position_limits[0] + m, l.position_limits[1] - m)).collect(),
+            position: (0..links.len()).map(|j| launch.range_inside(j, 1.0)).collect(),
             velocity: links.iter().map(|l| l.velocity_limit * launch.supervise.velocity_trip).collect(),
             reach: links.iter().map(|l| l.velocity_limit).collect(),
             effort: links.iter().map(|l| l.effort_limit).collect(),

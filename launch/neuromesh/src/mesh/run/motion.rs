@@ -47,7 +47,7 @@ impl Launcher<'_> {
         let (ok, message) = match answer {
             None => (false, format!("{} refused: the reference generator did not answer within 5 s", p.what)),
             Some(a) if a.ok == 0 => (false, format!("{} refused: {}", p.what, ipc_types::get_str(&a.message))),
-            Some(a) => match self.record_motion(&a, a.start_tick, a.end_tick) {
+            Some(a) => match self.record_motion(&a) {
                 Ok(()) => {
                     let t = |k: u64| k as f64 * self.rec.period();
                     let (start, end) = (a.start_tick, a.end_tick);
@@ -74,11 +74,11 @@ impl Launcher<'_> {
     }
 
     /// Apply accepted command `a` (from the run's motion.json) to the reference the figures are taken against.
-    fn record_motion(&mut self, a: &MotionReply, start: u64, end: u64) -> anyhow::Result<()> {
+    fn record_motion(&mut self, a: &MotionReply) -> anyhow::Result<()> {
         let file = nm_reference::motion_file(&self.resolved);
         let edits = nm_reference::read_edits(&file)?;
         let edit = edits.get(a.edit as usize).with_context(|| format!("{}: no command {}", file.display(), a.edit))?;
-        self.rec.apply(edit, start, end).map_err(|e| anyhow::anyhow!(e))
+        self.rec.apply(edit, a.start_tick, a.end_tick).map_err(|e| anyhow::anyhow!(e))
     }
 }
 

@@ -148,7 +148,7 @@ impl Launcher<'_> {
                 }
                 event_kind::COLD_START => "controller started cold".to_string(),
                 event_kind::GAIN_RESTORED => self.gain_restored(&e),
-                event_kind::REJOIN => ipc_types::limit::rejoin(e.value, e.detail),
+                event_kind::REJOIN => event_kind::rejoin_text(e.value, e.detail),
                 event_kind::LIMIT_CROSSED => format!(
                     "{}: the gateway's limit law has it ({})",
                     ipc_types::limit::crossing(e.detail, e.value),
