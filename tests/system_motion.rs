@@ -26,12 +26,14 @@ fn wait_tick(mesh: &str, tick: u64) {
     }
 }
 
-/// An accepted command: its start and end ticks, from what ctl printed.
+/// An accepted command: its start and end ticks, from what ctl printed
+/// ("starts at t = … s (tick S), ends at t = … s (tick E); changes the
+/// reference from tick …, L ticks after the launcher took it (tick A)").
 fn accepted(mesh: &str, args: &[&str]) -> (u64, u64) {
     let (ok, said) = ctl(mesh, args);
     assert!(ok, "ctl {args:?} refused: {said}");
     let ticks: Vec<u64> = said.split("(tick ").skip(1).filter_map(|r| r.split(')').next()?.parse().ok()).collect();
-    assert_eq!(ticks.len(), 2, "start and end ticks in {said:?}");
+    assert_eq!(ticks.len(), 3, "start, end and arrival ticks in {said:?}");
     (ticks[0], ticks[1])
 }
 
@@ -209,5 +211,122 @@ fn move_wait_returns_at_the_goal_and_fails_naming_the_joint_on_a_broken_path_or_
     let log = std::fs::read_to_string(e.out.join("events.log")).unwrap();
     assert!(log.contains("ctl: hold"), "the broken path's hold is logged: {log}");
     assert_eq!(ipc_types::mesh::count_mesh_files(&mesh), 0, "the run left shared-memory files");
+    let _ = std::fs::remove_dir_all(&e.out);
+}
+
+/// Fifty moves sent at random moments (each replacing the one before,
+/// mid-way or at rest) on a realtime 2-DOF mesh: each changes the
+/// reference a few ticks after the launcher took it — the generator sends
+/// the windows already out again with the next revision — and the
+/// reference has no step at any of the junctions. The latencies are
+/// printed for docs/reference.md ("Revisable windows").
+#[test]
+fn fifty_moves_at_random_moments_change_the_reference_within_a_few_ticks_with_no_step() {
+    let _slot = realtime_slot();
+    let steal = nm_testkit::steal::Steal::start();
+    let mut run = MeshRun::start(
+        "launch/two_dof.toml",
+        "revise",
+        &["--clock", "realtime", "--duration", "0"],
+        Duration::from_secs(150),
+    );
+    run.wait_line("running:");
+    let mesh = run.mesh.clone();
+    wait_tick(&mesh, 400);
+    // A small generator of its own (xorshift), its seed printed.
+    let mut x = nm_runtime::monotonic_ns() | 1;
+    eprintln!("seed {x}");
+    let mut uniform = move || {
+        x ^= x << 13;
+        x ^= x >> 7;
+        x ^= x << 17;
+        (x >> 11) as f64 / (1u64 << 53) as f64
+    };
+    let mut sent = vec![];
+    for _ in 0..50 {
+        std::thread::sleep(Duration::from_secs_f64(0.02 + 0.2 * uniform()));
+        let to = format!("{:.3},{:.3}", 0.4 + 0.4 * uniform(), 0.2 + 0.6 * uniform());
+        let duration = format!("{:.2}", 0.6 + 0.6 * uniform());
+        let (ok, said) = ctl(&mesh, &["move", "--to", &to, "--duration", &duration]);
+        assert!(ok, "move to {to} over {duration} s refused: {said}");
+        let ticks: Vec<u64> = said.split("(tick ").skip(1).filter_map(|r| r.split(')').next()?.parse().ok()).collect();
+        let latency: u64 = said
+            .split(" ticks after the launcher took it")
+            .next()
+            .and_then(|s| s.rsplit(' ').next()?.parse().ok())
+            .unwrap_or_else(|| panic!("no latency in {said:?}"));
+        assert_eq!(ticks.len(), 3, "{said}");
+        assert_eq!(ticks[0] + 1 - ticks[2], latency, "{said}");
+        sent.push((ticks[0], latency));
+    }
+    let last_end = plant_tick(&mesh) + 600;
+    wait_tick(&mesh, last_end);
+    let (ok, said) = ctl(&mesh, &["stop"]);
+    assert!(ok, "{said}");
+    let e = run.wait();
+    assert!(e.success, "stdout:\n{}\nstderr:\n{}", e.stdout, e.stderr);
+    assert_eq!(ipc_types::mesh::count_mesh_files(&mesh), 0, "the run left shared-memory files");
+
+    let mut latencies: Vec<u64> = sent.iter().map(|s| s.1).collect();
+    latencies.sort_unstable();
+    let (p50, p99, max) = (latencies[24], latencies[48], latencies[49]);
+    let late = e.stderr.matches("went out with the plant at tick").count();
+    eprintln!(
+        "command to first changed tick over 50 moves: p50 {p50}, p99 {p99}, max {max} ticks (T = 2.5 ms); \
+         {late} revisions late; {}",
+        steal.summary()
+    );
+    // The first tick a command can change is REVISION_AHEAD + 1 after the
+    // generator's: never sooner than that after the launcher took it.
+    let least = ipc_types::mesh::REVISION_AHEAD + 1;
+    assert!(latencies[0] >= least, "a command changed the reference {} ticks after it came", latencies[0]);
+    // The launcher and the generator each wake on the tick they take a
+    // command at: most commands start one wake-up after the least.
+    assert!(p50 <= least + 1, "median latency {p50} ticks: {latencies:?}");
+    // A revision out after its first tick's state (the generator held off
+    // the CPU for a period: it writes motion.json before it sends) leaves
+    // a controller a tick on the older window, whose x_d(k + 2) the new
+    // plan has moved by a jerk's T³ (nanoradians): harmless, but on a
+    // quiet machine it must stay rare (measured 0–1 of 50).
+    if steal.quiet() {
+        assert!(late <= 5, "{late} of 50 revisions out after the tick they change:\n{}", e.stderr);
+    }
+    let edits = json(&e.out, "motion.json");
+    let edits = edits.as_array().unwrap();
+    assert_eq!(edits.len(), 50, "every move recorded");
+    for (edit, (start, _)) in edits.iter().zip(&sent) {
+        assert_eq!(edit["start_tick"].as_u64(), Some(*start), "{edit}");
+        let (arrival, latency) = (edit["arrival_tick"].as_u64().unwrap(), edit["latency_ticks"].as_u64().unwrap());
+        assert_eq!(start + 1 - arrival, latency, "{edit}");
+        assert!(latency >= least, "{edit}");
+    }
+    // No step at a junction: the acceleration changes across it (over two
+    // ticks) by no more than the plans' own jerks change it over the two
+    // ticks before or after (a quintic's jerk is largest at its start; a
+    // step in acceleration would be all of it, one in velocity of 0.01
+    // rad/s alone 4 rad/s² here).
+    let s = series(&e.out, 2);
+    for &(start, _) in &sent {
+        let a = start as usize;
+        for j in 0..2 {
+            let d2 = |k: usize| s.qd[j][k + 1] - 2.0 * s.qd[j][k] + s.qd[j][k - 1];
+            let jump = |k: usize| (d2(k + 1) - d2(k - 1)).abs() / (T * T);
+            let beside = jump(a - 2).max(jump(a + 2));
+            assert!(
+                jump(a) <= 1.5 * beside + 0.05,
+                "joint {}: move at tick {a}: acceleration changes by {} rad/s² in two ticks, {beside} beside",
+                j + 1,
+                jump(a)
+            );
+        }
+    }
+    // The controllers followed the revisions: the arm stayed on the reference.
+    for r in json(&e.out, "results.json").as_array().unwrap() {
+        let mse = r["mse"].as_f64().unwrap();
+        eprintln!("joint {}: MSE {mse:.2e} rad² over fifty moves", r["joint"]);
+        assert!(mse < 1e-4, "{r}");
+    }
+    let log = std::fs::read_to_string(e.out.join("events.log")).unwrap();
+    assert!(!log.contains("no reference window"), "{log}");
     let _ = std::fs::remove_dir_all(&e.out);
 }

@@ -20,6 +20,26 @@ pub type Event = event::PortFactory<Ipc>;
 
 /// How many reference windows the generator keeps ahead of the plant.
 pub const REFERENCE_LEAD: u64 = 256;
+/// The generator tops the lead up this many windows at a time.
+pub const REFERENCE_TOP_UP: u64 = 16;
+/// Reference windows a controller takes from its queue per step at most.
+pub const REFERENCES_PER_STEP: usize = 64;
+/// In realtime, a motion command starts this many ticks after the plant's
+/// latest tick k the generator has seen: the first window it changes is
+/// k + 2's, whose last position x_d(k + 4) is the first changed. The
+/// generator is woken for a command at any moment of tick k's period (the
+/// launcher nudges it), so this leaves it at least one whole period to
+/// send that window; k + 1's left it half of one on average, and 19 of 50
+/// commands were late (docs/reference.md, "Revisable windows").
+pub const REVISION_AHEAD: u64 = 3;
+/// Ticks at least between the starts of two revisions: one revision's
+/// windows (the whole lead) are all taken before the next comes, so a
+/// controller's queue never overflows and loses one.
+pub const REVISION_GAP: u64 = 8;
+const _: () = assert!(
+    REVISION_GAP * REFERENCES_PER_STEP as u64 >= REFERENCE_LEAD + REVISION_GAP * REFERENCE_TOP_UP,
+    "a revision's windows must drain within REVISION_GAP steps"
+);
 /// Subscriber buffer (and history) of a joint's reference service: room for the lead twice.
 pub const REFERENCE_BUFFER: usize = 2 * REFERENCE_LEAD as usize;
 /// Subscriber buffer of `plant/state`: ticks an observer may fall behind before losing any
@@ -268,7 +288,13 @@ impl Mesh {
         self.pubsub_with_ports(ServiceId::PlantState, PLANT_STATE_BUFFER, 1, 2, PLANT_STATE_OBSERVERS)
     }
 
-    /// `plant/tick` event.
+    /// `plant/tick` event: the observers of `plant/state` (the launcher, the
+    /// reference generator, the logger) wait on it. The gateway notifies it
+    /// every 16 ticks, not every tick (each wake-up competes with the
+    /// critical path); a client that has sent the launcher or the generator
+    /// a request notifies it too, so they take it at once, not up to 16
+    /// ticks later (`ctl`, the launcher forwarding a motion command, a
+    /// setpoint stream).
     pub fn plant_tick(&self) -> Result<Event, MeshError> {
         self.event(ServiceId::PlantTick)
     }

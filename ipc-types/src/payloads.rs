@@ -63,10 +63,13 @@ pub struct JointState {
 /// Reference generator → controller i: the desired position at k, k+1, k+2.
 ///
 /// The generator publishes these ahead of the plant, so a controller finds the
-/// window for tick k already waiting when the state of tick k arrives.
+/// window for tick k already waiting when the state of tick k arrives. A
+/// motion command republishes the windows it changes with a higher
+/// `revision`: a controller keeps, per tick, the window of the highest
+/// revision it has received (docs/reference.md, "Revisable windows").
 #[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
 #[repr(C)]
-#[type_name("neuromesh.ReferenceWindow.v1")]
+#[type_name("neuromesh.ReferenceWindow.v2")]
 pub struct ReferenceWindow {
     /// Tick k of `x1d[0]`.
     pub tick: u64,
@@ -74,7 +77,18 @@ pub struct ReferenceWindow {
     pub x1d: [f64; 3],
     /// Joint number, 1-based.
     pub joint: u32,
-    pub _reserved: u32,
+    /// The motion commands applied to the plan this window is from (0: the
+    /// launch file's reference); a window replaces one of the same tick
+    /// only if its revision is not lower.
+    pub revision: u32,
+}
+
+impl ReferenceWindow {
+    /// Whether this window replaces `held`: another tick's (a ring slot
+    /// reused), or the same tick's of no higher revision.
+    pub fn replaces(&self, held: &ReferenceWindow) -> bool {
+        held.tick != self.tick || self.revision >= held.revision
+    }
 }
 
 /// Values of [`JointCommand::status`].

@@ -146,11 +146,11 @@ impl Wire for ReferenceWindow {
             .f64(self.x1d[1])
             .f64(self.x1d[2])
             .u32(self.joint)
-            .u32(self._reserved);
+            .u32(self.revision);
     }
     fn decode(b: &[u8]) -> Option<Self> {
         let mut g = Get::new::<Self>(b)?;
-        Some(Self { tick: g.u64(), x1d: [g.f64(), g.f64(), g.f64()], joint: g.u32(), _reserved: g.u32() })
+        Some(Self { tick: g.u64(), x1d: [g.f64(), g.f64(), g.f64()], joint: g.u32(), revision: g.u32() })
     }
 }
 
@@ -210,7 +210,7 @@ mod tests {
             status: 1,
             ..JointCommand::torque(42, 2, -7.5)
         });
-        round(ReferenceWindow { tick: 9, x1d: [0.1, 0.2, -0.3], joint: 1, _reserved: 0 });
+        round(ReferenceWindow { tick: 9, x1d: [0.1, 0.2, -0.3], joint: 1, revision: 7 });
         round(MeshEvent { detail: 4, ..MeshEvent::new(5, 9, 2, 0.3) });
         for len in [JointState::LEN, JointCommand::LEN, ReferenceWindow::LEN, MeshEvent::LEN] {
             assert!(len <= MAX_LEN);

@@ -168,7 +168,15 @@ fn outbound(
         hosts_seen = again;
         for (i, sub) in windows.iter().enumerate() {
             while let Some(w) = sub.receive().context("bridge: reference")?.map(|w| *w) {
-                ring[i][(w.tick % REFERENCE_BUFFER as u64) as usize] = Some(w);
+                let slot = &mut ring[i][(w.tick % REFERENCE_BUFFER as u64) as usize];
+                if slot.is_none_or(|held| w.replaces(&held)) {
+                    *slot = Some(w);
+                    // A revision of a window already sent on: send on again
+                    // from it (a revision's windows come nearest first).
+                    if sent_upto[i].is_some_and(|t| w.tick <= t) {
+                        sent_upto[i] = w.tick.checked_sub(1);
+                    }
+                }
                 newest[i] = newest[i].max(Some(w.tick));
             }
             if resend {

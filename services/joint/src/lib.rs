@@ -11,7 +11,7 @@ pub mod step;
 use std::path::PathBuf;
 
 use anyhow::{bail, Context};
-use ipc_types::mesh::REFERENCE_LEAD;
+use ipc_types::mesh::REFERENCES_PER_STEP;
 use ipc_types::{event_kind, process_kind, state_flags, Mesh, MAX_JOINTS};
 use nm_config::Launch;
 use nm_control::JointController;
@@ -180,10 +180,6 @@ fn await_references(ports: &Ports, refs: &mut ReferenceRing, joint: u32) -> anyh
     })
 }
 
-/// Reference windows taken per step while the ring's lead is under half of
-/// REFERENCE_LEAD: more than the one a tick uses, so the lead climbs back.
-const REFERENCES_PER_STEP: usize = 4;
-
 /// Steps between looks for a gain change (`ctl set`): at 1 kHz a change
 /// waits at most 16 ms, and the tick path saves a server receive per step.
 const TUNE_EVERY: u64 = 16;
@@ -223,7 +219,6 @@ fn serve(
     // together, so equal phases had all seven do the same extra work in the
     // same tick, and the later controllers of that tick waited for it.
     let phase = u64::from(ports.joint());
-    let top_up_below = REFERENCE_LEAD / 2 + phase;
     let snapshot_phase = snapshots.as_ref().map_or(0, |(_, every)| (phase - 1) * every / MAX_JOINTS as u64);
     loop {
         if stop_requested() {
@@ -244,18 +239,17 @@ fn serve(
             }
         }
         let Some(state) = pending else { continue };
-        // The generator keeps REFERENCE_LEAD ticks of windows ahead and never
-        // changes one it has sent, so the ring is topped up only when its
-        // lead is about half gone, and then by a few windows a step: no empty
-        // receive on most steps, and no step that takes a hundred windows
-        // (it did: every 128 ticks all seven controllers drained at once, a
-        // ~250 µs round trip, 0.8 % of the ticks). A missing window (start-up,
-        // a restart) takes everything queued.
-        if refs.get(state.tick).is_none() {
-            ports.drain_references(&mut refs, usize::MAX)?;
-        } else if refs.newest().is_none_or(|n| n < state.tick + top_up_below) {
-            ports.drain_references(&mut refs, REFERENCES_PER_STEP)?;
-        }
+        // The generator keeps REFERENCE_LEAD ticks of windows ahead, topped
+        // up REFERENCE_TOP_UP at a time, and a motion command sends the
+        // lead again with a new revision, nearest tick first: up to
+        // REFERENCES_PER_STEP a step take a top-up at once and a revision
+        // within a few steps, always ahead of the plant, and no step takes
+        // the whole lead (it did, when the generator topped up 128 at once:
+        // every 128 ticks all seven controllers drained at once, a ~250 µs
+        // round trip, 0.8 % of the ticks). A missing window (start-up, a
+        // restart) takes everything queued.
+        let take = if refs.get(state.tick).is_none() { usize::MAX } else { REFERENCES_PER_STEP };
+        ports.drain_references(&mut refs, take)?;
         let stepped = match refs.get(state.tick) {
             Some(window) => {
                 // A gain change is taken here, between two steps, never inside

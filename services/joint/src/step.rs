@@ -38,9 +38,13 @@ impl ReferenceRing {
         Self { slots: vec![None; REFERENCE_BUFFER], newest: None }
     }
 
+    /// Keep `w` unless its tick's slot holds a higher revision of it (a
+    /// revision and the windows it replaces may arrive in either order).
     pub fn insert(&mut self, w: ReferenceWindow) {
         let i = (w.tick % REFERENCE_BUFFER as u64) as usize;
-        self.slots[i] = Some(w);
+        if self.slots[i].is_none_or(|held| w.replaces(&held)) {
+            self.slots[i] = Some(w);
+        }
         self.newest = self.newest.max(Some(w.tick));
     }
 
@@ -453,12 +457,29 @@ mod tests {
     #[test]
     fn ring_returns_only_the_matching_tick() {
         let mut r = ReferenceRing::new();
-        let w = |tick| ReferenceWindow { tick, x1d: [tick as f64; 3], joint: 1, _reserved: 0 };
+        let w = |tick| ReferenceWindow { tick, x1d: [tick as f64; 3], joint: 1, revision: 0 };
         r.insert(w(5));
         assert_eq!(r.get(5), Some([5.0; 3]));
         assert_eq!(r.get(6), None);
         r.insert(w(5 + REFERENCE_BUFFER as u64));
         assert_eq!(r.get(5), None, "overwritten by the window one lap later");
+    }
+
+    #[test]
+    fn a_ring_keeps_each_ticks_highest_revision_in_whatever_order_they_arrive() {
+        let mut r = ReferenceRing::new();
+        let w = |tick, revision| ReferenceWindow { tick, x1d: [revision as f64; 3], joint: 1, revision };
+        r.insert(w(9, 0));
+        r.insert(w(9, 2));
+        assert_eq!(r.get(9), Some([2.0; 3]), "a revision replaces the plan's window");
+        // A top-up of the older plan sent before the revision, taken after it.
+        r.insert(w(9, 1));
+        assert_eq!(r.get(9), Some([2.0; 3]), "an older revision never replaces a newer one");
+        r.insert(w(9, 2));
+        assert_eq!(r.get(9), Some([2.0; 3]), "the same revision again (a restarted generator)");
+        // A later lap's window replaces whatever revision the slot held.
+        r.insert(w(9 + REFERENCE_BUFFER as u64, 0));
+        assert_eq!((r.get(9), r.get(9 + REFERENCE_BUFFER as u64)), (None, Some([0.0; 3])));
     }
 
     #[test]

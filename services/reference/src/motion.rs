@@ -1,15 +1,20 @@
 //! Motion commands (`neuromesh ctl move | follow | hold`, forwarded by the
-//! launcher on `reference/motion`): each is applied to the reference from
-//! the first tick no controller holds a window of yet, so the controllers
-//! see one continuous reference. Accepted commands are kept in the run's
-//! `motion.json` (the launcher applies the same ones to the reference it
-//! takes the figures against; a restarted generator replays them).
+//! launcher on `reference/motion`). In realtime each is applied to the
+//! reference from [`REVISION_AHEAD`] ticks after the plant's latest tick,
+//! and the windows already out that it changes are sent again with the
+//! next revision; in lockstep (the plant runs as fast as the controllers,
+//! ahead of any wall-clock command) from the first tick no window is out
+//! for. Either way the new plan leaves the old one's position, velocity and
+//! acceleration at its start. Accepted commands are kept in the run's
+//! `motion.json`, with the tick each arrived at and its latency (the
+//! launcher applies the same ones to the reference it takes the figures
+//! against; a restarted generator replays them).
 
 use std::path::{Path, PathBuf};
 
 use anyhow::Context;
-use ipc_types::iceoryx2::port::server::Server;
-use ipc_types::mesh::Ipc;
+use ipc_types::iceoryx2::port::{notifier::Notifier, server::Server};
+use ipc_types::mesh::{Ipc, REVISION_AHEAD, REVISION_GAP};
 use ipc_types::{ctl_command, get_str, put_str, Mesh, MotionReply, MotionRequest};
 use nm_config::Launch;
 use nm_trajectory::{Edit, Limits, Motion, Trajectory};
@@ -31,8 +36,23 @@ pub fn motion_file(resolved_launch: &Path) -> PathBuf {
     resolved_launch.parent().unwrap_or(Path::new(".")).join("motion.json")
 }
 
-/// The accepted motion commands of a run, in order (none if the file is absent).
-pub fn read_edits(file: &Path) -> anyhow::Result<Vec<Edit>> {
+/// A motion command as `motion.json` keeps it: the edit, and when it came.
+#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
+pub struct Accepted {
+    #[serde(flatten)]
+    pub edit: Edit,
+    /// The plant's latest tick the generator had seen when it took the command.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub arrival_tick: Option<u64>,
+    /// Ticks from `arrival_tick` to the first tick whose desired position
+    /// the command changes (`start_tick` + 1).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub latency_ticks: Option<u64>,
+}
+
+/// The accepted motion commands of a run, in order, with when each came
+/// (none if the file is absent).
+pub fn read_accepted(file: &Path) -> anyhow::Result<Vec<Accepted>> {
     match std::fs::read_to_string(file) {
         Ok(text) => {
             serde_json::from_str(&text).with_context(|| format!("{}: not a list of motion commands", file.display()))
@@ -40,6 +60,11 @@ pub fn read_edits(file: &Path) -> anyhow::Result<Vec<Edit>> {
         Err(e) if e.kind() == std::io::ErrorKind::NotFound => Ok(vec![]),
         Err(e) => Err(e).with_context(|| format!("cannot read {}", file.display())),
     }
+}
+
+/// The accepted motion commands of a run, in order (none if the file is absent).
+pub fn read_edits(file: &Path) -> anyhow::Result<Vec<Edit>> {
+    Ok(read_accepted(file)?.into_iter().map(|a| a.edit).collect())
 }
 
 /// The reference a run has followed so far: the launch file's with every
@@ -54,11 +79,24 @@ pub fn followed(launch: &Launch, resolved: &Path) -> anyhow::Result<Trajectory> 
     Ok(tr)
 }
 
+/// Where the mesh is when commands come.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct At {
+    /// The first tick no window has been published for.
+    pub first_free: u64,
+    /// The plant's latest tick seen, if it has started.
+    pub plant: Option<u64>,
+    /// Realtime: windows already out may be revised.
+    pub revise: bool,
+}
+
 /// The generator's side of `reference/motion`.
 pub struct Motions {
     server: Server<Ipc, MotionRequest, (), MotionReply, ()>,
+    /// `plant/tick`: wakes the launcher for an answer.
+    nudge: Notifier<Ipc>,
     file: PathBuf,
-    edits: Vec<Edit>,
+    edits: Vec<Accepted>,
     limits: Vec<Limits>,
     period: f64,
     /// No command may start at or after this tick (the run's end).
@@ -80,6 +118,7 @@ impl Motions {
         let file = motion_file(resolved);
         let mut m = Self {
             server,
+            nudge: mesh.plant_tick()?.notifier_builder().create().context("reference: plant/tick")?,
             file,
             edits: vec![],
             limits: launch.limits(),
@@ -87,12 +126,12 @@ impl Motions {
             ticks: launch.ticks(),
         };
         if resume {
-            for edit in read_edits(&m.file)? {
+            for a in read_accepted(&m.file)? {
                 let (next, _) = tr
-                    .with(&edit, m.period, &m.limits)
+                    .with(&a.edit, m.period, &m.limits)
                     .map_err(|e| anyhow::anyhow!("{}: replaying a motion command: {e}", m.file.display()))?;
                 *tr = next;
-                m.edits.push(edit);
+                m.edits.push(a);
             }
         } else if m.file.exists() {
             std::fs::remove_file(&m.file).with_context(|| format!("cannot remove {}", m.file.display()))?;
@@ -100,24 +139,33 @@ impl Motions {
         Ok(m)
     }
 
-    /// Answer every waiting request; `first_free` is the first tick no window
-    /// has been published for. Accepted commands replace `tr`.
-    pub fn serve(&mut self, tr: &mut Trajectory, first_free: u64) -> anyhow::Result<()> {
+    /// Answer every waiting request. Accepted commands replace `tr`; their
+    /// start ticks are returned, in order (the windows from each start − 1
+    /// on that are out must go again).
+    pub fn serve(&mut self, tr: &mut Trajectory, at: At) -> anyhow::Result<Vec<u64>> {
+        let mut starts = vec![];
+        let mut answered = false;
         while let Some(req) = self.server.receive().context("reference: reference/motion")? {
+            answered = true;
             let r = *req.payload();
-            let reply = match self.accept(&r, tr, first_free) {
-                Ok(reply) => reply,
+            let reply = match self.accept(&r, tr, at) {
+                Ok(reply) => {
+                    starts.push(reply.start_tick);
+                    reply
+                }
                 Err(why) => MotionReply { ok: 0, edit: 0, start_tick: 0, end_tick: 0, message: put_str(&why) },
             };
             let _ = req.send_copy(reply);
         }
-        Ok(())
+        if answered {
+            // The launcher takes the answer at once, not at its next wake-up.
+            let _ = self.nudge.notify();
+        }
+        Ok(starts)
     }
 
-    fn accept(&mut self, r: &MotionRequest, tr: &mut Trajectory, first_free: u64) -> Result<MotionReply, String> {
-        // Windows up to first_free - 1 are out: they reach x_d(first_free + 1),
-        // which the command leaves as it was (it changes the reference after its start only).
-        let start_tick = first_free + 1;
+    fn accept(&mut self, r: &MotionRequest, tr: &mut Trajectory, at: At) -> Result<MotionReply, String> {
+        let start_tick = start_tick(at, self.edits.last().map(|a| a.edit.start_tick));
         if start_tick >= self.ticks {
             return Err(format!(
                 "the run ends at t = {:.3} s, before the command could start",
@@ -126,7 +174,8 @@ impl Motions {
         }
         let edit = Edit { start_tick, motion: to_motion(r, tr.joints())? };
         let (next, end) = tr.with(&edit, self.period, &self.limits)?;
-        self.edits.push(edit);
+        let latency_ticks = at.plant.map(|k| (start_tick + 1).saturating_sub(k));
+        self.edits.push(Accepted { edit, arrival_tick: at.plant, latency_ticks });
         if let Err(e) = self.write() {
             self.edits.pop();
             return Err(format!("cannot record the command: {e}"));
@@ -141,6 +190,20 @@ impl Motions {
         let tmp = self.file.with_extension("json.tmp");
         std::fs::write(&tmp, serde_json::to_string_pretty(&self.edits)? + "\n")?;
         std::fs::rename(&tmp, &self.file)
+    }
+}
+
+/// The tick a command taken now starts at: in realtime REVISION_AHEAD after
+/// the plant (and REVISION_GAP after the last command's start,
+/// `last_start`, so one revision's windows are in before the next); else,
+/// and never later than, the first tick no window is out for + 1 (windows
+/// up to first_free − 1 reach x_d(first_free + 1), which a command starting
+/// there leaves as it was: it changes the reference after its start only).
+fn start_tick(at: At, last_start: Option<u64>) -> u64 {
+    let fresh = at.first_free + 1;
+    match at.plant.filter(|_| at.revise) {
+        Some(k) => (k + REVISION_AHEAD).max(last_start.map_or(0, |s| s + REVISION_GAP)).min(fresh),
+        None => fresh,
     }
 }
 
@@ -164,5 +227,38 @@ fn to_motion(r: &MotionRequest, n: usize) -> Result<Motion, String> {
             Ok(Motion::Follow { points })
         }
         other => Err(format!("not a motion command: {other}")),
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_command_starts_a_few_ticks_after_the_plant_in_realtime_and_after_the_windows_out_in_lockstep() {
+        let at = |plant, revise| At { first_free: 1000, plant, revise };
+        assert_eq!(start_tick(at(Some(800), true), None), 800 + REVISION_AHEAD);
+        // Two commands close together: the second one REVISION_GAP after the first.
+        assert_eq!(start_tick(at(Some(801), true), Some(803)), 803 + REVISION_GAP);
+        assert_eq!(start_tick(at(Some(900), true), Some(803)), 900 + REVISION_AHEAD);
+        // The lead short (a resumed generator): nothing out to revise that far.
+        assert_eq!(start_tick(at(Some(999), true), None), 1001);
+        // Lockstep, or no plant yet: after what is out.
+        assert_eq!(start_tick(at(Some(800), false), None), 1001);
+        assert_eq!(start_tick(at(None, true), None), 1001);
+    }
+
+    #[test]
+    fn motion_json_keeps_when_a_command_came_and_reads_the_files_of_before() {
+        let a = Accepted {
+            edit: Edit { start_tick: 803, motion: Motion::Hold { duration: 1.0 } },
+            arrival_tick: Some(800),
+            latency_ticks: Some(4),
+        };
+        let text = serde_json::to_string(&vec![a.clone()]).unwrap();
+        assert_eq!(serde_json::from_str::<Vec<Accepted>>(&text).unwrap(), vec![a]);
+        let old = r#"[{"start_tick": 12, "kind": "hold", "duration": 1.0}]"#;
+        let read: Vec<Accepted> = serde_json::from_str(old).unwrap();
+        assert_eq!((read[0].edit.start_tick, read[0].arrival_tick), (12, None));
     }
 }

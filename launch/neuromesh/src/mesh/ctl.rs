@@ -103,6 +103,9 @@ pub fn ctl(args: &CtlArgs) -> anyhow::Result<()> {
     let mesh = Mesh::join(&args.mesh, &format!("ctl-{}", std::process::id()))?;
     let service = mesh.control_open().with_context(|| format!("mesh {:?} has no launcher answering", args.mesh))?;
     let client = service.client_builder().create().context("ctl: client")?;
+    // The launcher looks at its requests when woken: on plant/tick, which
+    // the gateway notifies only every 16 ticks (ipc_types::mesh::Mesh::plant_tick).
+    let nudge = mesh.plant_tick()?.notifier_builder().create().context("ctl: plant/tick")?;
     let request = request(&args.command)?;
     // A motion command goes on to the reference generator, a gain to a controller, and back.
     let forwarded = matches!(
@@ -112,6 +115,7 @@ pub fn ctl(args: &CtlArgs) -> anyhow::Result<()> {
     // One request, its answer (`wait` at most): the command's, and --wait's polls.
     let mut ask = |r: CtlRequest, wait: Duration| -> anyhow::Result<CtlResponse> {
         let pending = client.send_copy(r).context("ctl: send")?;
+        let _ = nudge.notify();
         let every = nm_runtime::sleep_for(Duration::from_millis(5));
         nm_runtime::wait_for(wait, every, || Ok(pending.receive().context("ctl: receive")?.map(|r| *r.payload())))
             .map_err(|e| match e {

@@ -17,7 +17,8 @@ use anyhow::{bail, Context};
 use ipc_types::iceoryx2::active_request::ActiveRequest;
 use ipc_types::iceoryx2::pending_response::PendingResponse;
 use ipc_types::iceoryx2::port::{
-    client::Client, listener::Listener, publisher::Publisher, server::Server, subscriber::Subscriber,
+    client::Client, listener::Listener, notifier::Notifier, publisher::Publisher, server::Server,
+    subscriber::Subscriber,
 };
 use ipc_types::mesh::{remove_mesh_files, Ipc};
 use ipc_types::{
@@ -138,6 +139,8 @@ struct Watch {
     events_out: Publisher<Ipc, MeshEvent, ()>,
     control: Server<Ipc, CtlRequest, (), CtlResponse, ()>,
     motion: Client<Ipc, MotionRequest, (), MotionReply, ()>,
+    /// Wakes the reference generator for a motion command sent on.
+    nudge: Notifier<Ipc>,
     /// Per joint (0-based): `joint/<i>/tune`.
     tune: Vec<Client<Ipc, TuneRequest, (), TuneReply, ()>>,
 }
@@ -157,6 +160,7 @@ impl Watch {
             events_out: mesh.events()?.publisher_builder().create().context(ctx)?,
             control: mesh.control_create()?.server_builder().create().context(ctx)?,
             motion: mesh.motion()?.client_builder().create().context(ctx)?,
+            nudge: mesh.plant_tick()?.notifier_builder().create().context(ctx)?,
             tune,
         })
     }

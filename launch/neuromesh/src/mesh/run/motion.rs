@@ -10,8 +10,9 @@ use ipc_types::{ctl_command, event_kind, CtlRequest, CtlResponse, MotionReply, M
 
 use super::{Forwarded, Launcher};
 
-/// A `ctl move | follow | hold` waiting for the reference generator's answer.
-pub(super) type PendingMotion = Forwarded<MotionRequest, MotionReply, ()>;
+/// A `ctl move | follow | hold` waiting for the reference generator's
+/// answer, with the plant's latest tick when the launcher took it.
+pub(super) type PendingMotion = Forwarded<MotionRequest, MotionReply, u64>;
 
 impl Launcher<'_> {
     /// Send a motion command on to the reference generator (one at a time);
@@ -29,7 +30,10 @@ impl Launcher<'_> {
             return Ok(());
         }
         match self.watch.motion.send_copy(r.motion) {
-            Ok(reply) => self.motion = Some(PendingMotion::new(req, reply, what, ())),
+            Ok(reply) => {
+                let _ = self.watch.nudge.notify();
+                self.motion = Some(PendingMotion::new(req, reply, what, self.rec.tick()));
+            }
             Err(e) => {
                 let _ = req.send_copy(
                     self.response(false, &format!("{what} refused: cannot reach the reference generator: {e:?}")),
@@ -52,13 +56,18 @@ impl Launcher<'_> {
                     let t = |k: u64| k as f64 * self.rec.period();
                     let (start, end) = (a.start_tick, a.end_tick);
                     self.publish_at(start, event_kind::MOTION, 0, t(end));
+                    // The first desired position it changes is start + 1's.
+                    let latency = (start + 1).saturating_sub(p.about);
                     (
                         true,
                         format!(
-                            "{}: starts at t = {:.3} s (tick {start}), ends at t = {:.3} s (tick {end})",
+                            "{}: starts at t = {:.3} s (tick {start}), ends at t = {:.3} s (tick {end}); \
+                             changes the reference from tick {}, {latency} ticks after the launcher took it (tick {})",
                             p.what,
                             t(start),
-                            t(end)
+                            t(end),
+                            start + 1,
+                            p.about
                         ),
                     )
                 }
