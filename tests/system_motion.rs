@@ -328,5 +328,175 @@ fn fifty_moves_at_random_moments_change_the_reference_within_a_few_ticks_with_no
     }
     let log = std::fs::read_to_string(e.out.join("events.log")).unwrap();
     assert!(!log.contains("no reference window"), "{log}");
+    if steal.quiet() {
+        // The launcher applied every move before it recorded its start tick.
+        assert!(!log.contains("came after the recorder took"), "{log}");
+    }
+    let _ = std::fs::remove_dir_all(&e.out);
+}
+
+/// The rows of a setpoint stream: 50 Hz with ±10 ms of jitter on each
+/// row's time, a sine of each joint taken at that time.
+fn sine_stream(seconds: f64, seed: u64) -> (String, impl Fn(f64) -> [f64; 2]) {
+    let sine = |t: f64| {
+        let w = 2.0 * std::f64::consts::PI * 0.5;
+        [0.6 + 0.3 * (w * t).sin(), 0.5 + 0.4 * (0.6 * w * t + 1.0).sin()]
+    };
+    let mut x = seed | 1;
+    let mut jitter = move || {
+        x ^= x << 13;
+        x ^= x >> 7;
+        x ^= x << 17;
+        0.02 * ((x >> 11) as f64 / (1u64 << 53) as f64) - 0.01
+    };
+    let mut rows = vec![];
+    for i in 0..(seconds / 0.02) as usize {
+        let t = (i as f64 * 0.02 + jitter()).max(0.0);
+        rows.push(t);
+    }
+    rows.sort_by(f64::total_cmp);
+    let mut csv = "t,q1,q2\n".to_string();
+    for t in rows {
+        let q = sine(t);
+        csv += &format!("{t:.4},{:.6},{:.6}\n", q[0], q[1]);
+    }
+    (csv, sine)
+}
+
+/// `ctl stream FILE.csv`: a sine sent at 50 Hz with ±10 ms of jitter is
+/// followed within a stated error, the torque inside the effort rule, each
+/// setpoint acting a few ticks after it came; when the stream ends the
+/// reference comes to rest at its last setpoint with no step. Then `ctl
+/// stream -` from standard input. The figures are printed for
+/// docs/reference.md ("Streamed setpoints").
+#[test]
+fn a_jittery_50_hz_setpoint_stream_is_tracked_inside_the_effort_rule_and_comes_to_rest_when_it_stops() {
+    let _slot = realtime_slot();
+    let steal = nm_testkit::steal::Steal::start();
+    let mut run = MeshRun::start(
+        "launch/two_dof.toml",
+        "stream",
+        &["--clock", "realtime", "--duration", "0"],
+        Duration::from_secs(150),
+    );
+    run.wait_line("running:");
+    let mesh = run.mesh.clone();
+    wait_tick(&mesh, 400);
+    let seed = nm_runtime::monotonic_ns();
+    eprintln!("seed {seed}");
+    let (csv, sine) = sine_stream(8.0, seed);
+    let file = std::env::temp_dir().join(format!("{mesh}-stream.csv"));
+    std::fs::write(&file, &csv).unwrap();
+    let (ok, said) = ctl(&mesh, &["stream", file.to_str().unwrap()]);
+    assert!(ok && said.contains("setpoints sent"), "{said}");
+    let _ = std::fs::remove_file(&file);
+    // Standard input: three rows at once, the stream at rest at the last.
+    let mut child = std::process::Command::new(&*NEUROMESH)
+        .args(["ctl", "--mesh", &mesh, "stream", "-"])
+        .stdin(std::process::Stdio::piped())
+        .stdout(std::process::Stdio::piped())
+        .spawn()
+        .unwrap();
+    std::thread::sleep(Duration::from_millis(1500));
+    {
+        use std::io::Write;
+        let mut stdin = child.stdin.take().unwrap();
+        writeln!(stdin, "t,q1,q2\n0,0.2,0.3\n0.02,0.25,0.35\n# the last\n0.04,0.3,0.4").unwrap();
+    }
+    let out = child.wait_with_output().unwrap();
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stdout));
+    wait_tick(&mesh, plant_tick(&mesh) + 800);
+    let (ok, said) = ctl(&mesh, &["stop"]);
+    assert!(ok, "{said}");
+    let e = run.wait();
+    assert!(e.success, "stdout:\n{}\nstderr:\n{}", e.stdout, e.stderr);
+    assert!(!e.stderr.contains("refused"), "{}", e.stderr);
+    assert_eq!(ipc_types::mesh::count_mesh_files(&mesh), 0, "the run left shared-memory files");
+
+    let edits = json(&e.out, "motion.json");
+    let setpoints: Vec<&serde_json::Value> =
+        edits.as_array().unwrap().iter().filter(|e| e["kind"] == "setpoint").collect();
+    let log = std::fs::read_to_string(e.out.join("events.log")).unwrap();
+    assert_eq!(log.matches("stream: first setpoint").count(), 2, "{log}");
+    if steal.quiet() {
+        assert!(!log.contains("came after the recorder took"), "{log}");
+    }
+    assert_eq!(log.matches("stream: ended").count(), 2, "{log}");
+    let tick = |e: &serde_json::Value, key: &str| e[key].as_u64().unwrap() as usize;
+    let mut latencies: Vec<u64> = setpoints.iter().map(|e| e["latency_ticks"].as_u64().unwrap()).collect();
+    latencies.sort_unstable();
+    let s = series(&e.out, 2);
+    // The file's stream: from its first setpoint's arrival (row t = 0) to
+    // the stdin stream's, the 1.5 s blend from the running reference left out.
+    let k0 = tick(setpoints[0], "arrival_tick");
+    let stdin_first =
+        setpoints.iter().position(|e| e["to"][0].as_f64().unwrap() < 0.35 && tick(e, "arrival_tick") > k0 + 3000);
+    let stdin_first = stdin_first.expect("the standard input's setpoints");
+    let k_end = tick(setpoints[stdin_first - 1], "arrival_tick");
+    let span = k0 + 600..k_end;
+    let off = off_the_stream(&s, T, k0, span.clone(), |t| sine(t).to_vec());
+    let (worst, rms): (Vec<f64>, Vec<f64>) = off.iter().map(|&(rms, worst)| (worst, rms)).unzip();
+    let (mean1, largest1) = steps(&s, 0, span.clone());
+    let (mean2, largest2) = steps(&s, 1, span.clone());
+    let saturated: Vec<f64> = (0..2)
+        .map(|j| span.clone().filter(|&k| s.u[j][k].abs() >= 0.999 * LIMITS[j]).count() as f64 / span.len() as f64)
+        .collect();
+    eprintln!(
+        "stream at 50 Hz ± 10 ms: {} setpoints applied; latency p50 {}, max {} ticks; |q - stream| max {:.4} / {:.4} rad, \
+         rms {:.4} / {:.4}; mean |du| {:.2} / {:.2} % of the limit (largest step {:.1} / {:.1} %), saturated {:.2} / {:.2} %",
+        stdin_first,
+        latencies[latencies.len() / 2],
+        latencies[latencies.len() - 1],
+        worst[0],
+        worst[1],
+        rms[0],
+        rms[1],
+        100.0 * mean1,
+        100.0 * mean2,
+        100.0 * largest1,
+        100.0 * largest2,
+        100.0 * saturated[0],
+        100.0 * saturated[1]
+    );
+    // Measured 0.003–0.007 / 0.0014–0.0046 rad rms and 0.005–0.013 /
+    // 0.003–0.008 rad at worst (docs/reference.md): about twice that is the bound.
+    for j in 0..2 {
+        assert!(
+            rms[j] < 0.015 && worst[j] < 0.03,
+            "joint {}: rms {} max {} rad off the stream",
+            j + 1,
+            rms[j],
+            worst[j]
+        );
+        assert!(saturated[j] <= 0.01, "joint {}: {} of the ticks saturated", j + 1, saturated[j]);
+    }
+    assert!(mean1 <= 0.05 && mean2 <= 0.05, "mean |du| {mean1} / {mean2} of the limit");
+    assert!(latencies[latencies.len() / 2] <= ipc_types::mesh::REVISION_AHEAD + 2, "{latencies:?}");
+    // The end: after the last setpoint's motion the reference is at rest
+    // at it (the stream's last row, reached at rest), with no step on the way.
+    let last = setpoints.last().unwrap();
+    let (a, end) =
+        (tick(last, "start_tick"), tick(&edits.as_array().unwrap()[edits.as_array().unwrap().len() - 1], "start_tick"));
+    assert_eq!(a, end);
+    let rest_from = a + ((last["duration"].as_f64().unwrap() + last["stop"].as_f64().unwrap()) / T).ceil() as usize + 1;
+    for j in 0..2 {
+        let at = s.qd[j][rest_from];
+        assert!((at - [0.3, 0.4][j]).abs() < 2e-3, "joint {}: the reference rests at {at}", j + 1);
+        for k in rest_from..rest_from + 200 {
+            assert_eq!(s.qd[j][k], at, "joint {}: still moving at tick {k}", j + 1);
+        }
+        // Inside the acceleration limit (10 rad/s reached in STREAM_RAMP_S:
+        // 20 rad/s², and the second difference's rounding) all along both streams.
+        let limit = 10.0 / nm_reference::STREAM_RAMP_S + 1.0;
+        for k in k0..rest_from {
+            let d2 = |k: usize| s.qd[j][k + 1] - 2.0 * s.qd[j][k] + s.qd[j][k - 1];
+            assert!(
+                d2(k).abs() / (T * T) < limit,
+                "joint {}: tick {k}: acceleration {} rad/s²",
+                j + 1,
+                d2(k) / (T * T)
+            );
+        }
+    }
     let _ = std::fs::remove_dir_all(&e.out);
 }

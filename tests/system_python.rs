@@ -17,7 +17,7 @@ use std::time::{Duration, Instant};
 use ipc_types::iceoryx2::prelude::ZeroCopySend;
 use ipc_types::{
     CtlRequest, CtlResponse, MotionProgress, MotionRequest, PlantReading, PlantState, PlantTorques, ProcessStatus,
-    TuneRequest,
+    Setpoint, TuneRequest,
 };
 use support::*;
 
@@ -145,6 +145,7 @@ fn the_python_mirrors_have_the_rust_payloads_sizes_offsets_and_type_names() {
             [seq, time, applied, q, dq, current, joints, flags, fault_joint, fault_code, message]
         ),
         layout!(PlantTorques, type_name::<PlantTorques>(), [seq, u, joints, flags]),
+        layout!(Setpoint, type_name::<Setpoint>(), [seq, t, count, flags, q]),
     ];
     let Some(mut py) = python("the_python_mirrors_have_the_rust_payloads_sizes_offsets_and_type_names") else {
         return;
@@ -252,6 +253,76 @@ fn the_python_example_waits_for_a_move_and_names_the_joint_that_breaks_its_path(
     let e = run.wait();
     assert!(e.success, "stdout:\n{}\nstderr:\n{}", e.stdout, e.stderr);
     assert_eq!(ipc_types::mesh::count_mesh_files(&mesh), 0, "the run left shared-memory files");
+    let _ = std::fs::remove_dir_all(&e.out);
+}
+
+/// examples/python/stream_setpoints.py: a sine sent at 50 Hz with ±10 ms
+/// of jitter from Python is followed (every setpoint taken, the arm within
+/// the Rust client's bound of it, the effort rule kept) and the reference
+/// comes to rest at its last setpoint.
+#[test]
+fn the_python_example_streams_setpoints_at_50_hz_with_jitter_and_the_arm_follows() {
+    let Some(mut py) = python("the_python_example_streams_setpoints_at_50_hz_with_jitter_and_the_arm_follows") else {
+        return;
+    };
+    let _slot = realtime_slot();
+    let mut run = MeshRun::start(
+        "launch/two_dof.toml",
+        "py-stream",
+        &["--clock", "realtime", "--duration", "0"],
+        Duration::from_secs(120),
+    );
+    run.wait_line("running:");
+    let mesh = run.mesh.clone();
+    std::thread::sleep(Duration::from_secs(1));
+    let o = py.args(["examples/python/stream_setpoints.py", "--mesh", &mesh, "--seconds", "6"]).output().unwrap();
+    let said = String::from_utf8_lossy(&o.stdout).to_string();
+    std::thread::sleep(Duration::from_secs(1));
+    let (ok, stop) = ctl(&mesh, &["stop"]);
+    let e = run.wait();
+    assert!(ok, "{stop}");
+    assert!(o.status.success(), "the example failed:\n{said}\n{}", String::from_utf8_lossy(&o.stderr));
+    let r: serde_json::Value = serde_json::from_str(said.lines().last().unwrap()).unwrap();
+    eprintln!("{r}");
+    assert!(e.success, "stdout:\n{}\nstderr:\n{}", e.stdout, e.stderr);
+    assert!(!e.stderr.contains("refused"), "{}", e.stderr);
+    assert_eq!(ipc_types::mesh::count_mesh_files(&mesh), 0, "the run left shared-memory files");
+    // Sent as asked: 50 Hz on average, each send up to 10 ms off the 20 ms
+    // grid (intervals 0–40 ms, and the scheduler's lateness).
+    let rate = r["rate_hz"].as_f64().unwrap();
+    assert!((rate - 50.0).abs() < 1.0, "{r}");
+    assert!(r["interval_ms"]["max"].as_f64().unwrap() <= 45.0, "{r}");
+    let log = std::fs::read_to_string(e.out.join("events.log")).unwrap();
+    assert!(log.contains("stream: first setpoint") && log.contains("stream: ended"), "{log}");
+    let edits = json(&e.out, "motion.json");
+    let setpoints: Vec<&serde_json::Value> =
+        edits.as_array().unwrap().iter().filter(|e| e["kind"] == "setpoint").collect();
+    let k0 = setpoints[0]["arrival_tick"].as_u64().unwrap() as usize;
+    let k_end = setpoints.last().unwrap()["arrival_tick"].as_u64().unwrap() as usize;
+    let f = |key: &str| -> Vec<f64> { r[key].as_array().unwrap().iter().map(|v| v.as_f64().unwrap()).collect() };
+    let (centre, phase) = (f("centre"), f("phase"));
+    let (a, w) = (r["amplitude"].as_f64().unwrap(), 2.0 * std::f64::consts::PI * r["frequency"].as_f64().unwrap());
+    let want =
+        |t: f64| -> Vec<f64> { (0..2).map(|j| centre[j] + a * ((w * t + phase[j]).sin() - phase[j].sin())).collect() };
+    let s = series(&e.out, 2);
+    // From 0.5 s into the stream (it starts where the arm is) to its last setpoint.
+    let off = off_the_stream(&s, 0.0025, k0, k0 + 200..k_end, want);
+    eprintln!("Python stream: |q - stream| rms, max per joint {off:?}");
+    for (j, (rms, worst)) in off.iter().enumerate() {
+        // The bound of tests/system_motion.rs's stream from a file.
+        assert!(*rms < 0.015 && *worst < 0.03, "joint {}: rms {rms}, max {worst} rad off the stream", j + 1);
+    }
+    for j in json(&e.out, "results.json").as_array().unwrap() {
+        let (sat, du) = (j["saturated_fraction"].as_f64().unwrap(), j["mean_abs_du"].as_f64().unwrap());
+        let limit = j["torque_limit"].as_f64().unwrap();
+        assert!(sat <= 0.01 && du <= 0.05 * limit, "joint {}: effort rule: {j}", j["joint"]);
+    }
+    // At rest at the stream's last setpoint.
+    let last = f("last");
+    for j in 0..2 {
+        let qd = *s.qd[j].last().unwrap();
+        assert!((qd - last[j]).abs() < 2e-3, "joint {}: the reference rests at {qd}, not {}", j + 1, last[j]);
+    }
     let _ = std::fs::remove_dir_all(&e.out);
 }
 

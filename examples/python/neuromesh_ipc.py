@@ -29,6 +29,10 @@ STATUS, KILL, RESTART, STOP, MOVE, FOLLOW, HOLD = 1, 2, 3, 4, 5, 6, 7
 CONTROLLER, FALLBACK, HANDOVER, LIMIT = 0, 1, 2, 3
 # state_flags
 LAST_TICK = 1 << 0
+# setpoint_flags (Setpoint.flags)
+SETPOINT_END = 1 << 0
+# ipc_types::mesh: reference/setpoints' buffer and publishers
+SETPOINT_BUFFER, SETPOINT_CLIENTS = 64, 4
 # plant::reading_flags (PlantReading.flags)
 READING_STOPPED, READING_FAULT = 1 << 0, 1 << 1
 # plant::torque_flags (PlantTorques.flags)
@@ -204,6 +208,22 @@ class PlantTorques(ctypes.Structure):
         return "neuromesh.PlantTorques.v1"
 
 
+class Setpoint(ctypes.Structure):
+    """A streaming client -> the reference generator (`reference/setpoints`)."""
+
+    _fields_ = [
+        ("seq", ctypes.c_uint64),
+        ("t", ctypes.c_double),
+        ("count", ctypes.c_uint32),
+        ("flags", ctypes.c_uint32),
+        ("q", F64s),
+    ]
+
+    @staticmethod
+    def type_name():
+        return "neuromesh.Setpoint.v1"
+
+
 def text(buf):
     """The text of a NUL-padded byte buffer."""
     raw = bytes(buf)
@@ -270,11 +290,29 @@ def control_client(node, mesh, iox2):
     return service.client_builder().create()
 
 
+def setpoint_publisher(node, mesh, iox2):
+    """A publisher on the mesh's `reference/setpoints` (what `neuromesh ctl
+    stream` publishes on), with the QoS ipc-types opens it with, and a
+    notifier of `plant/tick` that wakes the generator for each setpoint."""
+    service = (
+        node.service_builder(iox2.ServiceName.new(service_name(mesh, "reference/setpoints")))
+        .publish_subscribe(Setpoint)
+        .max_publishers(SETPOINT_CLIENTS)
+        .max_subscribers(2)
+        .subscriber_max_buffer_size(SETPOINT_BUFFER)
+        .history_size(0)
+        .enable_safe_overflow(True)
+        .open()
+    )
+    tick = node.service_builder(iox2.ServiceName.new(service_name(mesh, "plant/tick"))).event().open()
+    return service.publisher_builder().create(), tick.notifier_builder().create()
+
+
 def layout():
     """Size, alignment, field offsets and type name of every mirrored payload."""
     out = {}
     mirrored = (PlantState, MotionRequest, TuneRequest, CtlRequest, ProcessStatus, MotionProgress, CtlResponse,
-                PlantReading, PlantTorques)
+                PlantReading, PlantTorques, Setpoint)
     for cls in mirrored:
         out[cls.__name__] = {
             "size": ctypes.sizeof(cls),

@@ -52,6 +52,15 @@ pub const PLANT_STATE_BUFFER: usize = 4096;
 /// Subscribers `plant/state` admits at once: the launcher, the reference
 /// generator, the logger, and three more observers (a Python client…).
 pub const PLANT_STATE_OBSERVERS: usize = 6;
+/// Subscriber buffer of `reference/setpoints`.
+pub const SETPOINT_BUFFER: usize = 64;
+/// Streaming clients `reference/setpoints` admits at once.
+pub const SETPOINT_CLIENTS: usize = 4;
+/// Subscriber buffer of `reference/applied`: the generator applies at most
+/// one setpoint every [`REVISION_GAP`] ticks, the launcher looks every 16.
+pub const APPLIED_BUFFER: usize = 64;
+/// Subscribers `reference/applied` admits: the launcher and one observer.
+pub const APPLIED_OBSERVERS: usize = 2;
 /// Nodes allowed per service: the launcher, gateway, reference, up to MAX_JOINTS
 /// controllers (plus a restarted one each), observers.
 const MAX_NODES: usize = 4 * MAX_JOINTS + 8;
@@ -110,7 +119,9 @@ pub fn shm_footprint(joints: usize) -> u64 {
     // gateway, the reference generator, the launcher, a logger.
     let processes = (joints + 4) as u64;
     let per_process = segment::<MeshEvent>(8, 256, 0) + segment::<Ready>(8, 4 * MAX_JOINTS, 4 * MAX_JOINTS);
-    plant + joints as u64 * joint + processes * per_process + SERVICES_OVERHEAD
+    // The reference generator's `reference/applied` publisher.
+    let applied = segment::<SetpointApplied>(APPLIED_OBSERVERS, APPLIED_BUFFER, 0);
+    plant + joints as u64 * joint + processes * per_process + applied + SERVICES_OVERHEAD
 }
 
 /// The shared-memory file of a mesh's futex wake-up (`run.wakeup = "futex"`):
@@ -371,6 +382,21 @@ impl Mesh {
     /// generator's server (a restarted generator opens it again).
     pub fn motion(&self) -> Result<ReqRes<MotionRequest, MotionReply>, MeshError> {
         self.launcher_to_one(ServiceId::Motion, 1)
+    }
+
+    /// `reference/setpoints`: streaming clients publish, the reference
+    /// generator (and a restarted one) subscribes; a buffer of
+    /// [`SETPOINT_BUFFER`] (the generator takes the newest each wake-up),
+    /// no history (a restarted generator replays motion.json, not old setpoints).
+    pub fn setpoints(&self) -> Result<PubSub<Setpoint>, MeshError> {
+        self.pubsub_with_ports(ServiceId::Setpoints, SETPOINT_BUFFER, 0, SETPOINT_CLIENTS, 2)
+    }
+
+    /// `reference/applied`: the generator (and a restarted one) publishes
+    /// each setpoint it applies; the launcher and [`APPLIED_OBSERVERS`] - 1
+    /// more subscribe, each with a buffer of [`APPLIED_BUFFER`].
+    pub fn applied(&self) -> Result<PubSub<SetpointApplied>, MeshError> {
+        self.pubsub_with_ports(ServiceId::Applied, APPLIED_BUFFER, 0, 2, APPLIED_OBSERVERS)
     }
 
     /// `joint/<joint>/tune`: the launcher's client and controller `joint`'s

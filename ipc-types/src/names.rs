@@ -41,6 +41,10 @@ pub enum ServiceId {
     Control,
     /// `reference/motion` (request-response): launcher → reference generator.
     Motion,
+    /// `reference/setpoints`: a streaming client → reference generator.
+    Setpoints,
+    /// `reference/applied`: reference generator → launcher, the setpoints applied.
+    Applied,
 }
 
 /// The service name of `id` in mesh `mesh`, e.g. `neuromesh/two_dof-1a2b/joint/1/state`.
@@ -63,6 +67,8 @@ pub fn service_name(mesh: &str, id: ServiceId) -> String {
         ServiceId::Events => "mesh/events".to_string(),
         ServiceId::Control => "mesh/control".to_string(),
         ServiceId::Motion => "reference/motion".to_string(),
+        ServiceId::Setpoints => "reference/setpoints".to_string(),
+        ServiceId::Applied => "reference/applied".to_string(),
     };
     format!("neuromesh/{mesh}/{path}")
 }

@@ -584,6 +584,81 @@ pub struct MotionReply {
     pub message: [u8; 256],
 }
 
+/// A client → reference generator: a joint-position setpoint of a stream
+/// (`reference/setpoints`; `neuromesh ctl stream`, `examples/python/stream_setpoints.py`).
+/// The generator turns the newest into a smooth reference to rest at it
+/// (docs/reference.md, "Streamed setpoints").
+#[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
+#[repr(C)]
+#[type_name("neuromesh.Setpoint.v1")]
+pub struct Setpoint {
+    /// The client's count from 0: a gap is setpoints lost on the way.
+    pub seq: u64,
+    /// When the client took it, s on a clock of its own (a file's t column,
+    /// the client's monotonic clock): its velocity and its age are taken
+    /// from these, not from when it arrived.
+    pub t: f64,
+    /// Entries of `q` in use: the robot's joint count.
+    pub count: u32,
+    /// [`setpoint_flags`] bits.
+    pub flags: u32,
+    /// Target positions, rad or m.
+    pub q: [f64; MAX_JOINTS],
+}
+
+/// Bits of [`Setpoint::flags`] and [`SetpointApplied::flags`].
+pub mod setpoint_flags {
+    /// The stream's last setpoint.
+    pub const END: u32 = 1 << 0;
+    /// (applied) The first setpoint of a stream: none came for a second before.
+    pub const FIRST: u32 = 1 << 1;
+}
+
+impl Setpoint {
+    /// A setpoint of `q` (at most MAX_JOINTS entries are kept).
+    pub fn new(seq: u64, t: f64, q: &[f64], flags: u32) -> Self {
+        let mut to = [0.0; MAX_JOINTS];
+        let n = q.len().min(MAX_JOINTS);
+        to[..n].copy_from_slice(&q[..n]);
+        Self { seq, t, count: n as u32, flags, q: to }
+    }
+
+    /// The targets in use.
+    pub fn targets(&self) -> &[f64] {
+        &self.q[..(self.count as usize).min(MAX_JOINTS)]
+    }
+}
+
+/// Reference generator → launcher (and observers): a streamed setpoint
+/// applied to the reference (`reference/applied`), so the launcher takes
+/// the figures against the same reference.
+#[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
+#[repr(C)]
+#[type_name("neuromesh.SetpointApplied.v1")]
+pub struct SetpointApplied {
+    /// The setpoint's own count.
+    pub seq: u64,
+    /// The tick the motion to it starts at and the tick it comes to rest.
+    pub start_tick: u64,
+    pub end_tick: u64,
+    /// The motion to it (nm_trajectory::Motion::Setpoint): reach `q` with
+    /// `velocity` and `acceleration` in `duration` s, then come to rest over `stop` s.
+    pub duration: f64,
+    pub stop: f64,
+    /// Ticks from the plant's tick when the generator took it to its first changed one.
+    pub latency_ticks: u64,
+    /// Setpoints that came since the last one applied and were replaced by a newer one.
+    pub coalesced: u32,
+    /// [`setpoint_flags`] bits.
+    pub flags: u32,
+    /// Entries of `q` in use.
+    pub count: u32,
+    pub _reserved: u32,
+    pub q: [f64; MAX_JOINTS],
+    pub velocity: [f64; MAX_JOINTS],
+    pub acceleration: [f64; MAX_JOINTS],
+}
+
 /// Most processes a status reply lists.
 pub const MAX_PROCESSES: usize = MAX_JOINTS + 4;
 

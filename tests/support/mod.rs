@@ -595,3 +595,28 @@ pub fn target_dir() -> PathBuf {
     let exe = std::env::current_exe().expect("the test binary's path");
     exe.ancestors().nth(3).expect("<target>/<profile>/deps/<test>").to_path_buf()
 }
+
+/// How far the arm stayed from a setpoint stream `want(t)` (the stream's
+/// own time t, 0 at its first setpoint, taken to be tick `k0`'s: its
+/// arrival), over the ticks `span`: per joint, the rms and the largest
+/// |q − want|, rad (or m).
+#[allow(dead_code)] // not every test binary uses every helper
+pub fn off_the_stream(
+    s: &Series,
+    period: f64,
+    k0: usize,
+    span: std::ops::Range<usize>,
+    want: impl Fn(f64) -> Vec<f64>,
+) -> Vec<(f64, f64)> {
+    let n = s.q.len();
+    let (mut sq, mut worst) = (vec![0.0; n], vec![0.0f64; n]);
+    for k in span.clone() {
+        let w = want((k - k0) as f64 * period);
+        for j in 0..n {
+            let e = (s.q[j][k] - w[j]).abs();
+            sq[j] += e * e;
+            worst[j] = worst[j].max(e);
+        }
+    }
+    (0..n).map(|j| ((sq[j] / span.len() as f64).sqrt(), worst[j])).collect()
+}

@@ -18,7 +18,9 @@ use nm_runtime::{stop_requested, MeshArgs};
 use nm_trajectory::Trajectory;
 
 mod motion;
-pub use motion::{followed, hold_duration, motion_file, read_edits};
+mod stream;
+pub use motion::{followed, hold_duration, motion_file, read_accepted, read_edits, setpoint_move, StreamTarget};
+pub use motion::{STREAM_LEAD_S, STREAM_MAX_S, STREAM_RAMP_S, STREAM_STOP_S};
 
 /// Arguments of `neuromesh reference` (started by `neuromesh run`).
 #[derive(Debug, Clone, clap::Args)]
@@ -62,6 +64,7 @@ pub fn run(args: &Args) -> anyhow::Result<()> {
     let tick_in = mesh.plant_tick()?.listener_builder().create().context("reference: plant/tick")?;
     let start = if args.resume { current_tick(&plant)? } else { 0 };
     let mut motions = motion::Motions::open(&mesh, &launch, &args.mesh.launch, args.resume, &mut tr)?;
+    let mut stream = stream::Stream::open(&mesh, n, launch.run.period)?;
     let mut gen = Generator { tr, period: launch.run.period, end: launch.ticks().saturating_add(2), next: start };
     gen.top_up(start, &outs)?;
     let _announcement = mesh.announce(process_kind::REFERENCE, 0)?;
@@ -79,7 +82,11 @@ pub fn run(args: &Args) -> anyhow::Result<()> {
         // The plant's tick as late as can be: a command starts from it.
         plant_at = latest_tick(&plant)?.or(plant_at);
         let at = motion::At { first_free: gen.next, plant: plant_at, revise: realtime };
-        for start_tick in motions.serve(&mut gen.tr, at)? {
+        let mut starts = motions.serve(&mut gen.tr, at)?;
+        starts.extend(stream.serve(&mut motions, &mut gen.tr, at)?);
+        // Several taken in one wake-up: one revision, of the plan with them all,
+        // from the earliest (the controllers' queue holds one lead's revision).
+        if let Some(start_tick) = starts.into_iter().min() {
             gen.revise(start_tick, &outs)?;
             if let Some(k) = latest_tick(&plant)?.filter(|&k| k + 1 >= start_tick) {
                 // Only a generator held off the CPU for ticks gets here.

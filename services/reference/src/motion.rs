@@ -15,7 +15,7 @@ use std::path::{Path, PathBuf};
 use anyhow::Context;
 use ipc_types::iceoryx2::port::{notifier::Notifier, server::Server};
 use ipc_types::mesh::{Ipc, REVISION_AHEAD, REVISION_GAP};
-use ipc_types::{ctl_command, get_str, put_str, Mesh, MotionReply, MotionRequest};
+use ipc_types::{ctl_command, get_str, put_str, Mesh, MotionReply, MotionRequest, SetpointApplied};
 use nm_config::Launch;
 use nm_trajectory::{Edit, Limits, Motion, Trajectory};
 
@@ -185,12 +185,198 @@ impl Motions {
         Ok(MotionReply { ok: 1, edit: self.edits.len() as u32 - 1, start_tick, end_tick, message: put_str("") })
     }
 
-    /// Write `motion.json` whole (a temporary file renamed over it).
+    /// Wake the launcher (and the observers of `plant/tick`): an answer or
+    /// an applied setpoint is waiting for it, and it must apply it to its
+    /// reference before it records the command's start tick.
+    pub fn nudge(&self) {
+        let _ = self.nudge.notify();
+    }
+
+    /// The last accepted command's start tick.
+    pub fn last_start(&self) -> Option<u64> {
+        self.edits.last().map(|a| a.edit.start_tick)
+    }
+
+    /// Apply a streamed setpoint from the tick a command would start at now
+    /// (as [`Motions::serve`]'s), by [`setpoint_move`], recorded in
+    /// motion.json. The applied setpoint (seq, coalesced and flags 0: the
+    /// caller's).
+    pub fn apply_setpoint(
+        &mut self,
+        tr: &mut Trajectory,
+        at: At,
+        sp: &StreamTarget,
+    ) -> Result<SetpointApplied, String> {
+        let start_tick = start_tick(at, self.last_start());
+        if start_tick >= self.ticks {
+            return Err("the run ends before the setpoint could start".into());
+        }
+        let accel: Vec<f64> = self.limits.iter().map(|l| l.dq / STREAM_RAMP_S).collect();
+        let (next, end, edit) = setpoint_move(tr, start_tick, sp, self.period, &self.limits, &accel)?;
+        let Motion::Setpoint { to, velocity, acceleration, duration, stop } = edit.motion.clone() else {
+            unreachable!("setpoint_move makes a setpoint")
+        };
+        let latency_ticks = at.plant.map(|k| (start_tick + 1).saturating_sub(k));
+        self.edits.push(Accepted { edit, arrival_tick: at.plant, latency_ticks });
+        if let Err(e) = self.write() {
+            self.edits.pop();
+            return Err(format!("cannot record the setpoint: {e}"));
+        }
+        *tr = next;
+        let fill = |v: &[f64]| {
+            let mut out = [0.0; ipc_types::MAX_JOINTS];
+            out[..v.len()].copy_from_slice(v);
+            out
+        };
+        Ok(SetpointApplied {
+            seq: 0,
+            start_tick,
+            end_tick: (end / self.period).round() as u64,
+            duration,
+            stop,
+            latency_ticks: latency_ticks.unwrap_or(0),
+            coalesced: 0,
+            flags: 0,
+            count: to.len() as u32,
+            _reserved: 0,
+            q: fill(&to),
+            velocity: fill(&velocity),
+            acceleration: fill(&acceleration),
+        })
+    }
+
+    /// Record the newest accepted command in `motion.json`: one command a
+    /// line, so that a stream's setpoints (50 a second) are appended, not
+    /// the whole file rewritten each time; the first, or a file not ending
+    /// as this writes it, is written whole (a temporary file renamed over it).
     fn write(&self) -> std::io::Result<()> {
+        use std::io::{Seek, SeekFrom, Write};
+        let line = |a: &Accepted| serde_json::to_string(a).map_err(std::io::Error::other);
+        const TAIL: &[u8] = b"\n]\n";
+        if self.edits.len() > 1 {
+            if let Ok(mut f) = std::fs::OpenOptions::new().read(true).write(true).open(&self.file) {
+                let len = f.seek(SeekFrom::End(0))?;
+                let mut tail = [0u8; 3];
+                if len >= 5 {
+                    f.seek(SeekFrom::End(-3))?;
+                    std::io::Read::read_exact(&mut f, &mut tail)?;
+                }
+                if tail == TAIL {
+                    let last = self.edits.last().expect("more than one");
+                    f.seek(SeekFrom::End(-3))?;
+                    // One write: a kill leaves the file as it was or whole.
+                    return f.write_all(format!(",\n{}\n]\n", line(last)?).as_bytes());
+                }
+            }
+        }
+        let body: Vec<String> = self.edits.iter().map(line).collect::<std::io::Result<_>>()?;
         let tmp = self.file.with_extension("json.tmp");
-        std::fs::write(&tmp, serde_json::to_string_pretty(&self.edits)? + "\n")?;
+        std::fs::write(&tmp, format!("[\n{}\n]\n", body.join(",\n")))?;
         std::fs::rename(&tmp, &self.file)
     }
+}
+
+/// A streamed setpoint's acceleration limit is the joint's velocity limit
+/// reached from rest in this long, s (robot files give no acceleration limit).
+pub const STREAM_RAMP_S: f64 = 0.5;
+/// The shortest time to reach a streamed setpoint's predicted position, s.
+pub const STREAM_LEAD_S: f64 = 0.15;
+/// The longest, s: past it the setpoint is refused.
+pub const STREAM_MAX_S: f64 = 10.0;
+/// After reaching it, the time to come to rest if no newer setpoint comes, s.
+pub const STREAM_STOP_S: f64 = 0.3;
+
+/// A streamed setpoint as the generator plans to it.
+#[derive(Debug, Clone, PartialEq)]
+pub struct StreamTarget {
+    /// The positions, rad or m.
+    pub q: Vec<f64>,
+    /// The stream's velocity and acceleration at it (from the setpoints'
+    /// own times; 0 at a stream's first, and its second).
+    pub velocity: Vec<f64>,
+    pub acceleration: Vec<f64>,
+    /// How old it is when the motion to it starts, s (0 in lockstep).
+    pub age: f64,
+}
+
+/// The motion from `tr` at `start_tick` to a streamed setpoint: reach
+/// where the stream will be h = age + D s later (q + v h + a h² / 2, D at
+/// most STREAM_LEAD_S in h) with its velocity and acceleration there (the
+/// acceleration held inside the limit), then come to rest over
+/// STREAM_STOP_S, for the shortest D of
+/// STREAM_LEAD_S × 1.2^i (up to STREAM_MAX_S) inside the position and
+/// velocity `limits` and the acceleration limits `accel` (or the
+/// reference's own acceleration at the start, if higher); if none is, the
+/// same at rest at q (velocity 0). The trajectory with it, the time it
+/// ends, and the edit. A predicted position outside the limits is held at
+/// the limit with velocity 0.
+pub fn setpoint_move(
+    tr: &Trajectory,
+    start_tick: u64,
+    sp: &StreamTarget,
+    period: f64,
+    limits: &[Limits],
+    accel: &[f64],
+) -> Result<(Trajectory, f64, Edit), String> {
+    let n = tr.joints();
+    if sp.q.len() != n || sp.velocity.len() != n || sp.acceleration.len() != n {
+        return Err(format!("{} target positions for a robot of {n} joints", sp.q.len()));
+    }
+    for (j, (q, l)) in sp.q.iter().zip(limits).enumerate() {
+        if !(l.q.0..=l.q.1).contains(q) {
+            return Err(format!("joint {}: {q} is outside the robot file's limits [{}, {}]", j + 1, l.q.0, l.q.1));
+        }
+    }
+    let t0 = start_tick as f64 * period;
+    let bound: Vec<f64> = (0..n)
+        .map(|j| accel.get(j).copied().unwrap_or(f64::INFINITY).max(tr.sample(j, t0).map_or(0.0, |s| s.ddq.abs())))
+        .collect();
+    let mut why = String::new();
+    for moving in [true, false] {
+        let mut d = STREAM_LEAD_S;
+        while d <= STREAM_MAX_S {
+            let (mut to, mut velocity, mut acceleration) = (sp.q.clone(), vec![0.0; n], vec![0.0; n]);
+            if moving {
+                for j in 0..n {
+                    let (lo, hi) = limits[j].q;
+                    // Predicted no further than the shortest lead: a longer
+                    // motion (a stream's first, far from the reference) aims
+                    // at the stream, and the next setpoints correct it.
+                    let h = sp.age + d.min(STREAM_LEAD_S);
+                    let a = sp.acceleration[j].clamp(-bound[j], bound[j]);
+                    let ahead = sp.q[j] + sp.velocity[j] * h + a * h * h / 2.0;
+                    if (lo..=hi).contains(&ahead) {
+                        (to[j], velocity[j], acceleration[j]) = (ahead, sp.velocity[j] + a * h, a);
+                    } else {
+                        to[j] = ahead.clamp(lo, hi);
+                    }
+                }
+            }
+            let motion = Motion::Setpoint { to, velocity, acceleration, duration: d, stop: STREAM_STOP_S };
+            let edit = Edit { start_tick, motion };
+            match tr.with(&edit, period, limits) {
+                Ok((next, end)) => {
+                    // The quintics' acceleration, sampled along them.
+                    let span = end - t0;
+                    let over = (0..n).find_map(|j| {
+                        (0..=96).find_map(|i| {
+                            let a = next.sample(j, t0 + span * i as f64 / 96.0)?.ddq;
+                            (a.abs() > bound[j] * 1.0001).then_some((j, a))
+                        })
+                    });
+                    match over {
+                        None => return Ok((next, end, edit)),
+                        Some((j, a)) => {
+                            why = format!("joint {}: acceleration {a:.3} beyond its limit {:.3}", j + 1, bound[j])
+                        }
+                    }
+                }
+                Err(e) => why = e,
+            }
+            d *= 1.2;
+        }
+    }
+    Err(format!("no motion of up to {STREAM_MAX_S} s reaches it inside the limits ({why})"))
 }
 
 /// The tick a command taken now starts at: in realtime REVISION_AHEAD after
@@ -246,6 +432,58 @@ mod tests {
         // Lockstep, or no plant yet: after what is out.
         assert_eq!(start_tick(at(Some(800), false), None), 1001);
         assert_eq!(start_tick(at(None, true), None), 1001);
+    }
+
+    fn limits() -> Vec<Limits> {
+        vec![Limits { q: (-3.0, 3.0), dq: 10.0 }; 2]
+    }
+
+    #[test]
+    fn a_setpoint_is_reached_where_the_stream_will_be_with_its_velocity_and_then_rest_inside_the_limits() {
+        let (t, lim) = (0.0025, limits());
+        let tr = Trajectory::two_dof();
+        let accel: Vec<f64> = lim.iter().map(|l| l.dq / STREAM_RAMP_S).collect();
+        // A stream near the reference, moving as it does.
+        let start = 4000;
+        let here: Vec<_> = (0..2).map(|j| tr.sample(j, start as f64 * t).unwrap()).collect();
+        let sp = StreamTarget {
+            q: here.iter().map(|s| s.q + 0.01).collect(),
+            velocity: here.iter().map(|s| s.dq).collect(),
+            acceleration: here.iter().map(|s| s.ddq).collect(),
+            age: 0.01,
+        };
+        let (next, end, edit) = setpoint_move(&tr, start, &sp, t, &lim, &accel).unwrap();
+        let Motion::Setpoint { to, velocity, acceleration, duration, stop } = &edit.motion else { panic!("{edit:?}") };
+        assert_eq!((*duration, *stop), (STREAM_LEAD_S, STREAM_STOP_S), "the shortest lead does it");
+        let t0 = start as f64 * t;
+        for j in 0..2 {
+            // Where the stream will be STREAM_LEAD_S after the start, with its velocity and acceleration.
+            let (h, a) = (sp.age + STREAM_LEAD_S, sp.acceleration[j]);
+            assert!((to[j] - (sp.q[j] + sp.velocity[j] * h + a * h * h / 2.0)).abs() < 1e-12);
+            assert!((velocity[j] - (sp.velocity[j] + a * h)).abs() < 1e-12 && acceleration[j] == a);
+            let at = next.sample(j, t0 + duration).unwrap();
+            assert!((at.q - to[j]).abs() < 1e-9 && (at.dq - velocity[j]).abs() < 1e-9, "{at:?}");
+            assert!((at.ddq - a).abs() < 1e-6, "{at:?}");
+            // Position, velocity and acceleration carry on from the reference.
+            let (a, b) = (tr.sample(j, t0).unwrap(), next.sample(j, t0).unwrap());
+            assert!((a.q - b.q).abs() < 1e-12 && (a.dq - b.dq).abs() < 1e-9 && (a.ddq - b.ddq).abs() < 1e-6);
+            // At rest STREAM_STOP_S later, and after.
+            let rest = next.sample(j, end + 1.0).unwrap();
+            assert!(rest.dq.abs() < 1e-12 && (end - (t0 + duration + stop)).abs() < 1e-9, "{rest:?}");
+            for i in 0..=200 {
+                let s = next.sample(j, t0 + (end - t0) * i as f64 / 200.0).unwrap();
+                assert!(s.dq.abs() <= lim[j].dq && s.ddq.abs() <= accel[j] * 1.0001, "{s:?}");
+            }
+        }
+        // A step in the setpoints takes longer than the lead, inside the acceleration limit.
+        let far = StreamTarget { q: vec![2.5, -2.5], velocity: vec![0.0; 2], acceleration: vec![0.0; 2], age: 0.0 };
+        let (_, _, edit) = setpoint_move(&tr, start, &far, t, &lim, &accel).unwrap();
+        let Motion::Setpoint { duration, .. } = edit.motion else { unreachable!() };
+        assert!(duration > STREAM_LEAD_S, "{duration}");
+        // Outside the limits: refused, naming the joint.
+        let out = StreamTarget { q: vec![0.0, 3.5], velocity: vec![0.0; 2], acceleration: vec![0.0; 2], age: 0.0 };
+        let e = setpoint_move(&tr, start, &out, t, &lim, &accel).unwrap_err();
+        assert!(e.contains("joint 2") && e.contains("outside"), "{e}");
     }
 
     #[test]

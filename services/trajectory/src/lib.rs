@@ -129,6 +129,11 @@ pub enum Motion {
     Follow { points: Vec<Waypoint> },
     /// Come to rest over `duration` s.
     Hold { duration: f64 },
+    /// A streamed setpoint (`neuromesh ctl stream`): reach `to` with
+    /// `velocity` and `acceleration` in `duration` s, then come to rest
+    /// over `stop` s (at `to` + velocity × stop / 2, kept inside the
+    /// position limits); the generator chooses them within the limits.
+    Setpoint { to: Vec<f64>, velocity: Vec<f64>, acceleration: Vec<f64>, duration: f64, stop: f64 },
 }
 
 /// A motion command as applied: from which tick.
@@ -254,12 +259,34 @@ impl Trajectory {
             }
         };
         let points = match &edit.motion {
+            Motion::Setpoint { to, velocity, acceleration, duration, stop } => {
+                positive(*duration)?;
+                positive(*stop)?;
+                if to.len() != n || velocity.len() != n || acceleration.len() != n {
+                    return Err(format!("{} target positions for a robot of {n} joints", to.len()));
+                }
+                let rest = to
+                    .iter()
+                    .zip(velocity)
+                    .zip(limits)
+                    .map(|((q, v), l)| (q + v * stop / 2.0).clamp(l.q.0, l.q.1))
+                    .collect();
+                vec![
+                    Waypoint {
+                        t: *duration,
+                        q: to.clone(),
+                        dq: Some(velocity.clone()),
+                        ddq: Some(acceleration.clone()),
+                    },
+                    Waypoint { t: duration + stop, q: rest, dq: None, ddq: None },
+                ]
+            }
             Motion::Move { to, duration } => {
                 positive(*duration)?;
                 if to.len() != n {
                     return Err(format!("{} target positions for a robot of {n} joints", to.len()));
                 }
-                vec![Waypoint { t: *duration, q: to.clone(), dq: None }]
+                vec![Waypoint { t: *duration, q: to.clone(), dq: None, ddq: None }]
             }
             Motion::Hold { duration } => {
                 positive(*duration)?;
@@ -272,7 +299,7 @@ impl Trajectory {
                     .zip(limits)
                     .map(|(s, l)| (s.q + s.dq * d / 2.0 + s.ddq * d * d / 12.0).clamp(l.q.0, l.q.1))
                     .collect();
-                vec![Waypoint { t: d, q, dq: None }]
+                vec![Waypoint { t: d, q, dq: None, ddq: None }]
             }
             Motion::Follow { points } => {
                 let row = |r: usize| format!("row {}", r + 1);
@@ -408,13 +435,15 @@ mod tests {
         let s = held.sample(1, 2.5).unwrap();
         assert_eq!(s.dq, 0.0);
         assert_eq!(held.position(1, 3.0), held.position(1, 2.0));
-        let points =
-            vec![Waypoint { t: 1.0, q: vec![0.1, 0.2], dq: None }, Waypoint { t: 2.0, q: vec![0.3, 0.0], dq: None }];
+        let points = vec![
+            Waypoint { t: 1.0, q: vec![0.1, 0.2], dq: None, ddq: None },
+            Waypoint { t: 2.0, q: vec![0.3, 0.0], dq: None, ddq: None },
+        ];
         let (f, end) = held.with(&Edit { start_tick: 1200, motion: Motion::Follow { points } }, 0.0025, &lim).unwrap();
         assert!((end - 5.0).abs() < 1e-12);
         assert!((f.position(0, 4.0).unwrap() - 0.1).abs() < 1e-12);
         assert_eq!(f.edits(), 2);
-        let bad = vec![Waypoint { t: 0.0, q: vec![0.1, 0.2], dq: None }];
+        let bad = vec![Waypoint { t: 0.0, q: vec![0.1, 0.2], dq: None, ddq: None }];
         assert!(held.with(&Edit { start_tick: 1200, motion: Motion::Follow { points: bad } }, 0.0025, &lim).is_err());
     }
 }

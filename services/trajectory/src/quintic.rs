@@ -51,8 +51,9 @@ impl Quintic {
     }
 }
 
-/// One waypoint: the time (s) and every joint's position; velocities are
-/// zero unless given (accelerations are zero at every waypoint).
+/// One waypoint: the time (s) and every joint's position; velocities and
+/// accelerations are zero unless given (a file gives no accelerations:
+/// only a streamed setpoint's motion has them).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct Waypoint {
@@ -60,12 +61,16 @@ pub struct Waypoint {
     pub q: Vec<f64>,
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub dq: Option<Vec<f64>>,
+    /// Accelerations (none: zero); a streamed setpoint's, not a file's.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub ddq: Option<Vec<f64>>,
 }
 
 impl Waypoint {
     /// Joint `j`'s state at this waypoint.
     pub fn sample(&self, j: usize) -> Sample {
-        Sample { q: self.q[j], dq: self.dq.as_ref().map_or(0.0, |v| v[j]), ddq: 0.0 }
+        let at = |v: &Option<Vec<f64>>| v.as_ref().map_or(0.0, |v| v[j]);
+        Sample { q: self.q[j], dq: at(&self.dq), ddq: at(&self.ddq) }
     }
 }
 
@@ -274,9 +279,9 @@ mod tests {
     #[test]
     fn a_rest_to_rest_path_holds_its_ends_and_is_smooth() {
         let pts = [
-            Waypoint { t: 1.0, q: vec![0.0], dq: None },
-            Waypoint { t: 3.0, q: vec![1.0], dq: None },
-            Waypoint { t: 4.0, q: vec![0.5], dq: Some(vec![0.0]) },
+            Waypoint { t: 1.0, q: vec![0.0], dq: None, ddq: None },
+            Waypoint { t: 3.0, q: vec![1.0], dq: None, ddq: None },
+            Waypoint { t: 4.0, q: vec![0.5], dq: Some(vec![0.0]), ddq: None },
         ];
         let p = Path::through(&pts);
         assert_eq!(p.sample(0, 0.0), Sample::at_rest(0.0));
@@ -293,7 +298,7 @@ mod tests {
     #[test]
     fn waypoints_are_refused_naming_the_row() {
         let lim = [Limits { q: (-1.0, 1.0), dq: 2.0 }; 2];
-        let row = |t: f64, q: [f64; 2]| Waypoint { t, q: q.to_vec(), dq: None };
+        let row = |t: f64, q: [f64; 2]| Waypoint { t, q: q.to_vec(), dq: None, ddq: None };
         let ok = [row(0.0, [0.0, 0.0]), row(1.0, [0.5, -0.5])];
         assert!(check_waypoints(&ok, 2, 0.0, &lim).is_ok());
         let e = check_waypoints(&[row(0.0, [0.0, 0.0]), row(0.0, [0.1, 0.1])], 2, 0.0, &lim).unwrap_err();
@@ -304,7 +309,7 @@ mod tests {
         let e = check_waypoints(&[row(0.0, [0.0, 0.0]), row(0.1, [0.9, 0.0])], 2, 0.0, &lim).unwrap_err();
         assert_eq!((e.row, e.joint), (1, Some(0)));
         assert!(e.message.contains("velocity"), "{}", e.message);
-        let short = [Waypoint { t: 0.0, q: vec![0.0], dq: None }];
+        let short = [Waypoint { t: 0.0, q: vec![0.0], dq: None, ddq: None }];
         assert!(check_waypoints(&short, 2, 0.0, &lim).unwrap_err().message.contains("1 positions"));
     }
 }

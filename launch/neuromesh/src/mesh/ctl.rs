@@ -1,6 +1,7 @@
 //! `neuromesh ctl --mesh NAME status | kill J | restart J | stop | move |
-//! follow | hold | set J KEY VALUE`: talk to a running mesh's launcher over
-//! the mesh's own control service.
+//! follow | hold | stream | set J KEY VALUE`: talk to a running mesh's
+//! launcher over the mesh's own control service (`stream` publishes on the
+//! reference generator's `reference/setpoints`).
 
 use std::time::Duration;
 
@@ -60,6 +61,16 @@ pub enum CtlCommand {
         #[arg(long)]
         duration: Option<f64>,
     },
+    /// Stream joint-position setpoints: rows t,q1,…,qn (a header line and `#`
+    /// comments are skipped), a file's sent at their times relative to its
+    /// first row, standard input's (`-`) as they are read. The reference
+    /// follows each to rest at it, smoothly and inside the joints' limits
+    /// (docs/reference.md, "Streamed setpoints"); after the last row it
+    /// comes to rest at it.
+    Stream {
+        /// The CSV file, or - for standard input.
+        source: String,
+    },
     /// Change a gain of a joint's running controller (docs/tuning.md):
     /// checked as the launch file is, taken before the controller's next
     /// step; prints the tick it took effect from. A restarted controller keeps it.
@@ -106,6 +117,17 @@ pub fn ctl(args: &CtlArgs) -> anyhow::Result<()> {
     // The launcher looks at its requests when woken: on plant/tick, which
     // the gateway notifies only every 16 ticks (ipc_types::mesh::Mesh::plant_tick).
     let nudge = mesh.plant_tick()?.notifier_builder().create().context("ctl: plant/tick")?;
+    if let CtlCommand::Stream { source } = &args.command {
+        // The robot's joint count, from the launcher (every answer has it).
+        let pending = client.send_copy(CtlRequest::new(ctl_command::STATUS, 0)).context("ctl: send")?;
+        let _ = nudge.notify();
+        let every = nm_runtime::sleep_for(Duration::from_millis(5));
+        let status = nm_runtime::wait_for(Duration::from_secs(3), every, || {
+            Ok(pending.receive().context("ctl: receive")?.map(|r| *r.payload()))
+        })
+        .map_err(|_| anyhow::anyhow!("mesh {:?}: the launcher did not answer within 3 s", args.mesh))?;
+        return crate::mesh::stream::stream(&mesh, &args.mesh, source, status.motion.joints as usize);
+    }
     let request = request(&args.command)?;
     // A motion command goes on to the reference generator, a gain to a controller, and back.
     let forwarded = matches!(
@@ -253,6 +275,7 @@ fn request(c: &CtlCommand) -> anyhow::Result<CtlRequest> {
         CtlCommand::Follow { .. } => CtlRequest::new(ctl_command::FOLLOW, 0),
         CtlCommand::Hold { .. } => CtlRequest::new(ctl_command::HOLD, 0),
         CtlCommand::Set { joint, .. } => CtlRequest::new(ctl_command::SET, joint),
+        CtlCommand::Stream { .. } => bail!("stream is not a request to the launcher"),
     };
     let positive = |d: f64| {
         if d > 0.0 && d.is_finite() {

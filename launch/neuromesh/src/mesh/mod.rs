@@ -9,4 +9,5 @@ pub mod ctl;
 pub mod record;
 pub mod run;
 mod status;
+mod stream;
 mod supervise;

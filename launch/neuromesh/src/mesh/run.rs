@@ -141,6 +141,8 @@ struct Watch {
     motion: Client<Ipc, MotionRequest, (), MotionReply, ()>,
     /// Wakes the reference generator for a motion command sent on.
     nudge: Notifier<Ipc>,
+    /// `reference/applied`: the streamed setpoints the generator applied.
+    applied: Subscriber<Ipc, ipc_types::SetpointApplied, ()>,
     /// Per joint (0-based): `joint/<i>/tune`.
     tune: Vec<Client<Ipc, TuneRequest, (), TuneReply, ()>>,
 }
@@ -161,6 +163,7 @@ impl Watch {
             control: mesh.control_create()?.server_builder().create().context(ctx)?,
             motion: mesh.motion()?.client_builder().create().context(ctx)?,
             nudge: mesh.plant_tick()?.notifier_builder().create().context(ctx)?,
+            applied: mesh.applied()?.subscriber_builder().create().context(ctx)?,
             tune,
         })
     }
@@ -191,6 +194,8 @@ struct Launcher<'a> {
     logger: Option<MeshChild>,
     /// A motion command sent on to the reference generator, not yet answered.
     motion: Option<PendingMotion>,
+    /// The current setpoint stream's figures, for events.log.
+    stream: motion::StreamLog,
     /// The launch file with every gain change a controller took (`ctl set`):
     /// what the next change is checked against. `launch.resolved.toml`
     /// stays the launch file as given.
@@ -266,6 +271,7 @@ impl<'a> Launcher<'a> {
             device: None,
             logger: None,
             motion: None,
+            stream: Default::default(),
             tuned: launch.clone(),
             tune: None,
             share,

@@ -305,7 +305,7 @@ pub fn parse_csv(text: &str, n: usize) -> Result<(Vec<Waypoint>, Vec<usize>), (u
                 return Err((i + 1, m));
             }
         };
-        rows.push(Waypoint { t: *t, q, dq });
+        rows.push(Waypoint { t: *t, q, dq, ddq: None });
         lines.push(i + 1);
     }
     if rows.is_empty() {

@@ -6,7 +6,7 @@
 use anyhow::{bail, Context};
 use ipc_types::iceoryx2::active_request::ActiveRequest;
 use ipc_types::mesh::Ipc;
-use ipc_types::{ctl_command, event_kind, CtlRequest, CtlResponse, MotionReply, MotionRequest};
+use ipc_types::{ctl_command, event_kind, setpoint_flags, CtlRequest, CtlResponse, MotionReply, MotionRequest};
 
 use super::{Forwarded, Launcher};
 
@@ -82,12 +82,95 @@ impl Launcher<'_> {
         Ok(())
     }
 
+    /// A command starting at `start` came after the recorder took that
+    /// tick (the launcher held off the CPU past the command's few ticks of
+    /// lead): those ticks' figures are against the older plan. Said in events.log.
+    fn late_record(&mut self, start: u64, what: &str) {
+        let recorded = self.rec.tick();
+        if self.rec.received > 0 && recorded >= start {
+            let line = format!(
+                "{what} from tick {start} came after the recorder took tick {recorded}: the figures of those {} ticks are against the plan before it",
+                recorded - start + 1
+            );
+            self.log.line(self.rec.time(), &line);
+        }
+    }
+
     /// Apply accepted command `a` (from the run's motion.json) to the reference the figures are taken against.
     fn record_motion(&mut self, a: &MotionReply) -> anyhow::Result<()> {
+        self.late_record(a.start_tick, "a motion command");
         let file = nm_reference::motion_file(&self.resolved);
         let edits = nm_reference::read_edits(&file)?;
         let edit = edits.get(a.edit as usize).with_context(|| format!("{}: no command {}", file.display(), a.edit))?;
         self.rec.apply(edit, a.start_tick, a.end_tick).map_err(|e| anyhow::anyhow!(e))
+    }
+}
+
+/// A setpoint stream's figures so far, for events.log.
+#[derive(Debug, Default)]
+pub(super) struct StreamLog {
+    applied: u64,
+    replaced: u64,
+    /// Each applied setpoint's latency, ticks.
+    latency: Vec<u64>,
+}
+
+impl Launcher<'_> {
+    /// The streamed setpoints the reference generator applied
+    /// (`reference/applied`): each applied to the reference the figures are
+    /// taken against; a stream's first and its end logged with its figures.
+    pub(super) fn serve_applied(&mut self) -> anyhow::Result<()> {
+        while let Some(a) = self.watch.applied.receive().context("launcher: reference/applied")?.map(|a| *a) {
+            let n = (a.count as usize).min(a.q.len());
+            let to = a.q[..n].to_vec();
+            let motion = nm_trajectory::Motion::Setpoint {
+                to: to.clone(),
+                velocity: a.velocity[..n].to_vec(),
+                acceleration: a.acceleration[..n].to_vec(),
+                duration: a.duration,
+                stop: a.stop,
+            };
+            let edit = nm_trajectory::Edit { start_tick: a.start_tick, motion };
+            self.late_record(a.start_tick, &format!("streamed setpoint {}", a.seq));
+            self.rec.apply(&edit, a.start_tick, a.end_tick).map_err(|e| {
+                anyhow::anyhow!(
+                    "streamed setpoint {} applied by the reference generator, but the launcher cannot apply it: {e}",
+                    a.seq
+                )
+            })?;
+            let t = |k: u64| k as f64 * self.rec.period();
+            if a.flags & setpoint_flags::FIRST != 0 {
+                self.stream = StreamLog::default();
+                self.log.line(
+                    t(a.start_tick),
+                    &format!(
+                        "stream: first setpoint (seq {}) {to:?} applied from tick {}, {} ticks after the generator took it",
+                        a.seq, a.start_tick, a.latency_ticks
+                    ),
+                );
+                self.publish_at(a.start_tick, event_kind::MOTION, 0, t(a.end_tick));
+            }
+            let s = &mut self.stream;
+            s.applied += 1;
+            s.replaced += u64::from(a.coalesced);
+            s.latency.push(a.latency_ticks);
+            if a.flags & setpoint_flags::END != 0 {
+                let mut l = std::mem::take(&mut s.latency);
+                l.sort_unstable();
+                let (p50, max) = (l.get(l.len() / 2).copied().unwrap_or(0), l.last().copied().unwrap_or(0));
+                let line = format!(
+                    "stream: ended (seq {}): {} setpoints applied, {} replaced by a newer one first; \
+                     latency p50 {p50}, max {max} ticks; at rest at {to:?} from tick {} (t = {:.3} s)",
+                    a.seq,
+                    s.applied,
+                    s.replaced,
+                    a.end_tick,
+                    t(a.end_tick)
+                );
+                self.log.line(t(a.start_tick), &line);
+            }
+        }
+        Ok(())
     }
 }
 

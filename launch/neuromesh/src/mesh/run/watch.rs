@@ -47,6 +47,7 @@ impl Launcher<'_> {
                 return Ok(End::StoppedByCtl);
             }
             self.serve_motion()?;
+            self.serve_applied()?;
             self.serve_tune()?;
             if stop_requested() {
                 progress.done();
