@@ -366,3 +366,43 @@ fn a_host_that_never_comes_back_ends_the_run_by_its_joints_restart_policy() {
     assert!(log.contains("host b: link lost; joints 2 on their fallbacks"), "{log}");
     let _ = std::fs::remove_dir_all(&ea.out);
 }
+
+/// A move on a mesh across hosts: its revision reaches the remote joint
+/// over the bridge in time (the bridge sends a revised window on again from
+/// its tick), so joint 2, on host b, follows the new plan from its start
+/// as joint 1 on the gateway's host does, a few ticks after the command.
+#[test]
+fn a_move_reaches_a_remote_joint_over_the_bridge_a_few_ticks_after_the_command() {
+    let _slot = realtime_slot();
+    let launch = loopback_launch("remote-move", "");
+    let launch = launch.to_str().unwrap();
+    let rt = ["--clock", "realtime", "--duration", "7"];
+    let (mut a, b, files) = start_two_hosts(None, launch, "rm", &rt, Duration::from_secs(120));
+    let mesh = files.0.clone();
+    a.wait_line("running:");
+    std::thread::sleep(Duration::from_secs(2));
+    let on_a = format!("{mesh}-a");
+    let (ok, said) = ctl(&on_a, &["move", "--to", "0.5,-0.3", "--duration", "1.5"]);
+    assert!(ok, "{said}");
+    let ticks: Vec<u64> = said.split("(tick ").skip(1).filter_map(|r| r.split(')').next()?.parse().ok()).collect();
+    let (start, end, took) = (ticks[0] as usize, ticks[1] as usize, ticks[2]);
+    eprintln!("{said}");
+    let (ea, eb) = (a.wait(), b.wait());
+    assert!(ea.success, "host a failed\nstdout:\n{}\nstderr:\n{}", ea.stdout, ea.stderr);
+    assert!(eb.success, "host b failed\nstdout:\n{}\nstderr:\n{}", eb.stdout, eb.stderr);
+    assert!(start as u64 + 1 - took <= ipc_types::mesh::REVISION_AHEAD + 2, "{said}");
+    let log = std::fs::read_to_string(ea.out.join("events.log")).unwrap();
+    assert!(!log.contains("no reference window") && !log.contains("fallback engaged"), "{log}");
+    // Both joints on the new plan from its start: a remote joint left on the
+    // old one would be tenths of a radian off the recorded reference.
+    let s = series(&ea.out, 2);
+    for j in 0..2 {
+        let worst = (start..end + 400).map(|k| s.err[j][k].abs()).fold(0.0, f64::max);
+        let before = (start - 400..start).map(|k| s.err[j][k].abs()).fold(0.0, f64::max);
+        eprintln!("joint {}: |q - qd| at most {worst:.2e} rad during the move, {before:.2e} before", j + 1);
+        assert!(worst < 0.01, "joint {}: {worst} rad off the moved reference", j + 1);
+    }
+    for d in [&ea.out, &eb.out] {
+        let _ = std::fs::remove_dir_all(d);
+    }
+}

@@ -33,20 +33,6 @@ except ImportError:
     raise SystemExit("needs iceoryx2's Python package: pip install iceoryx2==0.10.0")
 
 
-def ask(client, request, timeout):
-    """Send `request` to the launcher; its CtlResponse (a copy), or None after `timeout` s."""
-    pending = client.send_copy(request)
-    t0 = time.monotonic()
-    while time.monotonic() - t0 < timeout:
-        response = pending.receive()
-        if response is not None:
-            r = nm.CtlResponse.from_buffer_copy(response.payload().contents)
-            response.delete()
-            return r
-        time.sleep(0.002)
-    return None
-
-
 def main():
     p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     p.add_argument("--mesh", required=True, help='the mesh name `neuromesh run` printed ("mesh: NAME")')
@@ -68,7 +54,7 @@ def main():
         return 0 if outcome == "reached" else 1
 
     t0 = time.monotonic()
-    r = ask(client, nm.move_request(to, a.duration), 10.0)
+    r = nm.ask(client, nm.move_request(to, a.duration), 10.0)
     if r is None:
         return finish("no answer", message="the launcher did not answer within 10 s")
     print(f"launcher: {nm.text(r.message)}", flush=True)
@@ -76,10 +62,9 @@ def main():
         return finish("refused", message=nm.text(r.message))
     ours = (r.motion.start_tick, r.motion.end_tick)
     n = min(len(to), r.motion.joints)
-    status = nm.CtlRequest(command=nm.STATUS)
-    status.motion.command = nm.STATUS
+    status = nm.status_request()
     while True:
-        r = ask(client, status, 3.0)
+        r = nm.ask(client, status, 3.0)
         if r is None:
             return finish("mesh ended", message="the launcher stopped answering before the move was done")
         m = r.motion
@@ -91,7 +76,7 @@ def main():
             if not m.path_error[worst] <= a.path_tolerance:
                 hold = nm.CtlRequest(command=nm.HOLD)
                 hold.motion.command = nm.HOLD
-                held = ask(client, hold, 10.0)
+                held = nm.ask(client, hold, 10.0)
                 return finish(
                     "path broken",
                     joint=worst + 1,

@@ -16,6 +16,7 @@ import json
 import os
 import sys
 import tempfile
+import time
 
 MAX_JOINTS = 8
 MAX_PROCESSES = MAX_JOINTS + 4
@@ -306,6 +307,28 @@ def setpoint_publisher(node, mesh, iox2):
     )
     tick = node.service_builder(iox2.ServiceName.new(service_name(mesh, "plant/tick"))).event().open()
     return service.publisher_builder().create(), tick.notifier_builder().create()
+
+
+def ask(client, request, timeout):
+    """Send `request` to the launcher (a `control_client`); its CtlResponse
+    (a copy), or None after `timeout` s."""
+    pending = client.send_copy(request)
+    t0 = time.monotonic()
+    while time.monotonic() - t0 < timeout:
+        response = pending.receive()
+        if response is not None:
+            r = CtlResponse.from_buffer_copy(response.payload().contents)
+            response.delete()
+            return r
+        time.sleep(0.002)
+    return None
+
+
+def status_request():
+    """A CtlRequest for `ctl status` (every answer carries the mesh's state)."""
+    r = CtlRequest(command=STATUS)
+    r.motion.command = STATUS
+    return r
 
 
 def layout():

@@ -34,22 +34,6 @@ except ImportError:
     raise SystemExit("needs iceoryx2's Python package: pip install iceoryx2==0.10.0")
 
 
-def status(client, timeout=3.0):
-    """The launcher's CtlResponse to `ctl status` (a copy), or None."""
-    request = nm.CtlRequest(command=nm.STATUS)
-    request.motion.command = nm.STATUS
-    pending = client.send_copy(request)
-    t0 = time.monotonic()
-    while time.monotonic() - t0 < timeout:
-        response = pending.receive()
-        if response is not None:
-            r = nm.CtlResponse.from_buffer_copy(response.payload().contents)
-            response.delete()
-            return r
-        time.sleep(0.005)
-    return None
-
-
 def main():
     p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     p.add_argument("--mesh", required=True, help='the mesh name `neuromesh run` printed ("mesh: NAME")')
@@ -67,7 +51,7 @@ def main():
 
     iox2.set_log_level_from_env_or(iox2.LogLevel.Warn)
     node = nm.open_mesh(a.mesh, iox2)
-    r = status(nm.control_client(node, a.mesh, iox2))
+    r = nm.ask(nm.control_client(node, a.mesh, iox2), nm.status_request(), 3.0)
     if r is None:
         raise SystemExit(f"mesh {a.mesh!r}: the launcher did not answer within 3 s")
     n = r.motion.joints

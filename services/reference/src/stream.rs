@@ -21,9 +21,44 @@ use crate::motion::{At, Motions, StreamTarget};
 /// A stream is new when no setpoint came for this long, ns.
 const NEW_STREAM_NS: u64 = 1_000_000_000;
 
-/// A stream's velocity over an interval between two setpoints, and the
-/// interval's middle (the setpoints' own time).
-type Velocity = (f64, Vec<f64>);
+/// The stream's velocity and acceleration are fitted to its setpoints of
+/// this long, s, of its own time (at 50 Hz the last 6 or so).
+const FIT_S: f64 = 0.1;
+
+/// The velocity and acceleration at the newest of `recent` (times
+/// increasing) of the least-squares quadratic in time through them, per
+/// joint: a single interval's divided differences took the rows' rounding
+/// and timing into the reference as a wobble of its acceleration. Two
+/// setpoints give a velocity only, one neither.
+fn fit(recent: &[Setpoint]) -> (Vec<f64>, Vec<f64>) {
+    let last = recent.last().expect("the newest is in");
+    let n = last.targets().len();
+    if recent.len() < 2 {
+        return (vec![0.0; n], vec![0.0; n]);
+    }
+    let t = |p: &Setpoint| p.t - last.t;
+    if recent.len() == 2 {
+        let (a, b) = (&recent[0], &recent[1]);
+        let v = b.targets().iter().zip(a.targets()).map(|(q1, q0)| (q1 - q0) / (b.t - a.t)).collect();
+        return (v, vec![0.0; n]);
+    }
+    // Normal equations of q ≈ c0 + c1 τ + c2 τ², τ = t − t_newest.
+    let mut m = nalgebra::Matrix3::<f64>::zeros();
+    for p in recent {
+        let x = nalgebra::Vector3::new(1.0, t(p), t(p) * t(p));
+        m += x * x.transpose();
+    }
+    let Some(inv) = m.try_inverse() else { return (vec![0.0; n], vec![0.0; n]) };
+    (0..n)
+        .map(|j| {
+            let rhs = recent.iter().fold(nalgebra::Vector3::zeros(), |acc, p| {
+                acc + nalgebra::Vector3::new(1.0, t(p), t(p) * t(p)) * p.targets()[j]
+            });
+            let c = inv * rhs;
+            (c[1], 2.0 * c[2])
+        })
+        .unzip()
+}
 
 /// The generator's side of `reference/setpoints`.
 pub struct Stream {
@@ -35,9 +70,8 @@ pub struct Stream {
     /// and how many it replaced.
     pending: Option<(Setpoint, Vec<f64>, Vec<f64>)>,
     replaced: u32,
-    /// The last setpoint received and its velocity (the next's velocity
-    /// and acceleration are taken against them).
-    previous: Option<(Setpoint, Option<Velocity>)>,
+    /// The stream's setpoints of the last FIT_S of its own time, the newest last.
+    recent: Vec<Setpoint>,
     /// The least (arrival − client's time) of the stream, s: the client's
     /// clock on the generator's, as of the least delayed setpoint.
     offset: f64,
@@ -58,7 +92,7 @@ impl Stream {
             period,
             pending: None,
             replaced: 0,
-            previous: None,
+            recent: Vec::new(),
             offset: f64::INFINITY,
             last_came_ns: None,
             first_pending: false,
@@ -73,41 +107,26 @@ impl Stream {
         while let Some(s) = self.setpoints.receive().context("reference: reference/setpoints")?.map(|s| *s) {
             let now = nm_runtime::monotonic_ns();
             let new_stream = self.last_came_ns.is_none_or(|t| now - t > NEW_STREAM_NS)
-                || self.previous.as_ref().is_none_or(|(p, _)| s.t <= p.t || p.count != s.count);
+                || self.recent.last().is_none_or(|p| s.t <= p.t || p.count != s.count);
             if new_stream {
                 self.first_pending |= self.last_came_ns.is_none_or(|t| now - t > NEW_STREAM_NS);
-                self.previous = None;
+                self.recent.clear();
                 self.offset = f64::INFINITY;
             }
             self.last_came_ns = Some(now);
             self.offset = self.offset.min(now as f64 * 1e-9 - s.t);
-            // Divided differences over the setpoints' own times: the
-            // velocity of the last interval, the acceleration of the last two.
-            let n = s.targets().len();
-            let (velocity, acceleration) = match &self.previous {
-                Some((p, before)) => {
-                    // The velocity of the interval, at its middle.
-                    let mid = (s.t + p.t) / 2.0;
-                    let v: Vec<f64> =
-                        s.targets().iter().zip(p.targets()).map(|(q, q0)| (q - q0) / (s.t - p.t)).collect();
-                    let a = match before {
-                        Some((mid0, v0)) => v.iter().zip(v0).map(|(v, v0)| (v - v0) / (mid - mid0)).collect(),
-                        None => vec![0.0; n],
-                    };
-                    (Some((mid, v)), a)
-                }
-                None => (None, vec![0.0; n]),
-            };
+            self.recent.retain(|p| s.t - p.t <= FIT_S);
+            self.recent.push(s);
+            let (velocity, acceleration) = fit(&self.recent);
             if self.pending.is_some() {
                 self.replaced += 1;
             }
-            let v = velocity.as_ref().map_or_else(|| vec![0.0; n], |(_, v)| v.clone());
             // The stream's end is at rest: the reference comes to rest at it.
+            let n = s.targets().len();
             self.pending = Some(match s.flags & setpoint_flags::END {
-                0 => (s, v, acceleration),
+                0 => (s, velocity, acceleration),
                 _ => (s, vec![0.0; n], vec![0.0; n]),
             });
-            self.previous = Some((s, velocity));
         }
         let Some((sp, velocity, acceleration)) = self.pending.clone() else { return Ok(None) };
         if let (Some(k), true, Some(last)) = (at.plant, at.revise, motions.last_start()) {

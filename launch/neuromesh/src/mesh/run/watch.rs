@@ -26,6 +26,12 @@ impl Launcher<'_> {
         let mut said_running = false;
         loop {
             let _ = self.watch.plant_tick.timed_wait(|_| {}, Duration::from_millis(20));
+            // The motion commands and setpoints the generator applied go into
+            // the recorded reference before the states are drained: one
+            // applied before a state was published starts after it (its
+            // start is REVISION_AHEAD ticks past the plant's tick then).
+            self.serve_motion()?;
+            self.serve_applied()?;
             let before = self.rec.received;
             self.drain()?;
             if before == 0 && self.rec.received > 0 {
@@ -46,8 +52,6 @@ impl Launcher<'_> {
                 progress.done();
                 return Ok(End::StoppedByCtl);
             }
-            self.serve_motion()?;
-            self.serve_applied()?;
             self.serve_tune()?;
             if stop_requested() {
                 progress.done();
