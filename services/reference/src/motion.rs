@@ -17,7 +17,7 @@ use ipc_types::iceoryx2::port::{notifier::Notifier, server::Server};
 use ipc_types::mesh::{Ipc, REVISION_AHEAD, REVISION_GAP};
 use ipc_types::{ctl_command, get_str, put_str, Mesh, MotionReply, MotionRequest, SetpointApplied};
 use nm_config::Launch;
-use nm_trajectory::{Edit, Limits, Motion, Trajectory};
+use nm_trajectory::{Edit, Limits, Motion, Planned, Trajectory};
 
 /// `neuromesh ctl hold` without `--duration`: come to rest over this long (s).
 pub const HOLD_DEFAULT_S: f64 = 1.0;
@@ -74,7 +74,7 @@ pub fn followed(launch: &Launch, resolved: &Path) -> anyhow::Result<Trajectory> 
     let (mut tr, limits) = (launch.trajectory(), launch.limits());
     let file = motion_file(resolved);
     for edit in read_edits(&file)? {
-        tr = tr.with(&edit, launch.run.period, &limits).map_err(|e| anyhow::anyhow!("{}: {e}", file.display()))?.0;
+        tr.apply(&edit, launch.run.period, &limits).map_err(|e| anyhow::anyhow!("{}: {e}", file.display()))?;
     }
     Ok(tr)
 }
@@ -127,10 +127,8 @@ impl Motions {
         };
         if resume {
             for a in read_accepted(&m.file)? {
-                let (next, _) = tr
-                    .with(&a.edit, m.period, &m.limits)
+                tr.apply(&a.edit, m.period, &m.limits)
                     .map_err(|e| anyhow::anyhow!("{}: replaying a motion command: {e}", m.file.display()))?;
-                *tr = next;
                 m.edits.push(a);
             }
         } else if m.file.exists() {
@@ -173,14 +171,15 @@ impl Motions {
             ));
         }
         let edit = Edit { start_tick, motion: to_motion(r, tr.joints())? };
-        let (next, end) = tr.with(&edit, self.period, &self.limits)?;
+        let planned = tr.plan(&edit, self.period, &self.limits)?;
+        let end = planned.end();
         let latency_ticks = at.plant.map(|k| (start_tick + 1).saturating_sub(k));
         self.edits.push(Accepted { edit, arrival_tick: at.plant, latency_ticks });
         if let Err(e) = self.write() {
             self.edits.pop();
             return Err(format!("cannot record the command: {e}"));
         }
-        *tr = next;
+        tr.take(planned);
         let end_tick = (end / self.period).round() as u64;
         Ok(MotionReply { ok: 1, edit: self.edits.len() as u32 - 1, start_tick, end_tick, message: put_str("") })
     }
@@ -212,7 +211,8 @@ impl Motions {
             return Err("the run ends before the setpoint could start".into());
         }
         let accel: Vec<f64> = self.limits.iter().map(|l| l.dq / STREAM_RAMP_S).collect();
-        let (next, end, edit) = setpoint_move(tr, start_tick, sp, self.period, &self.limits, &accel)?;
+        let (planned, edit) = setpoint_move(tr, start_tick, sp, self.period, &self.limits, &accel)?;
+        let end = planned.end();
         let Motion::Setpoint { to, velocity, acceleration, duration, stop } = edit.motion.clone() else {
             unreachable!("setpoint_move makes a setpoint")
         };
@@ -222,7 +222,7 @@ impl Motions {
             self.edits.pop();
             return Err(format!("cannot record the setpoint: {e}"));
         }
-        *tr = next;
+        tr.take(planned);
         let fill = |v: &[f64]| {
             let mut out = [0.0; ipc_types::MAX_JOINTS];
             out[..v.len()].copy_from_slice(v);
@@ -307,8 +307,8 @@ pub struct StreamTarget {
 /// STREAM_LEAD_S × 1.2^i (up to STREAM_MAX_S) inside the position and
 /// velocity `limits` and the acceleration limits `accel` (or the
 /// reference's own acceleration at the start, if higher); if none is, the
-/// same at rest at q (velocity 0). The trajectory with it, the time it
-/// ends, and the edit. A predicted position outside the limits is held at
+/// same at rest at q (velocity 0). The motion, planned from `tr` (not
+/// taken), and the edit. A predicted position outside the limits is held at
 /// the limit with velocity 0.
 pub fn setpoint_move(
     tr: &Trajectory,
@@ -317,7 +317,7 @@ pub fn setpoint_move(
     period: f64,
     limits: &[Limits],
     accel: &[f64],
-) -> Result<(Trajectory, f64, Edit), String> {
+) -> Result<(Planned, Edit), String> {
     let n = tr.joints();
     if sp.q.len() != n || sp.velocity.len() != n || sp.acceleration.len() != n {
         return Err(format!("{} target positions for a robot of {n} joints", sp.q.len()));
@@ -354,18 +354,18 @@ pub fn setpoint_move(
             }
             let motion = Motion::Setpoint { to, velocity, acceleration, duration: d, stop: STREAM_STOP_S };
             let edit = Edit { start_tick, motion };
-            match tr.with(&edit, period, limits) {
-                Ok((next, end)) => {
+            match tr.plan(&edit, period, limits) {
+                Ok(planned) => {
                     // The quintics' acceleration, sampled along them.
-                    let span = end - t0;
+                    let span = planned.end() - t0;
                     let over = (0..n).find_map(|j| {
                         (0..=96).find_map(|i| {
-                            let a = next.sample(j, t0 + span * i as f64 / 96.0)?.ddq;
+                            let a = planned.sample(j, t0 + span * i as f64 / 96.0).ddq;
                             (a.abs() > bound[j] * 1.0001).then_some((j, a))
                         })
                     });
                     match over {
-                        None => return Ok((next, end, edit)),
+                        None => return Ok((planned, edit)),
                         Some((j, a)) => {
                             why = format!("joint {}: acceleration {a:.3} beyond its limit {:.3}", j + 1, bound[j])
                         }
@@ -452,7 +452,9 @@ mod tests {
             acceleration: here.iter().map(|s| s.ddq).collect(),
             age: 0.01,
         };
-        let (next, end, edit) = setpoint_move(&tr, start, &sp, t, &lim, &accel).unwrap();
+        let (planned, edit) = setpoint_move(&tr, start, &sp, t, &lim, &accel).unwrap();
+        let end = planned.end();
+        let next = tr.with(&edit, t, &lim).unwrap().0;
         let Motion::Setpoint { to, velocity, acceleration, duration, stop } = &edit.motion else { panic!("{edit:?}") };
         assert_eq!((*duration, *stop), (STREAM_LEAD_S, STREAM_STOP_S), "the shortest lead does it");
         let t0 = start as f64 * t;
@@ -477,7 +479,7 @@ mod tests {
         }
         // A step in the setpoints takes longer than the lead, inside the acceleration limit.
         let far = StreamTarget { q: vec![2.5, -2.5], velocity: vec![0.0; 2], acceleration: vec![0.0; 2], age: 0.0 };
-        let (_, _, edit) = setpoint_move(&tr, start, &far, t, &lim, &accel).unwrap();
+        let (_, edit) = setpoint_move(&tr, start, &far, t, &lim, &accel).unwrap();
         let Motion::Setpoint { duration, .. } = edit.motion else { unreachable!() };
         assert!(duration > STREAM_LEAD_S, "{duration}");
         // Outside the limits: refused, naming the joint.

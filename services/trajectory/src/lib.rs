@@ -248,6 +248,39 @@ impl Trajectory {
     /// replaced), and the time the motion ends; Err says why it leaves the
     /// `limits` or cannot be done, and then nothing changed.
     pub fn with(&self, edit: &Edit, period: f64, limits: &[Limits]) -> Result<(Self, f64), String> {
+        let planned = self.plan(edit, period, limits)?;
+        let end = planned.end();
+        let mut out = self.clone();
+        out.take(planned);
+        Ok((out, end))
+    }
+
+    /// Apply `edit` in place (as [`Trajectory::with`], without a copy of the
+    /// whole trajectory: a stream's thousands of setpoints would copy every
+    /// earlier one each time); the time the motion ends.
+    pub fn apply(&mut self, edit: &Edit, period: f64, limits: &[Limits]) -> Result<f64, String> {
+        let planned = self.plan(edit, period, limits)?;
+        let end = planned.end();
+        self.take(planned);
+        Ok(end)
+    }
+
+    /// Take a motion [`Trajectory::plan`] made from this trajectory as it is now.
+    pub fn take(&mut self, planned: Planned) {
+        let Planned { t0, path, .. } = planned;
+        self.edits += 1;
+        self.pieces.retain(|(start, _)| *start < t0);
+        if self.pieces.is_empty() {
+            // An edit at t = 0 replaces the whole reference.
+            self.pieces.push((0.0, Piece::Path(path)));
+        } else {
+            self.pieces.push((t0, Piece::Path(path)));
+        }
+    }
+
+    /// The motion `edit` makes from this trajectory, checked against the
+    /// `limits`, not yet taken; Err says why it leaves them or cannot be done.
+    pub fn plan(&self, edit: &Edit, period: f64, limits: &[Limits]) -> Result<Planned, String> {
         let t0 = edit.start_tick as f64 * period;
         let n = self.joints;
         let start: Vec<Sample> = (0..n).map(|j| self.sample(j, t0).expect("j < joints")).collect();
@@ -326,16 +359,27 @@ impl Trajectory {
             format!("joint {}: {from}, at t = {:.3} s: {}", v.joint + 1, v.t, v.what)
         })?;
         let end = path.span().map_or(t0, |s| s.1);
-        let mut out = self.clone();
-        out.edits += 1;
-        out.pieces.retain(|(start, _)| *start < t0);
-        if out.pieces.is_empty() {
-            // An edit at t = 0 replaces the whole reference.
-            out.pieces.push((0.0, Piece::Path(path)));
-        } else {
-            out.pieces.push((t0, Piece::Path(path)));
-        }
-        Ok((out, end))
+        Ok(Planned { t0, end, path })
+    }
+}
+
+/// A motion planned from a trajectory ([`Trajectory::plan`]), not yet taken.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Planned {
+    t0: f64,
+    end: f64,
+    path: Path,
+}
+
+impl Planned {
+    /// When the motion ends, s.
+    pub fn end(&self) -> f64 {
+        self.end
+    }
+
+    /// Joint `j`'s state at `t` on the motion (from its start on).
+    pub fn sample(&self, j: usize, t: f64) -> Sample {
+        self.path.sample(j, t)
     }
 }
 
@@ -445,5 +489,23 @@ mod tests {
         assert_eq!(f.edits(), 2);
         let bad = vec![Waypoint { t: 0.0, q: vec![0.1, 0.2], dq: None, ddq: None }];
         assert!(held.with(&Edit { start_tick: 1200, motion: Motion::Follow { points: bad } }, 0.0025, &lim).is_err());
+    }
+
+    #[test]
+    fn applied_in_place_a_stream_of_edits_is_what_a_copy_each_time_makes_and_a_refused_one_changes_nothing() {
+        let lim = vec![Limits { q: (-3.0, 3.0), dq: 10.0 }; 2];
+        let (mut copied, mut in_place) = (Trajectory::two_dof(), Trajectory::two_dof());
+        for i in 0..40u64 {
+            let to = vec![0.5 + 0.01 * i as f64, 1.0];
+            let edit = Edit { start_tick: 400 + 8 * i, motion: Motion::Move { to, duration: 1.0 } };
+            let (next, end) = copied.with(&edit, 0.0025, &lim).unwrap();
+            copied = next;
+            assert_eq!(in_place.apply(&edit, 0.0025, &lim).unwrap(), end);
+        }
+        assert_eq!(in_place, copied);
+        let before = in_place.clone();
+        let far = Edit { start_tick: 900, motion: Motion::Move { to: vec![2.9, 0.0], duration: 0.01 } };
+        assert!(in_place.apply(&far, 0.0025, &lim).is_err(), "past the velocity limit");
+        assert_eq!(in_place, before, "a refused edit changes nothing");
     }
 }

@@ -219,7 +219,7 @@ impl Recorder {
     /// same edit: the same reference, bit for bit), from tick `start` to
     /// `end`: its progress is counted from `start` ([`Recorder::motion`]).
     pub fn apply(&mut self, edit: &nm_trajectory::Edit, start: u64, end: u64) -> Result<(), String> {
-        self.trajectory = self.trajectory.with(edit, self.period, &self.limits)?.0;
+        self.trajectory.apply(edit, self.period, &self.limits)?;
         let m = &mut self.motion;
         (m.start_tick, m.end_tick) = (start, end.max(1));
         m.path_error = [0.0; ipc_types::MAX_JOINTS];
