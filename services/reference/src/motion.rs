@@ -98,6 +98,9 @@ pub struct Motions {
     file: PathBuf,
     edits: Vec<Accepted>,
     limits: Vec<Limits>,
+    /// Each joint's acceleration limit for a streamed setpoint's motion
+    /// (its velocity limit over STREAM_RAMP_S).
+    stream_accel: Vec<f64>,
     period: f64,
     /// No command may start at or after this tick (the run's end).
     ticks: u64,
@@ -122,6 +125,7 @@ impl Motions {
             file,
             edits: vec![],
             limits: launch.limits(),
+            stream_accel: launch.limits().iter().map(|l| l.dq / STREAM_RAMP_S).collect(),
             period: launch.run.period,
             ticks: launch.ticks(),
         };
@@ -163,7 +167,7 @@ impl Motions {
     }
 
     fn accept(&mut self, r: &MotionRequest, tr: &mut Trajectory, at: At) -> Result<MotionReply, String> {
-        let start_tick = start_tick(at, self.edits.last().map(|a| a.edit.start_tick));
+        let start_tick = start_tick(at, self.last_start());
         if start_tick >= self.ticks {
             return Err(format!(
                 "the run ends at t = {:.3} s, before the command could start",
@@ -173,13 +177,7 @@ impl Motions {
         let edit = Edit { start_tick, motion: to_motion(r, tr.joints())? };
         let planned = tr.plan(&edit, self.period, &self.limits)?;
         let end = planned.end();
-        let latency_ticks = at.plant.map(|k| (start_tick + 1).saturating_sub(k));
-        self.edits.push(Accepted { edit, arrival_tick: at.plant, latency_ticks });
-        if let Err(e) = self.write() {
-            self.edits.pop();
-            return Err(format!("cannot record the command: {e}"));
-        }
-        tr.take(planned);
+        self.record(tr, at, edit, planned).map_err(|e| format!("cannot record the command: {e}"))?;
         let end_tick = (end / self.period).round() as u64;
         Ok(MotionReply { ok: 1, edit: self.edits.len() as u32 - 1, start_tick, end_tick, message: put_str("") })
     }
@@ -189,6 +187,20 @@ impl Motions {
     /// reference before it records the command's start tick.
     pub fn nudge(&self) {
         let _ = self.nudge.notify();
+    }
+
+    /// Record accepted `edit` in motion.json, with when it came, then take
+    /// its `planned` motion into `tr` (nothing changes if the file cannot be
+    /// written); its latency, ticks.
+    fn record(&mut self, tr: &mut Trajectory, at: At, edit: Edit, planned: Planned) -> std::io::Result<Option<u64>> {
+        let latency_ticks = at.plant.map(|k| (edit.start_tick + 1).saturating_sub(k));
+        self.edits.push(Accepted { edit, arrival_tick: at.plant, latency_ticks });
+        if let Err(e) = self.write() {
+            self.edits.pop();
+            return Err(e);
+        }
+        tr.take(planned);
+        Ok(latency_ticks)
     }
 
     /// The last accepted command's start tick.
@@ -210,19 +222,13 @@ impl Motions {
         if start_tick >= self.ticks {
             return Err("the run ends before the setpoint could start".into());
         }
-        let accel: Vec<f64> = self.limits.iter().map(|l| l.dq / STREAM_RAMP_S).collect();
-        let (planned, edit) = setpoint_move(tr, start_tick, sp, self.period, &self.limits, &accel)?;
+        let (planned, edit) = setpoint_move(tr, start_tick, sp, self.period, &self.limits, &self.stream_accel)?;
         let end = planned.end();
         let Motion::Setpoint { to, velocity, acceleration, duration, stop } = edit.motion.clone() else {
             unreachable!("setpoint_move makes a setpoint")
         };
-        let latency_ticks = at.plant.map(|k| (start_tick + 1).saturating_sub(k));
-        self.edits.push(Accepted { edit, arrival_tick: at.plant, latency_ticks });
-        if let Err(e) = self.write() {
-            self.edits.pop();
-            return Err(format!("cannot record the setpoint: {e}"));
-        }
-        tr.take(planned);
+        let latency_ticks =
+            self.record(tr, at, edit, planned).map_err(|e| format!("cannot record the setpoint: {e}"))?;
         let fill = |v: &[f64]| {
             let mut out = [0.0; ipc_types::MAX_JOINTS];
             out[..v.len()].copy_from_slice(v);

@@ -128,13 +128,15 @@ impl Stream {
                 _ => (s, vec![0.0; n], vec![0.0; n]),
             });
         }
-        let Some((sp, velocity, acceleration)) = self.pending.clone() else { return Ok(None) };
+        if self.pending.is_none() {
+            return Ok(None);
+        }
         if let (Some(k), true, Some(last)) = (at.plant, at.revise, motions.last_start()) {
             if k + REVISION_AHEAD < last + REVISION_GAP {
                 return Ok(None); // the next wake-up; a newer setpoint may replace it
             }
         }
-        self.pending = None;
+        let Some((sp, velocity, acceleration)) = self.pending.take() else { return Ok(None) };
         let replaced = std::mem::take(&mut self.replaced);
         if sp.count as usize != self.joints {
             return Ok(self.refuse(&sp, &format!("{} positions for a robot of {} joints", sp.count, self.joints)));
