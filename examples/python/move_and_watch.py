@@ -24,10 +24,7 @@ import time
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
 import neuromesh_ipc as nm  # noqa: E402
 
-try:
-    import iceoryx2 as iox2
-except ImportError:
-    raise SystemExit("needs iceoryx2's Python package: pip install iceoryx2==0.10.0")
+iox2 = nm.iceoryx2()
 
 
 def main():

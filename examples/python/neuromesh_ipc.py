@@ -252,6 +252,15 @@ def move_request(to, duration):
     return r
 
 
+def iceoryx2():
+    """iceoryx2's Python package, or an exit that says how to install it."""
+    try:
+        import iceoryx2 as iox2
+    except ImportError:
+        raise SystemExit("needs iceoryx2's Python package: pip install iceoryx2==0.10.0")
+    return iox2
+
+
 def service_name(mesh, path):
     """`neuromesh/<mesh>/<path>`, as ipc-types names every service."""
     return f"neuromesh/{mesh}/{path}"
